@@ -1,0 +1,63 @@
+# Entry points for people and CI: make run | test | lint | bench | clean.
+# Everything runs from a project-local .venv, built on first use from requirements.txt
+# (ROS 2 Jazzy from PyPI wheels), with this package installed into it non-editably, so
+# that its ament index entry and share/flexjoint_ros/ (package.xml, config/) exist.
+
+PYTHON ?= python3
+VENV := .venv
+VPY := $(VENV)/bin/python
+
+REQ_STAMP := $(VENV)/.requirements.stamp
+PKG_STAMP := $(VENV)/.package.stamp
+
+PKG_SOURCES := $(shell find flexjoint_ros -name '*.py') \
+	setup.py setup.cfg pyproject.toml package.xml resource/flexjoint_ros \
+	$(wildcard config/*.yaml)
+
+# The wheels ship no setup.bash: point ament_index_python at the venv prefix, where the
+# install put share/ament_index/ (a value already in the environment is kept after it).
+export AMENT_PREFIX_PATH := $(abspath $(VENV))$(if $(AMENT_PREFIX_PATH),:$(AMENT_PREFIX_PATH))
+# Keep DDS discovery on this machine and ROS logs inside the work tree (log/ is ignored).
+export ROS_AUTOMATIC_DISCOVERY_RANGE ?= LOCALHOST
+export ROS_LOG_DIR ?= $(CURDIR)/log
+
+.PHONY: all bootstrap run test lint bench clean
+
+all: test
+
+bootstrap: $(PKG_STAMP)
+
+$(VPY):
+	$(PYTHON) -m venv $(VENV)
+
+$(REQ_STAMP): requirements.txt | $(VPY)
+	$(VPY) -m pip install --disable-pip-version-check -q -r requirements.txt
+	touch $@
+
+# Non-editable on purpose: an editable install writes no ament index entry and no share/.
+# build/ is removed first: setuptools reuses build/lib, which would keep deleted modules.
+$(PKG_STAMP): $(PKG_SOURCES) $(REQ_STAMP)
+	rm -rf build
+	$(VPY) -m pip install --disable-pip-version-check -q --no-deps --force-reinstall \
+		--no-build-isolation .
+	touch $@
+
+run: $(PKG_STAMP)
+	$(VENV)/bin/flexjoint run
+
+lint: $(REQ_STAMP)
+	$(VENV)/bin/ruff check .
+
+test: $(PKG_STAMP)
+	$(VENV)/bin/ruff check .
+	$(VPY) -m pytest
+
+bench: $(PKG_STAMP)
+	@set -e; found=0; for f in bench/*.py; do \
+		[ -e "$$f" ] || continue; found=1; \
+		echo "== $$f"; $(VPY) "$$f"; \
+	done; [ $$found = 1 ] || echo 'no bench/*.py yet'
+
+clean:
+	rm -rf $(VENV) build install log *.egg-info .ruff_cache .pytest_cache
+	find . -path ./.git -prune -o -name __pycache__ -type d -exec rm -rf {} +

@@ -1,0 +1,3 @@
+process_force:
+  ros__parameters:
+    process_model: milling            # milling | none (friction stir welding: later)

@@ -1,0 +1,139 @@
+"""
+Cascade axis controllers of Fig. 6: PI velocity loop inside a PID position loop.
+
+Reading of eqs. 37-38 that reproduces every printed gain (docs/paper_corrections.md):
+
+- velocity loop on the rotor speed omega = N qd_m, in I-P form (integral on the
+  speed error, proportional on the measured speed), output v in V, torque
+  gamma_m = K_e v. Its closed loop is omega_01^2 / (s^2 + 2 xi omega_01 s +
+  omega_01^2): eq. 37 places both poles at omega_01 with damping xi (xi = 0.8
+  reproduces K_p1 = 3.93 and K_p2 = 2.67);
+- position PID on the motor position, output the rotor-speed reference
+      omega_ref = K_pp N e + K_dp N de/dt + K_ip integral(e dt),   e = q_ref - q_m,
+  i.e. P and D act on the rotor-angle error N e while the integrator runs on the
+  gear-output error e, which is why K_ip carries N in eq. 38 and K_pp does not.
+  In rotor units the gains are (K_pp, K_dp, K_ip / N) and the loop's
+  characteristic polynomial is s^4 + 2 xi omega_01 s^3 + 6 omega_1^2 s^2 +
+  4 omega_1^3 s + omega_1^4: eq. 38 matches (s + omega_1)^4 in all but the s^3
+  term, so its four poles have geometric mean omega_1 exactly.
+
+Both loops are discrete at the control period (integrators by backward Euler);
+the test measures the bandwidths from simulated responses.
+"""
+
+from dataclasses import dataclass, fields
+
+from . import validation as check
+
+
+def velocity_loop_gains(omega_01: float, xi: float, motor_inertia: float,
+                        torque_constant: float, motor_friction: float) -> tuple:
+    """Eq. 37: (K_i, K_p) of the PI velocity loop for bandwidth ``omega_01`` (rad/s)."""
+    k_i = omega_01 ** 2 * motor_inertia / torque_constant
+    k_p = (2.0 * xi * omega_01 * motor_inertia - motor_friction) / torque_constant
+    return k_i, k_p
+
+
+def position_loop_gains(omega_1: float, omega_01: float, gear_ratio: float) -> tuple:
+    """Eq. 38: (K_ip, K_pp, K_dp) of the PID position loop for bandwidth ``omega_1`` (rad/s)."""
+    k_ip = gear_ratio * omega_1 ** 4 / omega_01 ** 2
+    k_dp = 6.0 * omega_1 ** 2 / omega_01 ** 2 - 1.0
+    k_pp = 4.0 * omega_1 ** 3 / omega_01 ** 2
+    return k_ip, k_pp, k_dp
+
+
+@dataclass(frozen=True)
+class ControllerParams:
+    """Bandwidth targets of both loops per axis; each field is a ROS parameter."""
+
+    velocity_bandwidth_rad_s: tuple = (1800.0, 1800.0)
+    position_bandwidth_rad_s: tuple = (600.0, 600.0)
+    velocity_damping_ratio: tuple = (0.8, 0.8)
+
+    def validate(self) -> 'ControllerParams':
+        """Raise ValueError naming the first bad field."""
+        w0 = check.pair('velocity_bandwidth_rad_s', self.velocity_bandwidth_rad_s, positive=True)
+        w1 = check.pair('position_bandwidth_rad_s', self.position_bandwidth_rad_s, positive=True)
+        check.pair('velocity_damping_ratio', self.velocity_damping_ratio, positive=True)
+        for axis in range(2):
+            if w1[axis] >= w0[axis]:
+                raise ValueError(
+                    'position_bandwidth_rad_s must be below velocity_bandwidth_rad_s '
+                    f'(axis {axis + 1}: {w1[axis]} >= {w0[axis]})')
+        return self
+
+    @classmethod
+    def from_dict(cls, values: dict) -> 'ControllerParams':
+        names = {f.name for f in fields(cls)}
+        return cls(**{k: tuple(float(x) for x in v) for k, v in values.items()
+                      if k in names}).validate()
+
+
+@dataclass(frozen=True)
+class AxisGains:
+    """Gains of one axis, in the paper's units (eqs. 37-38)."""
+
+    k_i: float
+    k_p: float
+    k_ip: float
+    k_pp: float
+    k_dp: float
+
+
+def gains_from_bandwidths(params: ControllerParams, robot) -> tuple:
+    """Both axes' :class:`AxisGains` from the bandwidths and the Table 1 motor data."""
+    params.validate()
+    out = []
+    for axis in range(2):
+        w0 = params.velocity_bandwidth_rad_s[axis]
+        k_i, k_p = velocity_loop_gains(
+            w0, params.velocity_damping_ratio[axis], robot.motor_inertias_kg_m2[axis],
+            robot.torque_constants_nm_per_v[axis], robot.motor_friction_nms_per_rad[axis])
+        k_ip, k_pp, k_dp = position_loop_gains(
+            params.position_bandwidth_rad_s[axis], w0, robot.gear_ratios[axis])
+        out.append(AxisGains(k_i, k_p, k_ip, k_pp, k_dp))
+    return tuple(out)
+
+
+class CascadeController:
+    """
+    Both axes' cascades; state is the two integrators of each axis.
+
+    ``step`` takes the joint references and the encoder's measurement of step k
+    and returns the rotor torques gamma_m (N m) to hold over [t_k, t_k+1).
+    """
+
+    def __init__(self, gains: tuple, gear_ratios: tuple, torque_constants: tuple):
+        if len(gains) != 2:
+            raise ValueError(f'gains must hold 2 axes, got {len(gains)}')
+        self.gains = tuple(gains)
+        self.gear_ratios = check.pair('gear_ratios', gear_ratios, positive=True)
+        self.torque_constants = check.pair('torque_constants', torque_constants, positive=True)
+        self.reset()
+
+    def reset(self) -> None:
+        """Zero both integrators of both axes."""
+        self.position_integral = [0.0, 0.0]
+        self.velocity_integral = [0.0, 0.0]
+
+    def set_gains(self, gains: tuple) -> None:
+        """Replace the gains; the integrators keep their state (bumpless enough for tuning)."""
+        if len(gains) != 2:
+            raise ValueError(f'gains must hold 2 axes, got {len(gains)}')
+        self.gains = tuple(gains)
+
+    def step(self, q_ref: tuple, qd_ref: tuple, q_m: tuple, qd_m: tuple, dt_s: float) -> tuple:
+        """Eqs. 37-38 discretised: return gamma_m for both axes."""
+        out = [0.0, 0.0]
+        for axis in range(2):
+            g = self.gains[axis]
+            n = self.gear_ratios[axis]
+            error = q_ref[axis] - q_m[axis]
+            self.position_integral[axis] += error * dt_s
+            omega_ref = (g.k_pp * n * error + g.k_dp * n * (qd_ref[axis] - qd_m[axis])
+                         + g.k_ip * self.position_integral[axis])
+            omega = n * qd_m[axis]
+            self.velocity_integral[axis] += (omega_ref - omega) * dt_s
+            volts = g.k_i * self.velocity_integral[axis] - g.k_p * omega
+            out[axis] = self.torque_constants[axis] * volts
+        return (out[0], out[1])

@@ -1,0 +1,241 @@
+"""
+Non-linear high-gain observer of the link state and the process force (eqs. 24-35).
+
+Coordinates (eq. 24, corrected form): z1 = K^-1 J_m N^2 qd_m (known from the
+measured motor speed), z2 = q, z3 = qd and, as fourth state, the link
+acceleration the process force causes, w = -D(q)^-1 J(q)^T F. Then
+
+    z1' = z2 + K^-1 u - y1 - K^-1 F_m y2            (eq. 25, first line re-derived)
+    z2' = z3
+    z3' = z4 + psi(z2, z3, y1),  psi = D^-1 [K (y1 - z2) - H(z2, z3) - f_q z3]
+    z4' = d/dt w                                     (unknown, the disturbance d)
+
+which is exactly the chain z' = A z + g(z, y, u) + d of eqs. 27-29, so the
+observer of eq. 31,
+
+    zhat' = A zhat + g(zbar, y, u) + Gamma_G L (z1_measured - zhat1),
+
+has error poles at -G a (eq. 35) up to the Lipschitz terms of psi. The force is
+read back as F = -J^-T D w.
+
+The printed form (``form='literal'``) takes z4 = J^T F and psi of eq. 26. Then
+z3' = D^-1 [.. - z4], so the error e4 enters e3' through -D^-1 rather than +I
+and the constant term of the error polynomial changes sign: the literal
+observer is unstable for every a (docs/observer_derivation.md, test_observer.py).
+
+Sampled data: the estimate stamped t_k is obtained by integrating over
+[t_k-1, t_k] with the torque applied during that period and measurements that
+follow it (motor position interpolated by a cubic Hermite through the two
+samples and their speeds, the speed linearly), never a held measurement.
+"""
+
+from dataclasses import dataclass, fields
+import math
+
+from . import validation as check
+from .robot import inertia, jacobian, RobotModel
+
+FORMS = ('corrected', 'literal')
+
+
+@dataclass(frozen=True)
+class ObserverParams:
+    """Observer tuning (paper names) and bounds of eq. 34; each field is a ROS parameter."""
+
+    a: float = 2000.0
+    G: float = 1.0
+    form: str = 'corrected'
+    speed_bound_rad_s: float = 5.0          # M_s: ||qd|| < M_s
+    deflection_bound_rad: float = 0.05      # N_s: ||q - q_m|| < N_s
+    force_bound_n: float = 1000.0           # F_m: ||F|| < F_m
+    jacobian_bound_m: float = 1.0           # bound on ||J^T||; F_s = J_m F_m (literal form)
+    substeps: int = 1
+
+    def validate(self) -> 'ObserverParams':
+        check.scalar('a', self.a, positive=True)
+        check.scalar('G', self.G, minimum=1.0)
+        check.choice('form', self.form, FORMS)
+        check.scalar('speed_bound_rad_s', self.speed_bound_rad_s, positive=True)
+        check.scalar('deflection_bound_rad', self.deflection_bound_rad, positive=True)
+        check.scalar('force_bound_n', self.force_bound_n, positive=True)
+        check.scalar('jacobian_bound_m', self.jacobian_bound_m, positive=True)
+        if isinstance(self.substeps, bool) or int(self.substeps) != self.substeps \
+                or self.substeps < 1:
+            raise ValueError(f'substeps must be a positive integer, got {self.substeps!r}')
+        return self
+
+    @classmethod
+    def from_dict(cls, values: dict) -> 'ObserverParams':
+        names = {f.name for f in fields(cls)}
+        return cls(**{k: v for k, v in values.items() if k in names}).validate()
+
+    def gains(self) -> tuple:
+        """Gamma_G L of eqs. 30 and 35: (G L1, G^2 L2, G^3 L3, G^4 L4), all poles at -G a."""
+        a, g = self.a, self.G
+        return (g * 4.0 * a, (g * g) * 6.0 * a * a, (g ** 3) * 4.0 * a ** 3, (g ** 4) * a ** 4)
+
+
+def saturate(v1: float, v2: float, bound: float) -> tuple:
+    """Norm saturation of eqs. 32-33: v if ||v|| <= bound, else v scaled to norm ``bound``."""
+    norm = math.hypot(v1, v2)
+    if norm <= bound:
+        return v1, v2
+    scale = bound / norm
+    return v1 * scale, v2 * scale
+
+
+class HighGainObserver:
+    """
+    Eqs. 31-32 for both axes, integrated period by period.
+
+    State ``z`` is the tuple (z1_1, z1_2, z2_1, z2_2, z3_1, z3_2, z4_1, z4_2).
+    """
+
+    def __init__(self, params: ObserverParams, model: RobotModel):
+        self.params = params.validate()
+        self.model = model
+        self.gain1, self.gain2, self.gain3, self.gain4 = params.gains()
+        self.literal = params.form == 'literal'
+        self.force_saturation = params.jacobian_bound_m * params.force_bound_n
+        # z1 = c y2 with c = K^-1 J_m N^2 (eq. 24)
+        self.c1 = model.jmn2_1 / model.k1
+        self.c2 = model.jmn2_2 / model.k2
+        self.z = None
+        self._previous = None
+
+    def reset(self, q_m: tuple, qd_m: tuple, q: tuple = None, qd: tuple = None,
+              force: tuple = (0.0, 0.0)) -> None:
+        """
+        Initialise from the measurement at t_0 (and, if known, the link state and force).
+
+        With only the measurement, the robot is taken at rest with unloaded
+        joints (q = q_m, qd = qd_m), which is exact for the scenarios that start
+        at rest.
+        """
+        q = q_m if q is None else q
+        qd = qd_m if qd is None else qd
+        z4 = self.fourth_state(q, force)
+        self.z = (self.c1 * qd_m[0], self.c2 * qd_m[1], float(q[0]), float(q[1]),
+                  float(qd[0]), float(qd[1]), z4[0], z4[1])
+        self._previous = (tuple(q_m), tuple(qd_m))
+
+    def fourth_state(self, q: tuple, force: tuple) -> tuple:
+        """z4 of a known force: w = -D^-1 J^T F (corrected) or J^T F (literal)."""
+        j11, j12, j21, j22 = jacobian(self.model, q[0], q[1])
+        t1 = j11 * force[0] + j21 * force[1]
+        t2 = j12 * force[0] + j22 * force[1]
+        if self.literal:
+            return (t1, t2)
+        d11, d12, d22 = inertia(self.model, q[1])
+        det = d11 * d22 - d12 * d12
+        return (-(d22 * t1 - d12 * t2) / det, -(d11 * t2 - d12 * t1) / det)
+
+    def derivative(self, z: tuple, y1: tuple, y2: tuple, u: tuple) -> tuple:
+        """Right-hand side of eq. 31 with the saturations of eq. 32."""
+        m = self.model
+        z11, z12, z21, z22, z31, z32, z41, z42 = z
+        y11, y12 = y1
+        y21, y22 = y2
+        e1 = self.c1 * y21 - z11
+        e2 = self.c2 * y22 - z12
+        dev1, dev2 = saturate(y11 - z21, y12 - z22, self.params.deflection_bound_rad)
+        zb22 = y12 - dev2
+        zb31, zb32 = saturate(z31, z32, self.params.speed_bound_rad_s)
+        bs = m.c_b * math.sin(zb22)
+        bc = m.c_b * math.cos(zb22)
+        r1 = m.k1 * dev1 + bs * (2.0 * zb31 * zb32 + zb32 * zb32) - m.fq1 * zb31
+        r2 = m.k2 * dev2 - bs * zb31 * zb31 - m.fq2 * zb32
+        d11 = m.c_a + 2.0 * bc
+        d12 = m.c_d + bc
+        d22 = m.c_d
+        if self.literal:
+            zb41, zb42 = saturate(z41, z42, self.force_saturation)
+            r1 -= zb41
+            r2 -= zb42
+        det = d11 * d22 - d12 * d12
+        psi1 = (d22 * r1 - d12 * r2) / det
+        psi2 = (d11 * r2 - d12 * r1) / det
+        if self.literal:
+            psi1 -= zb41
+            psi2 -= zb42
+        return (z21 + (u[0] - m.fmn2_1 * y21) / m.k1 - y11 + self.gain1 * e1,
+                z22 + (u[1] - m.fmn2_2 * y22) / m.k2 - y12 + self.gain1 * e2,
+                z31 + self.gain2 * e1,
+                z32 + self.gain2 * e2,
+                z41 + psi1 + self.gain3 * e1,
+                z42 + psi2 + self.gain3 * e2,
+                self.gain4 * e1,
+                self.gain4 * e2)
+
+    def step(self, q_m: tuple, qd_m: tuple, gamma_m_applied: tuple, dt_s: float) -> tuple:
+        """
+        Advance the estimate from t_k-1 to t_k and return it.
+
+        ``q_m``, ``qd_m``: measurement at t_k; ``gamma_m_applied``: the rotor
+        torque held over [t_k-1, t_k). Returns the state tuple ``z`` at t_k.
+        """
+        if self.z is None:
+            raise RuntimeError('observer not initialised: call reset() with the first sample')
+        (qa1, qa2), (va1, va2) = self._previous
+        qb1, qb2 = q_m
+        vb1, vb2 = qd_m
+        u = (self.model.n1 * gamma_m_applied[0], self.model.n2 * gamma_m_applied[1])
+        n_sub = self.params.substeps
+        h = dt_s / n_sub
+        z = self.z
+        for i in range(n_sub):
+            tau0 = i / n_sub
+            tau_half = (i + 0.5) / n_sub
+            tau1 = (i + 1) / n_sub
+            ya = _measurement_at(tau0, dt_s, qa1, qa2, va1, va2, qb1, qb2, vb1, vb2)
+            ym = _measurement_at(tau_half, dt_s, qa1, qa2, va1, va2, qb1, qb2, vb1, vb2)
+            yb = _measurement_at(tau1, dt_s, qa1, qa2, va1, va2, qb1, qb2, vb1, vb2)
+            k1 = self.derivative(z, ya[0], ya[1], u)
+            z2 = tuple(zi + 0.5 * h * ki for zi, ki in zip(z, k1))
+            k2 = self.derivative(z2, ym[0], ym[1], u)
+            z3 = tuple(zi + 0.5 * h * ki for zi, ki in zip(z, k2))
+            k3 = self.derivative(z3, ym[0], ym[1], u)
+            z4 = tuple(zi + h * ki for zi, ki in zip(z, k3))
+            k4 = self.derivative(z4, yb[0], yb[1], u)
+            h6 = h / 6.0
+            z = tuple(zi + h6 * (a + 2.0 * b + 2.0 * c + d)
+                      for zi, a, b, c, d in zip(z, k1, k2, k3, k4))
+        self.z = z
+        self._previous = ((qb1, qb2), (vb1, vb2))
+        return z
+
+    def estimate(self) -> tuple:
+        """Return (q_hat, qd_hat, force_hat) of the current state, force in base_link axes (N)."""
+        z = self.z
+        q1, q2 = z[2], z[3]
+        j11, j12, j21, j22 = jacobian(self.model, q1, q2)
+        if self.literal:
+            t1, t2 = z[6], z[7]
+        else:
+            d11, d12, d22 = inertia(self.model, q2)
+            # J^T F = -D w
+            t1 = -(d11 * z[6] + d12 * z[7])
+            t2 = -(d12 * z[6] + d22 * z[7])
+        # Solve J^T F = t for F; J^T = [[j11, j21], [j12, j22]]
+        det = j11 * j22 - j21 * j12
+        fx = (j22 * t1 - j21 * t2) / det
+        fy = (j11 * t2 - j12 * t1) / det
+        return (q1, q2), (z[4], z[5]), (fx, fy)
+
+
+def _measurement_at(tau, dt_s, qa1, qa2, va1, va2, qb1, qb2, vb1, vb2) -> tuple:
+    """Measurement at fraction ``tau`` of the period: Hermite position, linear speed."""
+    if tau == 0.0:
+        return (qa1, qa2), (va1, va2)
+    if tau == 1.0:
+        return (qb1, qb2), (vb1, vb2)
+    t2 = tau * tau
+    t3 = t2 * tau
+    h00 = 2.0 * t3 - 3.0 * t2 + 1.0
+    h10 = (t3 - 2.0 * t2 + tau) * dt_s
+    h01 = -2.0 * t3 + 3.0 * t2
+    h11 = (t3 - t2) * dt_s
+    return ((h00 * qa1 + h10 * va1 + h01 * qb1 + h11 * vb1,
+             h00 * qa2 + h10 * va2 + h01 * qb2 + h11 * vb2),
+            (va1 + tau * (vb1 - va1), va2 + tau * (vb2 - va2)))
+

@@ -1,0 +1,196 @@
+"""
+Rigid-link model of the 2-axis horizontal SCARA (IBM 7545, Table 1 of the paper).
+
+Kinematics (eq. 1), Jacobian of the tool centre point, inertia matrix D(q) and
+centrifugal/Coriolis vector H(q, qd) of eq. 2. The robot moves in the horizontal
+plane, so gravity does not enter H.
+
+Assumptions the paper does not state (docs/paper_corrections.md):
+- each link's own inertia about its centre of mass is that of a slender rod of
+  the link's length, m_i l_i^2 / 12 (overridable with ``link_inertia_kg_m2``);
+- the spindle (m_l) is a point mass at the tool centre point, the end of link 2;
+- the rotor inertia enters only the motor equation (3), as in the paper's model.
+
+Hot-path functions take and return plain floats (scalar math is several times
+faster than numpy on 2x2 arrays); ``*_array`` variants are for whole histories.
+"""
+
+from dataclasses import asdict, dataclass, field, fields
+import math
+
+import numpy as np
+
+from . import validation as check
+
+
+@dataclass(frozen=True)
+class RobotParams:
+    """
+    Table 1 of the paper, with the two corrections of docs/paper_corrections.md.
+
+    Every field is a ROS parameter of the same name (config/robot.yaml).
+    """
+
+    link_lengths_m: tuple = (0.40, 0.25)
+    link_masses_kg: tuple = (12.70, 4.35)
+    spindle_mass_kg: float = 1.34
+    gear_ratios: tuple = (157.0, 80.0)
+    joint_stiffness_nm_per_rad: tuple = (3.67e4, 8.90e3)
+    com_distances_m: tuple = (0.153, 0.084)
+    # Table 1 prints K_e2 = 8.90e3, a copy of K_2; the printed gains K_i2, K_p2
+    # (eq. 37) are reproduced with K_e2 = K_e1.
+    torque_constants_nm_per_v: tuple = (0.1099, 0.1099)
+    # Table 1 prints J_m2 = 0.0496, which does not fit K_i2 = 3.00e3 through
+    # eq. 37; J_m2 = K_i2 K_e2 / omega_01^2 = 1.018e-4 reproduces K_i2 and K_p2.
+    motor_inertias_kg_m2: tuple = (1.50e-4, 1.018e-4)
+    motor_friction_nms_per_rad: tuple = (7.18e-5, 2.58e-5)
+    joint_friction_nms_per_rad: tuple = (10.0, 10.0)
+    # Inertia of each link about its own centre of mass; None: slender rod.
+    link_inertia_kg_m2: tuple = field(default=None)
+
+    def validate(self) -> 'RobotParams':
+        """Raise ValueError naming the first field that breaks its rule."""
+        positive = ('link_lengths_m', 'link_masses_kg', 'gear_ratios',
+                    'joint_stiffness_nm_per_rad', 'torque_constants_nm_per_v',
+                    'motor_inertias_kg_m2')
+        nonnegative = ('com_distances_m', 'motor_friction_nms_per_rad',
+                       'joint_friction_nms_per_rad')
+        for name in positive:
+            check.pair(name, getattr(self, name), positive=True)
+        for name in nonnegative:
+            check.pair(name, getattr(self, name), nonnegative=True)
+        check.scalar('spindle_mass_kg', self.spindle_mass_kg, nonnegative=True)
+        if self.link_inertia_kg_m2 is not None:
+            check.pair('link_inertia_kg_m2', self.link_inertia_kg_m2, nonnegative=True)
+        return self
+
+    @classmethod
+    def from_dict(cls, values: dict) -> 'RobotParams':
+        """Build from a parameter dict, ignoring keys that are not robot fields."""
+        names = {f.name for f in fields(cls)}
+        kwargs = {}
+        for key, value in values.items():
+            if key not in names:
+                continue
+            if isinstance(value, (list, tuple)):
+                value = tuple(float(v) for v in value)
+            if key == 'link_inertia_kg_m2' and value is not None and len(value) == 0:
+                value = None
+            kwargs[key] = value
+        return cls(**kwargs).validate()
+
+    def to_dict(self) -> dict:
+        """Return the fields as plain lists/floats (YAML and ROS parameter friendly)."""
+        out = {}
+        for key, value in asdict(self).items():
+            out[key] = list(value) if isinstance(value, tuple) else value
+        return out
+
+
+class RobotModel:
+    """
+    Constants derived once from :class:`RobotParams` for the hot path.
+
+    D(q) = [[c_a + 2 c_b cos q2, c_d + c_b cos q2], [c_d + c_b cos q2, c_d]].
+    """
+
+    def __init__(self, params: RobotParams):
+        params.validate()
+        self.params = params
+        l1, l2 = params.link_lengths_m
+        m1, m2 = params.link_masses_kg
+        r1, r2 = params.com_distances_m
+        ml = params.spindle_mass_kg
+        if params.link_inertia_kg_m2 is None:
+            i1, i2 = m1 * l1 * l1 / 12.0, m2 * l2 * l2 / 12.0
+        else:
+            i1, i2 = params.link_inertia_kg_m2
+        self.l1, self.l2 = l1, l2
+        self.c_a = i1 + m1 * r1 * r1 + i2 + m2 * (l1 * l1 + r2 * r2) + ml * (l1 * l1 + l2 * l2)
+        self.c_b = m2 * l1 * r2 + ml * l1 * l2
+        self.c_d = i2 + m2 * r2 * r2 + ml * l2 * l2
+        self.n1, self.n2 = params.gear_ratios
+        self.k1, self.k2 = params.joint_stiffness_nm_per_rad
+        jm1, jm2 = params.motor_inertias_kg_m2
+        fm1, fm2 = params.motor_friction_nms_per_rad
+        # Motor side in link units (eq. 23): J_m N^2 and F_m = f_m N^2.
+        self.jmn2_1, self.jmn2_2 = jm1 * self.n1 ** 2, jm2 * self.n2 ** 2
+        self.fmn2_1, self.fmn2_2 = fm1 * self.n1 ** 2, fm2 * self.n2 ** 2
+        self.fq1, self.fq2 = params.joint_friction_nms_per_rad
+
+
+def forward_kinematics(model: RobotModel, q1: float, q2: float) -> tuple:
+    """Tool centre point (x, y) in m of link angles q (eq. 1)."""
+    q12 = q1 + q2
+    return (model.l1 * math.cos(q1) + model.l2 * math.cos(q12),
+            model.l1 * math.sin(q1) + model.l2 * math.sin(q12))
+
+
+def jacobian(model: RobotModel, q1: float, q2: float) -> tuple:
+    """Jacobian d(x, y)/dq of eq. 1, row-major (j11, j12, j21, j22), in m/rad."""
+    s1, c1 = math.sin(q1), math.cos(q1)
+    s12, c12 = math.sin(q1 + q2), math.cos(q1 + q2)
+    return (-model.l1 * s1 - model.l2 * s12, -model.l2 * s12,
+            model.l1 * c1 + model.l2 * c12, model.l2 * c12)
+
+
+def inverse_kinematics(model: RobotModel, x_m: float, y_m: float, elbow: int = 1) -> tuple:
+    """
+    Link angles (q1, q2) that put the tool centre point at (x, y).
+
+    ``elbow`` = +1 gives q2 > 0, -1 gives q2 < 0. Raises ValueError if the point
+    is outside the annulus the arm can reach.
+    """
+    if elbow not in (1, -1):
+        raise ValueError(f'elbow must be +1 or -1, got {elbow!r}')
+    l1, l2 = model.l1, model.l2
+    c2 = (x_m * x_m + y_m * y_m - l1 * l1 - l2 * l2) / (2.0 * l1 * l2)
+    if not -1.0 <= c2 <= 1.0:
+        raise ValueError(f'point ({x_m}, {y_m}) m is outside the reachable workspace')
+    q2 = elbow * math.acos(c2)
+    q1 = math.atan2(y_m, x_m) - math.atan2(l2 * math.sin(q2), l1 + l2 * math.cos(q2))
+    return q1, q2
+
+
+def inertia(model: RobotModel, q2: float) -> tuple:
+    """Link inertia matrix D(q) of eq. 2 as (d11, d12, d22), kg m^2."""
+    bc = model.c_b * math.cos(q2)
+    return model.c_a + 2.0 * bc, model.c_d + bc, model.c_d
+
+
+def coriolis(model: RobotModel, q2: float, qd1: float, qd2: float) -> tuple:
+    """Centrifugal and Coriolis torques H(q, qd) of eq. 2 (no gravity in the plane), N m."""
+    bs = model.c_b * math.sin(q2)
+    return -bs * (2.0 * qd1 * qd2 + qd2 * qd2), bs * qd1 * qd1
+
+
+def forward_kinematics_array(model: RobotModel, q: np.ndarray) -> np.ndarray:
+    """Eq. 1 over a history: q of shape (n, 2) in rad to tool positions (n, 2) in m."""
+    q = np.asarray(q, dtype=float)
+    q12 = q[..., 0] + q[..., 1]
+    return np.stack([model.l1 * np.cos(q[..., 0]) + model.l2 * np.cos(q12),
+                     model.l1 * np.sin(q[..., 0]) + model.l2 * np.sin(q12)], axis=-1)
+
+
+def jacobian_array(model: RobotModel, q: np.ndarray) -> np.ndarray:
+    """Jacobians over a history: q (n, 2) to (n, 2, 2) in m/rad."""
+    q = np.asarray(q, dtype=float)
+    s1, c1 = np.sin(q[..., 0]), np.cos(q[..., 0])
+    s12, c12 = np.sin(q[..., 0] + q[..., 1]), np.cos(q[..., 0] + q[..., 1])
+    jac = np.empty(q.shape[:-1] + (2, 2))
+    jac[..., 0, 0] = -model.l1 * s1 - model.l2 * s12
+    jac[..., 0, 1] = -model.l2 * s12
+    jac[..., 1, 0] = model.l1 * c1 + model.l2 * c12
+    jac[..., 1, 1] = model.l2 * c12
+    return jac
+
+
+def inertia_array(model: RobotModel, q: np.ndarray) -> np.ndarray:
+    """D(q) over a history: q (n, 2) to (n, 2, 2) in kg m^2."""
+    q = np.asarray(q, dtype=float)
+    bc = model.c_b * np.cos(q[..., 1])
+    out = np.empty(q.shape[:-1] + (2, 2))
+    out[..., 0, 0] = model.c_a + 2.0 * bc
+    out[..., 0, 1] = out[..., 1, 0] = model.c_d + bc
+    out[..., 1, 1] = model.c_d
+    return out

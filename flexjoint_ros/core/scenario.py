@@ -1,0 +1,167 @@
+"""
+Scenario and parameter files: the one place that turns YAML into core objects.
+
+Parameter files use the ROS 2 layout (``node: ros__parameters: ...``, with
+``/**`` for every node). Nested keys become dotted names, as rclpy does, so the
+in-process loop reads exactly the parameters the nodes are given.
+"""
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import yaml
+
+from . import validation as check
+from .controller import ControllerParams
+from .milling import MillingParams, Workpiece
+from .observer import ObserverParams
+from .robot import RobotParams
+from .trajectory import LinePath
+
+PROCESS_MODELS = ('milling', 'none')
+ENCODER_CASES = {
+    # case name: (quantize_position, speed_source)
+    'exact': (False, 'exact'),
+    'quantized_exact_speed': (True, 'exact'),
+    'quantized_fd_speed': (True, 'finite_difference'),
+}
+
+
+def encoder_case_name(quantize_position: bool, speed_source: str) -> str:
+    """Name of the measurement case of an encoder setting (the paper table's CASE)."""
+    for name, setting in ENCODER_CASES.items():
+        if setting == (quantize_position, speed_source):
+            return name
+    raise ValueError(
+        f'no measurement case has quantize_position={quantize_position!r} and '
+        f'speed_source={speed_source!r}')
+
+
+def flatten(tree: dict, prefix: str = '') -> dict:
+    """Nested dicts to dotted keys, the way rclpy reads a parameter file."""
+    out = {}
+    for key, value in tree.items():
+        name = f'{prefix}{key}'
+        if isinstance(value, dict):
+            out.update(flatten(value, name + '.'))
+        else:
+            out[name] = value
+    return out
+
+
+def load_parameter_files(paths, node_name: str) -> dict:
+    """
+    Merge ROS 2 parameter files in order for ``node_name``: later files win.
+
+    Sections ``/**`` and ``node_name`` (with or without a leading slash) apply.
+    Raises ValueError naming a file that is not in the ``ros__parameters`` layout.
+    """
+    merged = {}
+    for path in paths:
+        with open(path, encoding='utf-8') as stream:
+            document = yaml.safe_load(stream) or {}
+        if not isinstance(document, dict):
+            raise ValueError(f'{path}: expected a mapping of node names')
+        for section, body in document.items():
+            if section not in ('/**', node_name, '/' + node_name):
+                continue
+            if not isinstance(body, dict) or 'ros__parameters' not in body:
+                raise ValueError(f'{path}: section {section!r} has no ros__parameters')
+            merged.update(flatten(body['ros__parameters'] or {}))
+    return merged
+
+
+def section(params: dict, prefix: str) -> dict:
+    """Sub-dict of the dotted names under ``prefix.`` with the prefix removed."""
+    start = prefix + '.'
+    return {k[len(start):]: v for k, v in params.items() if k.startswith(start)}
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """Everything one closed-loop run needs, as core objects."""
+
+    name: str = 'paper_milling'
+    robot: RobotParams = field(default_factory=RobotParams)
+    controller: ControllerParams = field(default_factory=ControllerParams)
+    observer: ObserverParams = field(default_factory=ObserverParams)
+    observer_robot: RobotParams = field(default_factory=RobotParams)
+    path: LinePath = field(default_factory=LinePath)
+    workpiece: Workpiece = field(default_factory=Workpiece)
+    milling: MillingParams = field(default_factory=MillingParams)
+    process_model: str = 'milling'
+    encoder_case: str = 'quantized_exact_speed'
+    counts_per_rev: int = 4096
+    control_period_s: float = 1e-4
+    plant_substeps: int = 1
+    duration_s: float = 0.0   # 0: the whole path
+
+    def validate(self) -> 'Scenario':
+        check.choice('process_model', self.process_model, PROCESS_MODELS)
+        check.choice('encoder_case', self.encoder_case, tuple(ENCODER_CASES))
+        check.scalar('control_period_s', self.control_period_s, positive=True)
+        check.scalar('duration_s', self.duration_s, nonnegative=True)
+        for part in (self.robot, self.controller, self.observer, self.observer_robot,
+                     self.path, self.workpiece, self.milling):
+            part.validate()
+        return self
+
+    @property
+    def run_duration_s(self) -> float:
+        """Simulated time of the run: ``duration_s`` if set, else the whole path."""
+        return self.duration_s if self.duration_s > 0.0 else self.path.duration_s
+
+
+def config_dir() -> Path:
+    """Return the config directory: the source tree's if run from it, else the installed one."""
+    here = Path(__file__).resolve()
+    source = here.parents[2] / 'config'
+    if source.is_dir():
+        return source
+    try:
+        from ament_index_python.packages import get_package_share_directory
+        return Path(get_package_share_directory('flexjoint_ros')) / 'config'
+    except Exception:  # noqa: BLE001 - any failure means: not installed with an index
+        pass
+    import sys
+    return Path(sys.prefix) / 'share' / 'flexjoint_ros' / 'config'
+
+
+def load_scenario(scenario_file=None, overrides: dict = None) -> Scenario:
+    """
+    Build a :class:`Scenario` from config/robot.yaml, the node files and a scenario file.
+
+    The same files, in the same order, parameterise the nodes of the graph.
+    """
+    cfg = config_dir()
+    scenario_file = Path(scenario_file) if scenario_file else cfg / 'scenario_paper.yaml'
+    base = [cfg / 'robot.yaml', scenario_file]
+
+    def node(name):
+        return load_parameter_files(base + [cfg / f'{name}.yaml'], name)
+
+    plant = node('plant_simulator')
+    observer = node('observer')
+    controller = node('axis_controller')
+    force = node('process_force')
+    encoder = node('encoder_quantizer')
+    values = dict(
+        name=str(plant.get('scenario.name', scenario_file.stem)),
+        robot=RobotParams.from_dict(section(plant, 'robot')),
+        controller=ControllerParams.from_dict(section(controller, 'controller')),
+        observer=ObserverParams.from_dict(section(observer, 'observer')),
+        observer_robot=RobotParams.from_dict(section(observer, 'robot')),
+        path=LinePath.from_dict(section(controller, 'path')),
+        workpiece=Workpiece.from_dict(section(force, 'workpiece')),
+        milling=MillingParams.from_dict(section(force, 'milling')),
+        process_model=str(force.get('process_model', 'milling')),
+        encoder_case=encoder_case_name(bool(encoder.get('quantize_position', True)),
+                                       str(encoder.get('speed_source', 'exact'))),
+        counts_per_rev=int(encoder.get('counts_per_rev', 4096)),
+        control_period_s=float(plant.get('control_period_s', 1e-4)),
+        plant_substeps=int(plant.get('plant_substeps', 1)),
+        duration_s=float(plant.get('scenario.duration_s', 0.0)),
+    )
+    if overrides:
+        values.update(overrides)
+    return Scenario(**values).validate()

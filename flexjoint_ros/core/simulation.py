@@ -1,0 +1,164 @@
+"""
+The in-process closed loop: the reference the node graph must match sample for sample.
+
+Per control step k, exactly as the graph does it (DESIGN, Time):
+1. the plant's state x_k at t_k = k dt is the truth of step k;
+2. the encoder measures x_k;
+3. the observer integrates from t_k-1 to t_k with the torque of step k-1 and
+   the measurement of step k (its estimate is stamped t_k);
+4. the axis controllers compute gamma_m,k from the measurement and the
+   reference at t_k; the process model computes F_k from x_k;
+5. the plant integrates to x_k+1 with gamma_m,k and F_k held.
+"""
+
+from dataclasses import dataclass
+import math
+
+import numpy as np
+
+from .controller import CascadeController, gains_from_bandwidths
+from .encoder import EncoderQuantizer
+from .milling import MillingModel
+from .observer import HighGainObserver, ObserverParams
+from .plant import rest_state, step as plant_step
+from .robot import forward_kinematics, inverse_kinematics, RobotModel
+from .scenario import ENCODER_CASES, Scenario
+from .timebase import ns_to_s, period_ns
+from .trajectory import joint_reference
+
+
+@dataclass
+class History:
+    """Time histories of one run, one row per control step; SI units."""
+
+    stamp_ns: np.ndarray          # (n,) int64
+    state: np.ndarray             # (n, 8) plant state, order of plant.py
+    measured_q_m: np.ndarray      # (n, 2) encoder position output
+    measured_qd_m: np.ndarray     # (n, 2) encoder speed output
+    gamma_m: np.ndarray           # (n, 2) rotor torque computed at t_k, held to t_k+1
+    force: np.ndarray             # (n, 2) true process force at t_k
+    q_ref: np.ndarray             # (n, 2)
+    qd_ref: np.ndarray            # (n, 2)
+    est_q: np.ndarray             # (n, 2) observer estimate stamped t_k
+    est_qd: np.ndarray            # (n, 2)
+    est_force: np.ndarray         # (n, 2)
+
+    @property
+    def t_s(self) -> np.ndarray:
+        return self.stamp_ns * 1e-9
+
+    def __len__(self) -> int:
+        return len(self.stamp_ns)
+
+
+def make_encoder(scenario: Scenario, case: str = None) -> EncoderQuantizer:
+    """Return the encoder of a measurement case (default: the scenario's)."""
+    quantize_position, speed_source = ENCODER_CASES[case or scenario.encoder_case]
+    return EncoderQuantizer(scenario.robot.gear_ratios, scenario.counts_per_rev,
+                            speed_source, quantize_position)
+
+
+def make_process_model(scenario: Scenario):
+    """Force function (x, y, vx, vy) -> (F_x, F_y) of the scenario's process model."""
+    if scenario.process_model == 'milling':
+        return MillingModel(scenario.milling, scenario.workpiece).force
+    return lambda x, y, vx, vy: (0.0, 0.0)
+
+
+def initial_state(scenario: Scenario, model: RobotModel) -> tuple:
+    """Plant at rest, joints unloaded, tool at the start of the line."""
+    (x0, y0), _ = scenario.path.tool_reference(0.0)
+    return rest_state(*inverse_kinematics(model, x0, y0, scenario.path.elbow))
+
+
+def tool_velocity(model: RobotModel, x: tuple) -> tuple:
+    """Tool-centre velocity J(q) qd, m/s."""
+    q1, q2, qd1, qd2 = x[0], x[1], x[2], x[3]
+    s1, c1 = math.sin(q1), math.cos(q1)
+    s12, c12 = math.sin(q1 + q2), math.cos(q1 + q2)
+    w12 = qd1 + qd2
+    return (-model.l1 * s1 * qd1 - model.l2 * s12 * w12,
+            model.l1 * c1 * qd1 + model.l2 * c12 * w12)
+
+
+def simulate(scenario: Scenario, n_steps: int = None, progress=None,
+             observer_params: ObserverParams = None) -> History:
+    """
+    Run the closed loop of ``scenario`` for ``n_steps`` control periods.
+
+    ``progress(step, n_steps)`` is called every 10,000 steps if given.
+    """
+    scenario.validate()
+    model = RobotModel(scenario.robot)
+    observer_model = RobotModel(scenario.observer_robot)
+    dt_ns = period_ns(scenario.control_period_s)
+    dt_s = ns_to_s(dt_ns)
+    if n_steps is None:
+        n_steps = int(round(scenario.run_duration_s / dt_s)) + 1
+    encoder = make_encoder(scenario)
+    controller = CascadeController(gains_from_bandwidths(scenario.controller, scenario.robot),
+                                   scenario.robot.gear_ratios,
+                                   scenario.robot.torque_constants_nm_per_v)
+    process = make_process_model(scenario)
+    observer = HighGainObserver(observer_params or scenario.observer, observer_model)
+    path = scenario.path
+    substeps = scenario.plant_substeps
+
+    x = initial_state(scenario, model)
+    rows = []
+    gamma_prev = (0.0, 0.0)
+    for k in range(n_steps):
+        stamp_ns = k * dt_ns
+        t_s = ns_to_s(stamp_ns)
+        q_meas, qd_meas = encoder.step((x[4], x[5]), (x[6], x[7]), dt_s)
+        if k == 0:
+            observer.reset(q_meas, qd_meas)
+        else:
+            observer.step(q_meas, qd_meas, gamma_prev, dt_s)
+        q_hat, qd_hat, f_hat = observer.estimate()
+        q_ref, qd_ref = joint_reference(model, path, t_s)
+        gamma = controller.step(q_ref, qd_ref, q_meas, qd_meas, dt_s)
+        px, py = forward_kinematics(model, x[0], x[1])
+        vx, vy = tool_velocity(model, x)
+        force = process(px, py, vx, vy)
+        rows.append((stamp_ns, x, q_meas, qd_meas, gamma, force, q_ref, qd_ref,
+                     q_hat, qd_hat, f_hat))
+        x = plant_step(model, x, gamma, force, dt_s, substeps)
+        gamma_prev = gamma
+        if progress is not None and k % 10000 == 0:
+            progress(k, n_steps)
+    return _to_history(rows)
+
+
+def _to_history(rows: list) -> History:
+    cols = list(zip(*rows))
+    arrays = [np.asarray(c, dtype=float) for c in cols[1:]]
+    return History(np.asarray(cols[0], dtype=np.int64), *arrays)
+
+
+def observe(history: History, scenario: Scenario, case: str,
+            observer_params: ObserverParams = None, robot=None) -> tuple:
+    """
+    Run the observer alone over a recorded run, with the measurements of ``case``.
+
+    The measurements are re-derived from the recorded true motor state through
+    the encoder of ``case``; the torques are the recorded ones. Returns
+    (est_q, est_qd, est_force) arrays of shape (n, 2).
+    """
+    model = RobotModel(robot or scenario.observer_robot)
+    observer = HighGainObserver(observer_params or scenario.observer, model)
+    encoder = make_encoder(scenario, case)
+    dt_s = ns_to_s(period_ns(scenario.control_period_s))
+    q_m = history.state[:, 4:6].tolist()
+    qd_m = history.state[:, 6:8].tolist()
+    gamma = history.gamma_m.tolist()
+    out = []
+    for k in range(len(history)):
+        q_meas, qd_meas = encoder.step(q_m[k], qd_m[k], dt_s)
+        if k == 0:
+            observer.reset(q_meas, qd_meas)
+        else:
+            observer.step(q_meas, qd_meas, gamma[k - 1], dt_s)
+        out.append(observer.estimate())
+    q_hat, qd_hat, f_hat = zip(*out)
+    return np.asarray(q_hat), np.asarray(qd_hat), np.asarray(f_hat)

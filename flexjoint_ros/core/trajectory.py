@@ -1,0 +1,102 @@
+"""
+Tool-centre reference: a straight line traversed with smooth speed ramps.
+
+The speed rises from 0 to ``speed_m_s`` over ``ramp_s`` with the quintic
+smoothstep 10 tau^3 - 15 tau^4 + 6 tau^5 (acceleration and jerk continuous and
+zero at both ends), cruises, and falls symmetrically, with a dwell at rest
+before and after. Joint references follow by inverse kinematics and
+qd_ref = J^-1 pd_ref.
+"""
+
+from dataclasses import dataclass, fields
+import math
+
+from . import validation as check
+from .robot import inverse_kinematics, jacobian, RobotModel
+
+
+@dataclass(frozen=True)
+class LinePath:
+    """Straight tool line; each field is a scenario parameter."""
+
+    line_origin_m: tuple = (0.45, -0.26)
+    line_direction: tuple = (0.0, 1.0)
+    length_m: float = 0.52
+    speed_m_s: float = 0.06
+    ramp_s: float = 0.25
+    dwell_s: float = 0.05
+    elbow: int = 1
+
+    def validate(self) -> 'LinePath':
+        check.pair('line_origin_m', self.line_origin_m)
+        d = check.pair('line_direction', self.line_direction)
+        if abs(math.hypot(*d) - 1.0) > 1e-9:
+            raise ValueError(f'line_direction must be a unit vector, got {self.line_direction!r}')
+        length = check.scalar('length_m', self.length_m, positive=True)
+        speed = check.scalar('speed_m_s', self.speed_m_s, positive=True)
+        ramp = check.scalar('ramp_s', self.ramp_s, positive=True)
+        check.scalar('dwell_s', self.dwell_s, nonnegative=True)
+        if self.elbow not in (1, -1):
+            raise ValueError(f'elbow must be +1 or -1, got {self.elbow!r}')
+        if speed * ramp > length:
+            raise ValueError(
+                f'length_m ({length}) is shorter than the two ramps cover ({speed * ramp})')
+        return self
+
+    @classmethod
+    def from_dict(cls, values: dict) -> 'LinePath':
+        names = {f.name for f in fields(cls)}
+        kwargs = {k: (tuple(float(x) for x in v) if isinstance(v, (list, tuple)) else v)
+                  for k, v in values.items() if k in names}
+        return cls(**kwargs).validate()
+
+    @property
+    def cruise_s(self) -> float:
+        """Time at constant speed; each ramp covers speed * ramp / 2."""
+        return (self.length_m - self.speed_m_s * self.ramp_s) / self.speed_m_s
+
+    @property
+    def duration_s(self) -> float:
+        """Dwell, ramp, cruise, ramp, dwell."""
+        return 2.0 * self.dwell_s + 2.0 * self.ramp_s + self.cruise_s
+
+    def arc_length(self, t_s: float) -> tuple:
+        """Distance s (m), speed (m/s) and acceleration (m/s^2) along the line at ``t_s``."""
+        v, tr = self.speed_m_s, self.ramp_s
+        t = t_s - self.dwell_s
+        if t <= 0.0:
+            return 0.0, 0.0, 0.0
+        if t < tr:
+            tau = t / tr
+            s = v * tr * tau ** 4 * (2.5 - 3.0 * tau + tau * tau)
+            sd = v * tau ** 3 * (10.0 - 15.0 * tau + 6.0 * tau * tau)
+            sdd = v / tr * 30.0 * tau * tau * (1.0 - tau) ** 2
+            return s, sd, sdd
+        t -= tr
+        if t < self.cruise_s:
+            return 0.5 * v * tr + v * t, v, 0.0
+        t -= self.cruise_s
+        if t < tr:
+            tau = t / tr
+            # mirror image of the ramp-up, run backwards from the end of the line
+            up = 1.0 - tau
+            s = self.length_m - v * tr * up ** 4 * (2.5 - 3.0 * up + up * up)
+            sd = v * up ** 3 * (10.0 - 15.0 * up + 6.0 * up * up)
+            sdd = -v / tr * 30.0 * up * up * (1.0 - up) ** 2
+            return s, sd, sdd
+        return self.length_m, 0.0, 0.0
+
+    def tool_reference(self, t_s: float) -> tuple:
+        """Desired tool centre ((x, y) m, (xd, yd) m/s) at ``t_s``."""
+        s, sd, _ = self.arc_length(t_s)
+        (x0, y0), (ex, ey) = self.line_origin_m, self.line_direction
+        return (x0 + s * ex, y0 + s * ey), (sd * ex, sd * ey)
+
+
+def joint_reference(model: RobotModel, path: LinePath, t_s: float) -> tuple:
+    """Joint references (q_ref, qd_ref) at ``t_s`` by inverse kinematics of the tool line."""
+    (x, y), (xd, yd) = path.tool_reference(t_s)
+    q1, q2 = inverse_kinematics(model, x, y, path.elbow)
+    j11, j12, j21, j22 = jacobian(model, q1, q2)
+    det = j11 * j22 - j12 * j21
+    return (q1, q2), ((j22 * xd - j12 * yd) / det, (j11 * yd - j21 * xd) / det)

@@ -1,0 +1,53 @@
+"""Small argument checks that raise ValueError naming the argument."""
+
+import math
+from typing import Sequence
+
+
+def pair(name: str, value, positive: bool = False, nonnegative: bool = False) -> tuple:
+    """Return ``value`` as a tuple of two finite floats, or raise ValueError naming it."""
+    if isinstance(value, (str, bytes)) or any(isinstance(v, (str, bool)) for v in value):
+        raise ValueError(f'{name} must be a sequence of 2 numbers, got {value!r}')
+    try:
+        items = tuple(float(v) for v in value)
+    except (TypeError, ValueError):
+        raise ValueError(f'{name} must be a sequence of 2 numbers, got {value!r}') from None
+    if len(items) != 2:
+        raise ValueError(f'{name} must have 2 entries (one per axis), got {len(items)}')
+    for v in items:
+        if not math.isfinite(v):
+            raise ValueError(f'{name} must be finite, got {value!r}')
+        if positive and not v > 0.0:
+            raise ValueError(f'{name} must be > 0, got {value!r}')
+        if nonnegative and v < 0.0:
+            raise ValueError(f'{name} must be >= 0, got {value!r}')
+    return items
+
+
+def scalar(name: str, value, positive: bool = False, nonnegative: bool = False,
+           minimum: float = None, maximum: float = None) -> float:
+    """Return ``value`` as a finite float within the bounds, or raise ValueError naming it."""
+    if isinstance(value, (bool, str, bytes)):
+        raise ValueError(f'{name} must be a number, got {value!r}')
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise ValueError(f'{name} must be a number, got {value!r}') from None
+    if not math.isfinite(v):
+        raise ValueError(f'{name} must be finite, got {value!r}')
+    if positive and not v > 0.0:
+        raise ValueError(f'{name} must be > 0, got {value!r}')
+    if nonnegative and v < 0.0:
+        raise ValueError(f'{name} must be >= 0, got {value!r}')
+    if minimum is not None and v < minimum:
+        raise ValueError(f'{name} must be >= {minimum}, got {value!r}')
+    if maximum is not None and v > maximum:
+        raise ValueError(f'{name} must be <= {maximum}, got {value!r}')
+    return v
+
+
+def choice(name: str, value: str, allowed: Sequence[str]) -> str:
+    """Return ``value`` if it is one of ``allowed``, or raise ValueError naming it."""
+    if value not in allowed:
+        raise ValueError(f'{name} must be one of {list(allowed)}, got {value!r}')
+    return value
