@@ -1,0 +1,1 @@
+"""Tools on top of the core, the bag package and the nodes: the ``flexjoint`` command."""

@@ -1,0 +1,111 @@
+"""
+Results of a run against the paper's stated figures (the paper table).
+
+Input is a :class:`~flexjoint_ros.core.simulation.History` (from the in-process
+loop or read back from a bag); the case that ran is measured from its recorded
+estimates, the other cases by observer passes over the same truth.
+"""
+
+import numpy as np
+
+from ..core import metrics
+from ..core.milling import MillingModel
+from ..core.robot import RobotModel
+from ..core.scenario import ENCODER_CASES, Scenario
+from ..core.simulation import History, observe
+
+CASES = tuple(ENCODER_CASES)
+
+# What the paper states (text of its results section and Figs. 7-17).
+PAPER = {
+    'steady_force_y_n': 60.0,
+    'exact': {'q_err_rad': 1e-7, 'qd_err_rad_s': 1e-4, 'force_err_n': 1.0},
+    'quantized_exact_speed': {'q_err_rad': 1e-5, 'qd_err_rad_s': 1e-2, 'force_err_n': 5.0},
+    'tool_err_along': 1e-4,
+    'tool_err_across': 1e-6,
+}
+
+
+def windows_of(scenario: Scenario, t_s: np.ndarray) -> dict:
+    """Cut windows of the scenario's nominal path on the time grid ``t_s``."""
+    if scenario.process_model != 'milling':
+        return {'whole_run': [float(t_s[0]), float(t_s[-1])]}
+    milling = MillingModel(scenario.milling, scenario.workpiece)
+    return metrics.cut_windows(metrics.engaged_angle_along_path(milling, scenario.path, t_s),
+                               t_s)
+
+
+def case_estimates(history: History, scenario: Scenario, case: str) -> tuple:
+    """(est_q, est_qd, est_force) of ``case``: recorded if it is the case that ran, else a pass."""
+    if case == scenario.encoder_case:
+        return history.est_q, history.est_qd, history.est_force
+    return observe(history, scenario, case)
+
+
+def paper_table(history: History, scenario: Scenario, cases=CASES) -> dict:
+    """
+    Return the paper table as the stable JSON of docs/interfaces.md.
+
+    ``{"steady_force_n": {"x", "y"}, "windows": {..}, "cases": {CASE: {WINDOW: {..}}},
+    "sources": {CASE: "recorded" | "observer pass"}}``.
+    """
+    t_s = history.t_s
+    windows = windows_of(scenario, t_s)
+    model = RobotModel(scenario.robot)
+    x = history.state
+    along, across = metrics.tool_errors(model, x[:, :2], scenario.path, t_s)
+    out = {'scenario': scenario.name, 'closed_loop_case': scenario.encoder_case,
+           'windows': windows, 'cases': {}, 'sources': {}}
+    if 'steady_cut' in windows:
+        out['steady_force_n'] = metrics.steady_force(t_s, history.force, windows)
+    for case in cases:
+        q_hat, qd_hat, f_hat = case_estimates(history, scenario, case)
+        out['sources'][case] = 'recorded' if case == scenario.encoder_case else 'observer pass'
+        per_window = {}
+        for name, window in windows.items():
+            row = metrics.window_metrics(t_s, x[:, :2], x[:, 2:4], history.force,
+                                         q_hat, qd_hat, f_hat, window)
+            row.update(metrics.tracking_metrics(t_s, x[:, :2], history.q_ref, along, across,
+                                                window))
+            per_window[name] = row
+        out['cases'][case] = per_window
+    return out
+
+
+def _fmt(value) -> str:
+    if isinstance(value, list):
+        return ' / '.join(f'{v:.2e}' for v in value)
+    return f'{value:.2e}'
+
+
+def format_table(table: dict) -> str:
+    """Human-readable table: ours beside each figure the paper states."""
+    lines = [f"scenario {table['scenario']}, closed loop with {table['closed_loop_case']} "
+             'measurements; per-axis values as axis1 / axis2']
+    if 'steady_force_n' in table:
+        f = table['steady_force_n']
+        lines.append(f"steady cut force  F_x {f['x']:8.2f} N   F_y {f['y']:8.2f} N   "
+                     f"(paper: F_y about {PAPER['steady_force_y_n']:.0f} N)")
+    for name, (t0, t1) in table['windows'].items():
+        lines.append(f'window {name:11s} {t0:7.4f} s .. {t1:7.4f} s')
+    header = f"{'case / window':34s} {'q err max rad':>19s} {'qd err max rad/s':>19s} " \
+             f"{'F err max N':>11s} {'F err rms N':>11s}  paper (q, qd, F)"
+    lines += ['', header, '-' * len(header)]
+    for case, per_window in table['cases'].items():
+        paper = PAPER.get(case)
+        ref = (f"{paper['q_err_rad']:.0e}, {paper['qd_err_rad_s']:.0e}, "
+               f"{paper['force_err_n']:.0f}" if paper else 'no claim')
+        for name, row in per_window.items():
+            label = f"{case} [{table['sources'][case][:8]}] {name}"
+            lines.append(f"{label:34s} {_fmt(row['q_err_max_rad']):>19s} "
+                         f"{_fmt(row['qd_err_max_rad_s']):>19s} "
+                         f"{row['force_err_max_n']:11.3g} {row['force_err_rms_n']:11.3g}  {ref}")
+    first = next(iter(table['cases'].values()))
+    lines += ['', 'tracking (closed loop; identical for every observer case)']
+    for name, row in first.items():
+        lines.append(
+            f"  {name:11s} joint {_fmt(row['q_track_err_max_rad'])} rad   tool along "
+            f"{row['tool_err_along_max_m']:.2e} m  across {row['tool_err_across_max_m']:.2e} m"
+            f"   (paper: {PAPER['tool_err_along']:.0e} along, {PAPER['tool_err_across']:.0e} "
+            'across, rad in text / m in Fig. 8)')
+    return '\n'.join(lines)
