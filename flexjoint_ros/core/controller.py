@@ -122,18 +122,29 @@ class CascadeController:
             raise ValueError(f'gains must hold 2 axes, got {len(gains)}')
         self.gains = tuple(gains)
 
+    def position_loop(self, axis: int, error_rad: float, error_rate_rad_s: float,
+                      dt_s: float) -> float:
+        """Eq. 38's PID: rotor-speed reference (rad/s) from the gear-output position error."""
+        g = self.gains[axis]
+        n = self.gear_ratios[axis]
+        self.position_integral[axis] += error_rad * dt_s
+        return (g.k_pp * n * error_rad + g.k_dp * n * error_rate_rad_s
+                + g.k_ip * self.position_integral[axis])
+
+    def velocity_loop(self, axis: int, omega_ref_rad_s: float, omega_rad_s: float,
+                      dt_s: float) -> float:
+        """Eq. 37's PI in I-P form: rotor torque gamma_m (N m) from the rotor-speed error."""
+        g = self.gains[axis]
+        self.velocity_integral[axis] += (omega_ref_rad_s - omega_rad_s) * dt_s
+        volts = g.k_i * self.velocity_integral[axis] - g.k_p * omega_rad_s
+        return self.torque_constants[axis] * volts
+
     def step(self, q_ref: tuple, qd_ref: tuple, q_m: tuple, qd_m: tuple, dt_s: float) -> tuple:
-        """Eqs. 37-38 discretised: return gamma_m for both axes."""
+        """Both loops of both axes for one period: return gamma_m (N m) per axis."""
         out = [0.0, 0.0]
         for axis in range(2):
-            g = self.gains[axis]
-            n = self.gear_ratios[axis]
-            error = q_ref[axis] - q_m[axis]
-            self.position_integral[axis] += error * dt_s
-            omega_ref = (g.k_pp * n * error + g.k_dp * n * (qd_ref[axis] - qd_m[axis])
-                         + g.k_ip * self.position_integral[axis])
-            omega = n * qd_m[axis]
-            self.velocity_integral[axis] += (omega_ref - omega) * dt_s
-            volts = g.k_i * self.velocity_integral[axis] - g.k_p * omega
-            out[axis] = self.torque_constants[axis] * volts
+            omega_ref = self.position_loop(axis, q_ref[axis] - q_m[axis],
+                                           qd_ref[axis] - qd_m[axis], dt_s)
+            out[axis] = self.velocity_loop(axis, omega_ref, self.gear_ratios[axis] * qd_m[axis],
+                                           dt_s)
         return (out[0], out[1])

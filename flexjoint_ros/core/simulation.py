@@ -137,13 +137,17 @@ def _to_history(rows: list) -> History:
 
 
 def observe(history: History, scenario: Scenario, case: str,
-            observer_params: ObserverParams = None, robot=None) -> tuple:
+            observer_params: ObserverParams = None, robot=None,
+            initial_error: tuple = (0.0, 0.0, 0.0, 0.0)) -> tuple:
     """
     Run the observer alone over a recorded run, with the measurements of ``case``.
 
     The measurements are re-derived from the recorded true motor state through
     the encoder of ``case``; the torques are the recorded ones. Returns
-    (est_q, est_qd, est_force) arrays of shape (n, 2).
+    (est_q, est_qd, est_force) arrays of shape (n, 2). The observer starts as
+    the node does, from the first measurement with the robot at rest (the
+    scenarios start at rest, unloaded); ``initial_error`` (dq1, dq2 in rad,
+    dF_x, dF_y in N) is added to that start.
     """
     model = RobotModel(robot or scenario.observer_robot)
     observer = HighGainObserver(observer_params or scenario.observer, model)
@@ -156,7 +160,10 @@ def observe(history: History, scenario: Scenario, case: str,
     for k in range(len(history)):
         q_meas, qd_meas = encoder.step(q_m[k], qd_m[k], dt_s)
         if k == 0:
-            observer.reset(q_meas, qd_meas)
+            # as the observer node does: from the first measurement (robot at rest)
+            observer.reset(q_meas, qd_meas,
+                           q=(q_meas[0] + initial_error[0], q_meas[1] + initial_error[1]),
+                           force=(initial_error[2], initial_error[3]))
         else:
             observer.step(q_meas, qd_meas, gamma[k - 1], dt_s)
         out.append(observer.estimate())

@@ -1,0 +1,188 @@
+"""
+High-gain observer (eqs. 24-35): stability of the printed and corrected forms, decay, bounds.
+
+The linearised error dynamics of eq. 36 are the Jacobian of the observer's
+right-hand side with respect to its state, at the true state (e = z - zhat, so
+de'/de = d f_obs / d zhat). They are computed here by central differences of
+``HighGainObserver.derivative`` at configurations along the paper's path.
+"""
+
+import math
+
+import numpy as np
+import pytest
+
+from flexjoint_ros.core.milling import MillingModel
+from flexjoint_ros.core.observer import HighGainObserver, ObserverParams, saturate
+from flexjoint_ros.core.robot import (
+    inertia_array,
+    inverse_kinematics,
+    jacobian,
+    jacobian_array,
+    RobotModel,
+)
+from flexjoint_ros.core.scenario import load_scenario
+from flexjoint_ros.core.simulation import observe, simulate
+
+SCENARIO = load_scenario()
+MODEL = RobotModel(SCENARIO.robot)
+A = 2000.0
+
+
+def test_gains_place_all_poles_at_minus_a():
+    """Eq. 35: L = (4a, 6a^2, 4a^3, a^4) makes A - LC have a fourfold eigenvalue -a."""
+    gains = ObserverParams(a=A, G=1.0).gains()
+    companion = np.zeros((4, 4))
+    companion[:, 0] = -np.array(gains)
+    companion[0, 1] = companion[1, 2] = companion[2, 3] = 1.0
+    poly = np.poly(companion)
+    assert poly == pytest.approx(np.poly([-A] * 4), rel=1e-12)
+    g_gains = ObserverParams(a=A, G=2.0).gains()
+    assert g_gains == pytest.approx((8 * A, 24 * A ** 2, 32 * A ** 3, 16 * A ** 4))
+
+
+def _configurations(count=24):
+    """Return the true state and force at ``count`` points of the steady cut, joints deflected."""
+    milling = MillingModel(SCENARIO.milling, SCENARIO.workpiece)
+    out = []
+    for t in np.linspace(0.7, 8.1, count):
+        (x, y), (vx, vy) = SCENARIO.path.tool_reference(float(t))
+        q = inverse_kinematics(MODEL, x, y, SCENARIO.path.elbow)
+        j11, j12, j21, j22 = jacobian(MODEL, *q)
+        det = j11 * j22 - j12 * j21
+        qd = ((j22 * vx - j12 * vy) / det, (j11 * vy - j21 * vx) / det)
+        force = milling.force(x, y, vx, vy)
+        jtf = (j11 * force[0] + j21 * force[1], j12 * force[0] + j22 * force[1])
+        q_m = (q[0] + jtf[0] / MODEL.k1, q[1] + jtf[1] / MODEL.k2)
+        out.append((q, qd, q_m, force))
+    return out
+
+
+def _error_jacobian(form, q, qd, q_m, force):
+    observer = HighGainObserver(ObserverParams(a=A, G=1.0, form=form), MODEL)
+    observer.reset(q_m, qd, q=q, qd=qd, force=force)
+    z0 = np.array(observer.z)
+    y1, y2, u = q_m, qd, (0.0, 0.0)
+    scale = np.array([1e-6, 1e-6, 1e-6, 1e-6, 1e-4, 1e-4, 1e-1, 1e-1])
+    jac = np.empty((8, 8))
+    for i in range(8):
+        dz = np.zeros(8)
+        dz[i] = 1e-3 * scale[i]
+        plus = np.array(observer.derivative(tuple(z0 + dz), y1, y2, u))
+        minus = np.array(observer.derivative(tuple(z0 - dz), y1, y2, u))
+        jac[:, i] = (plus - minus) / (2.0 * dz[i])
+    return jac
+
+
+def test_literal_form_is_unstable_along_the_path():
+    """Eq. 26 as printed: right-half-plane poles at every configuration, a = 2000, G = 1."""
+    for q, qd, q_m, force in _configurations():
+        eig = np.linalg.eigvals(_error_jacobian('literal', q, qd, q_m, force))
+        assert eig.real.max() > 0.05 * A, f'stable at q={q}: {eig}'
+
+
+def test_corrected_form_is_stable_with_poles_near_minus_a():
+    for q, qd, q_m, force in _configurations():
+        eig = np.linalg.eigvals(_error_jacobian('corrected', q, qd, q_m, force))
+        # psi's Lipschitz terms split the fourfold pole -a: slowest about -0.42 a
+        assert eig.real.max() < -0.3 * A, f'slow or unstable at q={q}: {eig}'
+        assert np.all(np.abs(eig) < 2.0 * A)
+
+
+@pytest.fixture(scope='module')
+def short_run():
+    """Run the closed loop through first contact and 0.4 s of cutting."""
+    scenario = load_scenario(overrides={'duration_s': 1.1})
+    return scenario, simulate(scenario)
+
+
+def test_decay_from_a_wrong_initial_state(short_run):
+    """Start 1e-3 rad and 10 N off: the corrected observer converges within ~10/a."""
+    scenario, history = short_run
+    q_hat, qd_hat, f_hat = observe(history, scenario, 'exact',
+                                   initial_error=(1e-3, -1e-3, 10.0, 0.0))
+    t = history.t_s
+    q_err = np.abs(q_hat - history.state[:, :2]).max(axis=1)
+    f_err = np.linalg.norm(f_hat - history.force, axis=1)
+    assert q_err[0] == pytest.approx(1e-3, rel=1e-6)
+    assert f_err[0] == pytest.approx(10.0, rel=1e-6)
+    # high-gain peaking first, then exponential decay at rate ~a
+    settled = (t > 0.02) & (t < 0.5)       # before first contact
+    assert q_err[settled].max() < 1e-8
+    assert f_err[settled].max() < 0.05
+    # the printed form from the same start: bounded only by its saturations (the
+    # force estimate is pinned far off), never converging
+    literal = ObserverParams(a=A, G=1.0, form='literal')
+    q_lit, _, f_lit = observe(history, scenario, 'exact', observer_params=literal,
+                              initial_error=(1e-3, -1e-3, 10.0, 0.0))
+    assert np.abs(q_lit - history.state[:, :2])[t < 0.02].max() > 1e-3
+    assert np.linalg.norm(f_lit - history.force, axis=1)[settled].min() > 1e3
+
+
+def _sup_wdot(history, window):
+    """Return sup |dw/dt| per axis over ``window``; w = -D^-1 J^T F."""
+    q = history.state[:, :2]
+    jtf = np.einsum('nji,nj->ni', jacobian_array(MODEL, q), history.force)
+    w = -np.linalg.solve(inertia_array(MODEL, q), jtf[..., None])[..., 0]
+    wdot = np.gradient(w, history.t_s, axis=0)
+    m = (history.t_s >= window[0]) & (history.t_s <= window[1])
+    return np.abs(wdot[m]).max(axis=0)
+
+
+def test_exact_case_errors_within_the_derived_bounds(short_run):
+    """
+    Exact measurements: errors bounded by the L1 norms of the error impulse responses.
+
+    For error poles all at -a the responses from d = dw/dt to (e_q, e_qd, e_w)
+    are (s + 4a), (s^2 + 4as + 6a^2), (s^3 + ... + 4a^3) over (s + a)^4, all with
+    non-negative impulse responses, so |e_q| <= 4 sup|d| / a^3, |e_qd| <= 6
+    sup|d| / a^2, |e_w| <= 4 sup|d| / a (docs/observer_derivation.md). The
+    margin of 25 % covers the Lipschitz coupling through psi.
+    """
+    scenario, history = short_run
+    q_hat, qd_hat, f_hat = observe(history, scenario, 'exact')
+    t = history.t_s
+    window = (0.53, float(t[-1]))           # first contact onwards
+    m = (t >= window[0]) & (t <= window[1])
+    d = _sup_wdot(history, window)
+    q_err = np.abs(q_hat - history.state[:, :2])[m].max(axis=0)
+    qd_err = np.abs(qd_hat - history.state[:, 2:4])[m].max(axis=0)
+    assert np.all(q_err <= 1.25 * 4.0 * d / A ** 3)
+    assert np.all(qd_err <= 1.25 * 6.0 * d / A ** 2)
+    # and the bound is not loose by orders of magnitude
+    assert np.all(q_err >= 0.3 * 4.0 * d / A ** 3)
+    jt = jacobian_array(MODEL, history.state[m, :2]).transpose(0, 2, 1)
+    gain = np.linalg.norm(np.linalg.solve(jt, inertia_array(MODEL, history.state[m, :2])),
+                          ord=2, axis=(1, 2)).max()
+    f_err = np.linalg.norm(f_hat - history.force, axis=1)[m].max()
+    assert f_err <= 1.25 * gain * np.linalg.norm(4.0 * d / A)
+
+
+def test_saturation_is_a_norm_projection():
+    assert saturate(3.0, 4.0, 10.0) == (3.0, 4.0)
+    v = saturate(3.0, 4.0, 1.0)
+    assert math.hypot(*v) == pytest.approx(1.0)
+    assert v[0] / v[1] == pytest.approx(0.75)
+    assert saturate(0.0, 0.0, 1.0) == (0.0, 0.0)
+
+
+def test_estimate_reads_back_a_known_force():
+    for form in ('corrected', 'literal'):
+        observer = HighGainObserver(ObserverParams(form=form), MODEL)
+        q = inverse_kinematics(MODEL, 0.45, 0.0, 1)
+        observer.reset(q, (0.0, 0.0), force=(-26.0, 59.0))
+        assert observer.estimate()[2] == pytest.approx((-26.0, 59.0), rel=1e-12)
+
+
+@pytest.mark.parametrize('field, value', [
+    ('a', 0.0), ('a', -5.0), ('G', 0.5), ('form', 'printed'), ('substeps', 0),
+    ('speed_bound_rad_s', 0.0), ('force_bound_n', -1.0)])
+def test_bad_observer_parameters_name_the_field(field, value):
+    with pytest.raises(ValueError, match=field):
+        ObserverParams(**{field: value}).validate()
+
+
+def test_step_before_reset_is_refused():
+    observer = HighGainObserver(ObserverParams(), MODEL)
+    with pytest.raises(RuntimeError, match='reset'):
+        observer.step((0.0, 0.0), (0.0, 0.0), (0.0, 0.0), 1e-4)
