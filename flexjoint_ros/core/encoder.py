@@ -32,7 +32,7 @@ class EncoderQuantizer:
     def __init__(self, gear_ratios, counts_per_rev: int = DEFAULT_COUNTS_PER_REV,
                  speed_source: str = 'exact', quantize_position: bool = True):
         self.gear_ratios = check.pair('gear_ratios', gear_ratios, positive=True)
-        if isinstance(counts_per_rev, bool) or int(counts_per_rev) != counts_per_rev \
+        if not isinstance(counts_per_rev, int) or isinstance(counts_per_rev, bool) \
                 or counts_per_rev < 1:
             raise ValueError(f'counts_per_rev must be a positive integer, got {counts_per_rev!r}')
         self.counts_per_rev = int(counts_per_rev)

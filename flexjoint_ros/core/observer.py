@@ -77,10 +77,9 @@ class ObserverParams:
 
 def saturate(v1: float, v2: float, bound: float) -> tuple:
     """Norm saturation of eqs. 32-33: v if ||v|| <= bound, else v scaled to norm ``bound``."""
-    norm = math.hypot(v1, v2)
-    if norm <= bound:
+    if v1 * v1 + v2 * v2 <= bound * bound:
         return v1, v2
-    scale = bound / norm
+    scale = bound / math.hypot(v1, v2)
     return v1 * scale, v2 * scale
 
 
@@ -191,15 +190,12 @@ class HighGainObserver:
             ym = _measurement_at(tau_half, dt_s, qa1, qa2, va1, va2, qb1, qb2, vb1, vb2)
             yb = _measurement_at(tau1, dt_s, qa1, qa2, va1, va2, qb1, qb2, vb1, vb2)
             k1 = self.derivative(z, ya[0], ya[1], u)
-            z2 = tuple(zi + 0.5 * h * ki for zi, ki in zip(z, k1))
-            k2 = self.derivative(z2, ym[0], ym[1], u)
-            z3 = tuple(zi + 0.5 * h * ki for zi, ki in zip(z, k2))
-            k3 = self.derivative(z3, ym[0], ym[1], u)
-            z4 = tuple(zi + h * ki for zi, ki in zip(z, k3))
-            k4 = self.derivative(z4, yb[0], yb[1], u)
+            k2 = self.derivative([a + 0.5 * h * b for a, b in zip(z, k1)], ym[0], ym[1], u)
+            k3 = self.derivative([a + 0.5 * h * b for a, b in zip(z, k2)], ym[0], ym[1], u)
+            k4 = self.derivative([a + h * b for a, b in zip(z, k3)], yb[0], yb[1], u)
             h6 = h / 6.0
-            z = tuple(zi + h6 * (a + 2.0 * b + 2.0 * c + d)
-                      for zi, a, b, c, d in zip(z, k1, k2, k3, k4))
+            z = tuple([zi + h6 * (a + 2.0 * (b + c) + d)
+                       for zi, a, b, c, d in zip(z, k1, k2, k3, k4)])
         self.z = z
         self._previous = ((qb1, qb2), (vb1, vb2))
         return z

@@ -49,16 +49,14 @@ def derivative(model: RobotModel, x: tuple, gamma_m: tuple, force: tuple) -> tup
 def rk4_step(model: RobotModel, x: tuple, gamma_m: tuple, force: tuple, dt_s: float) -> tuple:
     """One classical Runge-Kutta step of :func:`derivative` with inputs held."""
     h = dt_s
+    h2 = 0.5 * h
     k1 = derivative(model, x, gamma_m, force)
-    x2 = tuple(xi + 0.5 * h * ki for xi, ki in zip(x, k1))
-    k2 = derivative(model, x2, gamma_m, force)
-    x3 = tuple(xi + 0.5 * h * ki for xi, ki in zip(x, k2))
-    k3 = derivative(model, x3, gamma_m, force)
-    x4 = tuple(xi + h * ki for xi, ki in zip(x, k3))
-    k4 = derivative(model, x4, gamma_m, force)
+    k2 = derivative(model, [a + h2 * b for a, b in zip(x, k1)], gamma_m, force)
+    k3 = derivative(model, [a + h2 * b for a, b in zip(x, k2)], gamma_m, force)
+    k4 = derivative(model, [a + h * b for a, b in zip(x, k3)], gamma_m, force)
     h6 = h / 6.0
-    return tuple(xi + h6 * (a + 2.0 * b + 2.0 * c + d)
-                 for xi, a, b, c, d in zip(x, k1, k2, k3, k4))
+    return tuple([xi + h6 * (a + 2.0 * (b + c) + d)
+                  for xi, a, b, c, d in zip(x, k1, k2, k3, k4)])
 
 
 def step(model: RobotModel, x: tuple, gamma_m: tuple, force: tuple, dt_s: float,
@@ -67,7 +65,8 @@ def step(model: RobotModel, x: tuple, gamma_m: tuple, force: tuple, dt_s: float,
     Advance the plant over one control period ``dt_s`` with ``substeps`` RK4 steps.
 
     One RK4 step of 1e-4 s is converged for this plant: its fastest modes (the
-    joint resonances, 150-300 rad/s) give |lambda dt| < 0.03 (test_plant.py).
+    joint resonances, 160-460 rad/s over the workspace) give |lambda dt| < 0.05
+    (test_plant.py).
     """
     if substeps < 1:
         raise ValueError(f'substeps must be >= 1, got {substeps!r}')

@@ -145,8 +145,10 @@ def inverse_kinematics(model: RobotModel, x_m: float, y_m: float, elbow: int = 1
         raise ValueError(f'elbow must be +1 or -1, got {elbow!r}')
     l1, l2 = model.l1, model.l2
     c2 = (x_m * x_m + y_m * y_m - l1 * l1 - l2 * l2) / (2.0 * l1 * l2)
-    if not -1.0 <= c2 <= 1.0:
+    if not -1.0 - 1e-12 <= c2 <= 1.0 + 1e-12:
         raise ValueError(f'point ({x_m}, {y_m}) m is outside the reachable workspace')
+    # a pose from forward_kinematics at full stretch rounds to 1 + eps
+    c2 = min(1.0, max(-1.0, c2))
     q2 = elbow * math.acos(c2)
     q1 = math.atan2(y_m, x_m) - math.atan2(l2 * math.sin(q2), l1 + l2 * math.cos(q2))
     return q1, q2

@@ -6,7 +6,9 @@ from typing import Sequence
 
 def pair(name: str, value, positive: bool = False, nonnegative: bool = False) -> tuple:
     """Return ``value`` as a tuple of two finite floats, or raise ValueError naming it."""
-    if isinstance(value, (str, bytes)) or any(isinstance(v, (str, bool)) for v in value):
+    if not isinstance(value, (list, tuple)) and not hasattr(value, '__array__'):
+        raise ValueError(f'{name} must be a sequence of 2 numbers, got {value!r}')
+    if any(isinstance(v, (str, bytes, bool)) for v in value):
         raise ValueError(f'{name} must be a sequence of 2 numbers, got {value!r}')
     try:
         items = tuple(float(v) for v in value)
