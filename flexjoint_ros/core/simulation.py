@@ -18,11 +18,11 @@ import numpy as np
 
 from .controller import CascadeController, gains_from_bandwidths
 from .encoder import EncoderQuantizer
-from .milling import MillingModel
+from .milling import MillingModel, MillingParams, Workpiece
 from .observer import HighGainObserver, ObserverParams
 from .plant import rest_state, step as plant_step
-from .robot import forward_kinematics, inverse_kinematics, RobotModel
-from .scenario import ENCODER_CASES, Scenario
+from .robot import inverse_kinematics, RobotModel
+from .scenario import ENCODER_CASES, PROCESS_MODELS, Scenario
 from .timebase import ns_to_s, period_ns
 from .trajectory import joint_reference
 
@@ -58,26 +58,35 @@ def make_encoder(scenario: Scenario, case: str = None) -> EncoderQuantizer:
                             speed_source, quantize_position)
 
 
-def make_process_model(scenario: Scenario):
-    """Force function (x, y, vx, vy) -> (F_x, F_y) of the scenario's process model."""
-    if scenario.process_model == 'milling':
-        return MillingModel(scenario.milling, scenario.workpiece).force
-    return lambda x, y, vx, vy: (0.0, 0.0)
+def make_process_force(process_model: str, milling: MillingParams, workpiece: Workpiece):
+    """Force function (x, y, vx, vy) -> (F_x, F_y) in N of a process model."""
+    if process_model == 'milling':
+        return MillingModel(milling, workpiece).force
+    if process_model == 'none':
+        return _no_force
+    raise ValueError(f'process_model must be one of {list(PROCESS_MODELS)}, '
+                     f'got {process_model!r}')
 
 
-def initial_state(scenario: Scenario, model: RobotModel) -> tuple:
+def _no_force(x_m, y_m, vx_m_s, vy_m_s) -> tuple:
+    return (0.0, 0.0)
+
+
+def initial_state_of_path(model: RobotModel, path) -> tuple:
     """Plant at rest, joints unloaded, tool at the start of the line."""
-    (x0, y0), _ = scenario.path.tool_reference(0.0)
-    return rest_state(*inverse_kinematics(model, x0, y0, scenario.path.elbow))
+    (x0, y0), _ = path.tool_reference(0.0)
+    return rest_state(*inverse_kinematics(model, x0, y0, path.elbow))
 
 
-def tool_velocity(model: RobotModel, x: tuple) -> tuple:
-    """Tool-centre velocity J(q) qd, m/s."""
-    q1, q2, qd1, qd2 = x[0], x[1], x[2], x[3]
+def tool_point(model: RobotModel, q: tuple, qd: tuple) -> tuple:
+    """Tool centre (x, y) in m and its velocity J(q) qd in m/s, as one 4-tuple."""
+    q1, q2 = q
+    qd1, qd2 = qd
     s1, c1 = math.sin(q1), math.cos(q1)
     s12, c12 = math.sin(q1 + q2), math.cos(q1 + q2)
     w12 = qd1 + qd2
-    return (-model.l1 * s1 * qd1 - model.l2 * s12 * w12,
+    return (model.l1 * c1 + model.l2 * c12, model.l1 * s1 + model.l2 * s12,
+            -model.l1 * s1 * qd1 - model.l2 * s12 * w12,
             model.l1 * c1 * qd1 + model.l2 * c12 * w12)
 
 
@@ -99,12 +108,12 @@ def simulate(scenario: Scenario, n_steps: int = None, progress=None,
     controller = CascadeController(gains_from_bandwidths(scenario.controller, scenario.robot),
                                    scenario.robot.gear_ratios,
                                    scenario.robot.torque_constants_nm_per_v)
-    process = make_process_model(scenario)
+    process = make_process_force(scenario.process_model, scenario.milling, scenario.workpiece)
     observer = HighGainObserver(observer_params or scenario.observer, observer_model)
     path = scenario.path
     substeps = scenario.plant_substeps
 
-    x = initial_state(scenario, model)
+    x = initial_state_of_path(model, scenario.path)
     rows = []
     gamma_prev = (0.0, 0.0)
     for k in range(n_steps):
@@ -118,9 +127,7 @@ def simulate(scenario: Scenario, n_steps: int = None, progress=None,
         q_hat, qd_hat, f_hat = observer.estimate()
         q_ref, qd_ref = joint_reference(model, path, t_s)
         gamma = controller.step(q_ref, qd_ref, q_meas, qd_meas, dt_s)
-        px, py = forward_kinematics(model, x[0], x[1])
-        vx, vy = tool_velocity(model, x)
-        force = process(px, py, vx, vy)
+        force = process(*tool_point(model, (x[0], x[1]), (x[2], x[3])))
         rows.append((stamp_ns, x, q_meas, qd_meas, gamma, force, q_ref, qd_ref,
                      q_hat, qd_hat, f_hat))
         x = plant_step(model, x, gamma, force, dt_s, substeps)

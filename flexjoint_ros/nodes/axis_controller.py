@@ -1,0 +1,93 @@
+"""
+axis_controller: both axes' cascade controllers (eqs. 37-38, Fig. 6).
+
+Subscribes motor_encoder/joint_states; for the measurement stamped t_k it
+computes the joint references at t_k (inverse kinematics of the tool line)
+and the rotor torques, and publishes axis_controller/motor_torque stamped t_k
+(position = q_ref, velocity = qd_ref, effort = gamma_m). With
+``wait_for_estimate`` it also waits for observer/joint_states stamped t_k
+before answering (the room left for the tool-path correction).
+"""
+
+from sensor_msgs.msg import JointState
+
+from ..core.controller import CascadeController, ControllerParams, gains_from_bandwidths
+from ..core.robot import RobotModel
+from ..core.timebase import ns_to_s
+from ..core.trajectory import joint_reference, LinePath
+from ..ros import qos, topics
+from ..ros.convert import joint_state
+from ..ros.parameters import build, declare, declare_dataclass, RuntimeUpdates
+from ..ros.spin import exit_with
+from .base import GraphNode
+
+
+class AxisControllerNode(GraphNode):
+    NODE_NAME = 'axis_controller'
+    EXPECTED_SUBSCRIBERS = {topics.MOTOR_TORQUE: 3}
+
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        self.robot = self.declare_robot()
+        self.model = RobotModel(self.robot)
+        self.path = build('path', LinePath,
+                          declare_dataclass(self, 'path', LinePath(), read_only=True))
+        params = build('controller', ControllerParams,
+                       declare_dataclass(self, 'controller', ControllerParams()))
+        self.controller = CascadeController(gains_from_bandwidths(params, self.robot),
+                                            self.robot.gear_ratios,
+                                            self.robot.torque_constants_nm_per_v)
+        self.wait_for_estimate = declare(
+            self, 'wait_for_estimate', False,
+            'answer step k only after the observer estimate stamped t_k', read_only=True)
+        RuntimeUpdates(self, {'controller': (ControllerParams, self.apply_gains)})
+        self.pending_measurement = None
+        self.estimates = {}
+        self.pub = self.create_publisher(JointState, topics.MOTOR_TORQUE, qos.KEEP_ALL)
+        self.sub = self.create_subscription(JointState, topics.ENCODER_JOINT_STATES,
+                                            self.on_measurement, qos.STEP)
+        subs = {topics.ENCODER_JOINT_STATES: self.sub}
+        if self.wait_for_estimate:
+            self.est_sub = self.create_subscription(JointState, topics.OBSERVER_JOINT_STATES,
+                                                    self.on_estimate, qos.KEEP_ALL)
+            subs[topics.OBSERVER_JOINT_STATES] = self.est_sub
+        self.start_readiness({topics.MOTOR_TORQUE: self.pub}, subs)
+
+    def apply_gains(self, params: ControllerParams) -> None:
+        self.controller.set_gains(gains_from_bandwidths(params, self.robot))
+
+    def on_measurement(self, msg) -> None:
+        read = self.read_step_joint_state(msg, topics.ENCODER_JOINT_STATES)
+        if read is None:
+            return
+        self.pending_measurement = read
+        self._answer()
+
+    def on_estimate(self, msg) -> None:
+        read = self.read_step_joint_state(msg, topics.OBSERVER_JOINT_STATES)
+        if read is not None:
+            self.estimates[read[0]] = read
+            self._answer()
+
+    def _answer(self) -> None:
+        if self.pending_measurement is None:
+            return
+        stamp_ns, q_m, qd_m, _ = self.pending_measurement
+        if self.wait_for_estimate:
+            if stamp_ns not in self.estimates:
+                return
+            # The estimate of step k is available here for a correction of the
+            # references; the control law of the paper does not use it.
+            self.estimates = {k: v for k, v in self.estimates.items() if k > stamp_ns}
+        self.pending_measurement = None
+        q_ref, qd_ref = joint_reference(self.model, self.path, ns_to_s(stamp_ns))
+        gamma = self.controller.step(q_ref, qd_ref, q_m, qd_m, self.dt_s)
+        self.pub.publish(joint_state(stamp_ns, self.joint_names, q_ref, qd_ref, gamma))
+
+
+def main(args=None):
+    exit_with(AxisControllerNode)
+
+
+if __name__ == '__main__':
+    main()

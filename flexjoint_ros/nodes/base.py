@@ -1,0 +1,83 @@
+"""
+Common part of the graph's nodes: shared parameters, drop counting, readiness, exit code.
+
+No physics here or in any node: a node converts messages, calls the core and
+publishes (STYLE.md).
+"""
+
+from rclpy.node import Node
+
+from ..core.robot import RobotParams
+from ..core.timebase import period_ns
+from ..ros import lockstep
+from ..ros.convert import MessageError, read_joint_state
+from ..ros.diagnostics import DropCounter
+from ..ros.parameters import build, declare, declare_dataclass, ParameterError
+
+
+class GraphNode(Node):
+    """
+    A node of the lockstep graph.
+
+    Subclasses set ``NODE_NAME`` and ``EXPECTED_SUBSCRIBERS`` (the subscribers
+    each of their publishers has in the standard graph: the runner overrides
+    them, e.g. for external cell controllers).
+    """
+
+    NODE_NAME = ''
+    EXPECTED_SUBSCRIBERS = {}
+
+    def __init__(self, **kwargs):
+        super().__init__(self.NODE_NAME, **kwargs)
+        self.exit_code = None
+        self.drops = DropCounter(self)
+        names = declare(self, 'joint_names', ['joint1', 'joint2'],
+                        'joint order of every JointState', read_only=True)
+        if len(names) != 2 or len(set(names)) != 2:
+            raise ParameterError(f"parameter 'joint_names': need 2 distinct names, got {names}")
+        self.joint_names = tuple(names)
+        period_s = declare(self, 'control_period_s', 1e-4,
+                           'control period, s: every stamp is a multiple of it', read_only=True)
+        try:
+            self.dt_ns = period_ns(period_s)
+        except ValueError as error:
+            raise ParameterError(f"parameter 'control_period_s': {error}") from None
+        self.dt_s = self.dt_ns * 1e-9
+        entries = declare(self, 'expected_subscribers',
+                          [f'{k}={v}' for k, v in self.EXPECTED_SUBSCRIBERS.items()],
+                          'topic=count: subscribers each publisher waits for before ready',
+                          read_only=True)
+        try:
+            self.expected = lockstep.parse_expected(entries)
+        except ValueError as error:
+            raise ParameterError(f"parameter 'expected_subscribers': {error}") from None
+
+    def declare_robot(self, read_only: bool = True) -> RobotParams:
+        """Declare ``robot.*`` (Table 1) and return it validated."""
+        values = declare_dataclass(self, 'robot', RobotParams(), read_only=read_only)
+        return build('robot', RobotParams, values)
+
+    def expected_count(self, topic: str) -> int:
+        return self.expected.get(topic, 0)
+
+    def start_readiness(self, publishers: dict, subscriptions: dict, on_ready=None):
+        """Publish the ready flag once ``publishers`` ({topic: pub}) and subs are matched."""
+        pubs = {t: (p, self.expected_count(t)) for t, p in publishers.items()}
+        self.readiness = lockstep.Readiness(self, pubs, subscriptions, on_ready)
+        return self.readiness
+
+    def read_step_joint_state(self, msg, topic: str):
+        """Read a per-step JointState; None (dropped and counted) if it must not be used."""
+        try:
+            stamp_ns, position, velocity, effort = read_joint_state(msg, self.joint_names)
+            if stamp_ns % self.dt_ns:
+                raise MessageError(f'stamp {stamp_ns} ns is not a multiple of the period')
+        except MessageError as error:
+            self.drops.drop(topic, error.reason)
+            return None
+        return stamp_ns, position, velocity, effort
+
+    def finish(self, code: int) -> None:
+        """End the node's spin with ``code`` (the runner reads the process status)."""
+        if self.exit_code is None:
+            self.exit_code = code

@@ -1,0 +1,63 @@
+"""
+encoder_quantizer: what the drive measures of the motor (12-bit encoder, speed source).
+
+Subscribes plant/motor_states (true q_m, qd_m), publishes
+motor_encoder/joint_states stamped as the state it measures.
+"""
+
+from sensor_msgs.msg import JointState
+
+from ..core.encoder import EncoderQuantizer, SPEED_SOURCES
+from ..ros import qos, topics
+from ..ros.convert import joint_state
+from ..ros.parameters import declare, ParameterError
+from ..ros.spin import exit_with
+from .base import GraphNode
+
+
+class EncoderQuantizerNode(GraphNode):
+    NODE_NAME = 'encoder_quantizer'
+    EXPECTED_SUBSCRIBERS = {topics.ENCODER_JOINT_STATES: 3}
+
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        robot = self.declare_robot()
+        counts = declare(self, 'counts_per_rev', 4096,
+                         'encoder counts per rotor revolution: quantum 2 pi / counts',
+                         read_only=True)
+        quantize = declare(self, 'quantize_position', True,
+                           'false: pass the motor position through (exact case)',
+                           read_only=True)
+        speed = declare(self, 'speed_source', 'exact',
+                        f'motor speed: {" | ".join(SPEED_SOURCES)}', read_only=True)
+        try:
+            self.encoder = EncoderQuantizer(robot.gear_ratios, counts, speed, quantize)
+        except ValueError as error:
+            raise ParameterError(f'encoder parameters: {error}') from None
+        self.last_stamp_ns = None
+        self.pub = self.create_publisher(JointState, topics.ENCODER_JOINT_STATES, qos.KEEP_ALL)
+        self.sub = self.create_subscription(JointState, topics.PLANT_MOTOR_STATES,
+                                            self.on_motor_state, qos.STEP)
+        self.start_readiness({topics.ENCODER_JOINT_STATES: self.pub},
+                             {topics.PLANT_MOTOR_STATES: self.sub})
+
+    def on_motor_state(self, msg) -> None:
+        read = self.read_step_joint_state(msg, topics.PLANT_MOTOR_STATES)
+        if read is None:
+            return
+        stamp_ns, q_m, qd_m, _ = read
+        if self.last_stamp_ns is not None and stamp_ns != self.last_stamp_ns + self.dt_ns:
+            self.drops.drop(topics.PLANT_MOTOR_STATES,
+                            f'stamp {stamp_ns} ns does not follow {self.last_stamp_ns} ns')
+            return
+        self.last_stamp_ns = stamp_ns
+        position, speed = self.encoder.step(q_m, qd_m, self.dt_s)
+        self.pub.publish(joint_state(stamp_ns, self.joint_names, position, speed, (0.0, 0.0)))
+
+
+def main(args=None):
+    exit_with(EncoderQuantizerNode)
+
+
+if __name__ == '__main__':
+    main()

@@ -1,0 +1,108 @@
+"""
+observer: the high-gain observer of link state and process force (eqs. 24-35).
+
+Subscribes motor_encoder/joint_states and axis_controller/motor_torque. The
+estimate stamped t_k uses the measurement of step k and the torque of step
+k-1 (applied over [t_k-1, t_k)); it is published on observer/joint_states
+(position q_hat, velocity qd_hat, effort the joint torque K (q_m - q_hat)) and
+on estimated_wrench (force of the robot on the workpiece, tool0 axes). Off the
+lockstep's critical path, it reads with KEEP_ALL and may lag; it never drops
+a sample.
+"""
+
+from geometry_msgs.msg import WrenchStamped
+from sensor_msgs.msg import JointState
+
+from ..core.observer import HighGainObserver, ObserverParams
+from ..core.robot import RobotModel
+from ..ros import qos, topics
+from ..ros.convert import joint_state, wrench
+from ..ros.parameters import build, declare_dataclass, RuntimeUpdates
+from ..ros.spin import exit_with
+from .base import GraphNode
+
+
+class ObserverNode(GraphNode):
+    NODE_NAME = 'observer'
+    EXPECTED_SUBSCRIBERS = {topics.OBSERVER_JOINT_STATES: 1, topics.ESTIMATED_WRENCH: 1}
+
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        # robot.* here is the model the observer assumes: observer.yaml may override it.
+        self.model = RobotModel(self.declare_robot())
+        params = build('observer', ObserverParams,
+                       declare_dataclass(self, 'observer', ObserverParams()))
+        self.core = HighGainObserver(params, self.model)
+        RuntimeUpdates(self, {'observer': (ObserverParams, self.apply_tuning)})
+        self.measurements = {}
+        self.torques = {}
+        self.next_stamp_ns = None
+        self.est_pub = self.create_publisher(JointState, topics.OBSERVER_JOINT_STATES,
+                                             qos.KEEP_ALL)
+        self.wrench_pub = self.create_publisher(WrenchStamped, topics.ESTIMATED_WRENCH,
+                                                qos.KEEP_ALL)
+        self.meas_sub = self.create_subscription(JointState, topics.ENCODER_JOINT_STATES,
+                                                 self.on_measurement, qos.KEEP_ALL)
+        self.torque_sub = self.create_subscription(JointState, topics.MOTOR_TORQUE,
+                                                   self.on_torque, qos.KEEP_ALL)
+        self.start_readiness({topics.OBSERVER_JOINT_STATES: self.est_pub,
+                              topics.ESTIMATED_WRENCH: self.wrench_pub},
+                             {topics.ENCODER_JOINT_STATES: self.meas_sub,
+                              topics.MOTOR_TORQUE: self.torque_sub})
+
+    def apply_tuning(self, params: ObserverParams) -> None:
+        """Apply new gains from the next step on; the estimate itself carries over."""
+        fresh = HighGainObserver(params, self.model)
+        fresh.z, fresh._previous = self.core.z, self.core._previous
+        self.core = fresh
+
+    def on_measurement(self, msg) -> None:
+        read = self.read_step_joint_state(msg, topics.ENCODER_JOINT_STATES)
+        if read is not None:
+            self.measurements[read[0]] = read
+            self._advance()
+
+    def on_torque(self, msg) -> None:
+        read = self.read_step_joint_state(msg, topics.MOTOR_TORQUE)
+        if read is not None:
+            self.torques[read[0]] = read[3]
+            self._advance()
+
+    def _advance(self) -> None:
+        """Estimate every step whose measurement and previous torque have arrived, in order."""
+        while True:
+            if self.next_stamp_ns is None:
+                if not self.measurements:
+                    return
+                stamp_ns = min(self.measurements)
+            else:
+                stamp_ns = self.next_stamp_ns
+            measurement = self.measurements.get(stamp_ns)
+            if measurement is None:
+                return
+            _, q_m, qd_m, _ = measurement
+            if self.next_stamp_ns is None:
+                # first sample: the robot at rest, joints unloaded (docs/interfaces.md)
+                self.core.reset(q_m, qd_m)
+            else:
+                gamma = self.torques.pop(stamp_ns - self.dt_ns, None)
+                if gamma is None:
+                    return
+                self.core.step(q_m, qd_m, gamma, self.dt_s)
+            del self.measurements[stamp_ns]
+            self.next_stamp_ns = stamp_ns + self.dt_ns
+            self._publish(stamp_ns, q_m)
+
+    def _publish(self, stamp_ns: int, q_m) -> None:
+        q_hat, qd_hat, f_hat = self.core.estimate()
+        torque = (self.model.k1 * (q_m[0] - q_hat[0]), self.model.k2 * (q_m[1] - q_hat[1]))
+        self.est_pub.publish(joint_state(stamp_ns, self.joint_names, q_hat, qd_hat, torque))
+        self.wrench_pub.publish(wrench(stamp_ns, f_hat, topics.TOOL_FRAME))
+
+
+def main(args=None):
+    exit_with(ObserverNode)
+
+
+if __name__ == '__main__':
+    main()

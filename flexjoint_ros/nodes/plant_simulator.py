@@ -1,0 +1,227 @@
+"""
+plant_simulator: the flexible-joint SCARA (eqs. 2-4) and the graph's time source.
+
+Lockstep (docs/interfaces.md, Time): it publishes the state of step k stamped
+t_k = k dt (plant/joint_states, plant/motor_states, and /clock every
+``clock_every_n_steps`` steps), waits for axis_controller/motor_torque and
+process_force/wrench stamped t_k, integrates to t_k+1 with both held, and
+publishes step k+1. Sim time stands still while it waits, so the reply
+timeout runs on the steady clock and names the silent topic. Step 0 waits for
+discovery: every node in ``wait_for_nodes`` ready and its own publishers
+matched. After the last step it publishes run_state ``finished``.
+"""
+
+from geometry_msgs.msg import WrenchStamped
+from rclpy.clock import Clock, ClockType
+from rosgraph_msgs.msg import Clock as ClockMsg
+from sensor_msgs.msg import JointState
+from std_msgs.msg import String
+import yaml
+
+from .. import __version__
+from ..core.plant import elastic_torque, step as plant_step
+from ..core.robot import RobotModel
+from ..core.simulation import initial_state_of_path
+from ..core.timebase import ns_to_s
+from ..core.trajectory import LinePath
+from ..ros import qos, topics
+from ..ros.convert import joint_state, MessageError, ns_to_stamp, read_wrench
+from ..ros.parameters import build, declare, declare_dataclass, ParameterError
+from ..ros.spin import exit_with
+from .base import GraphNode
+
+DEFAULT_NODES = ['encoder_quantizer', 'axis_controller', 'process_force', 'observer',
+                 'bag_recorder']
+
+
+class PlantSimulatorNode(GraphNode):
+    NODE_NAME = 'plant_simulator'
+    EXPECTED_SUBSCRIBERS = {topics.PLANT_JOINT_STATES: 2, topics.PLANT_MOTOR_STATES: 2}
+
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        self.robot = self.declare_robot()
+        self.model = RobotModel(self.robot)
+        self.path = build('path', LinePath,
+                          declare_dataclass(self, 'path', LinePath(), read_only=True))
+        self.substeps = declare(self, 'plant_substeps', 1, 'RK4 steps per control period',
+                                read_only=True)
+        duration_s = declare(self, 'scenario.duration_s', 0.0,
+                             'simulated time, s; 0: the whole path', read_only=True)
+        self.scenario_name = declare(self, 'scenario.name', 'paper_milling',
+                                     'scenario name (run_info)', read_only=True)
+        self.reply_timeout_s = declare(self, 'reply_timeout_s', 10.0,
+                                       'steady-clock wait for a step reply before failing, s')
+        self.start_timeout_s = declare(self, 'start_timeout_s', 30.0,
+                                       'steady-clock wait for discovery before failing, s')
+        self.clock_every = declare(self, 'clock_every_n_steps', 10,
+                                   'publish /clock every n steps (nodes use stamps)',
+                                   read_only=True)
+        self.wait_for_nodes = declare(self, 'wait_for_nodes', DEFAULT_NODES,
+                                      'nodes whose ready flag step 0 waits for', read_only=True)
+        self.run_info_yaml = declare(self, 'run_info_yaml', '',
+                                     'run description (YAML) published on run_info; '
+                                     'empty: this node composes one', read_only=True)
+        self.linger_s = declare(self, 'linger_s', 1.0,
+                                'steady-clock time to stay up after the last step, s')
+        for name, value in (('plant_substeps', self.substeps),
+                            ('clock_every_n_steps', self.clock_every)):
+            if value < 1:
+                raise ParameterError(f'parameter {name!r}: must be >= 1, got {value}')
+        if duration_s < 0.0:
+            raise ParameterError(f"parameter 'scenario.duration_s': must be >= 0, "
+                                 f'got {duration_s}')
+        run_s = duration_s if duration_s > 0.0 else self.path.duration_s
+        self.n_steps = int(round(run_s / self.dt_s)) + 1
+
+        self.x = initial_state_of_path(self.model, self.path)
+        self.step_index = 0
+        self.gamma = None
+        self.force = None
+        self.gamma_applied = (0.0, 0.0)
+        self.started = False
+        self.finished = False
+        self.ready_nodes = set()
+        self.steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self.created_ns = self.steady.now().nanoseconds
+        self.published_ns = None
+
+        self.js_pub = self.create_publisher(JointState, topics.PLANT_JOINT_STATES, qos.KEEP_ALL)
+        self.ms_pub = self.create_publisher(JointState, topics.PLANT_MOTOR_STATES, qos.KEEP_ALL)
+        self.clock_pub = self.create_publisher(ClockMsg, topics.CLOCK, qos.KEEP_ALL)
+        self.info_pub = self.create_publisher(String, topics.RUN_INFO, qos.LATCHED)
+        self.state_pub = self.create_publisher(String, topics.RUN_STATE, qos.LATCHED)
+        self.torque_sub = self.create_subscription(JointState, topics.MOTOR_TORQUE,
+                                                   self.on_torque, qos.STEP)
+        self.wrench_sub = self.create_subscription(WrenchStamped, topics.PROCESS_WRENCH,
+                                                   self.on_wrench, qos.STEP)
+        self.ready_sub = self.create_subscription(String, topics.READY, self.on_ready,
+                                                  qos.READY)
+        self.watchdog = self.create_timer(0.02, self.on_watchdog, clock=self.steady)
+
+    # -- start ---------------------------------------------------------------------------
+    def on_ready(self, msg) -> None:
+        self.ready_nodes.add(msg.data)
+
+    def missing_for_start(self) -> list:
+        missing = [f'node {n} not ready' for n in self.wait_for_nodes
+                   if n not in self.ready_nodes]
+        for topic, pub in ((topics.PLANT_JOINT_STATES, self.js_pub),
+                           (topics.PLANT_MOTOR_STATES, self.ms_pub)):
+            have, want = pub.get_subscription_count(), self.expected_count(topic)
+            if have < want:
+                missing.append(f'{topic}: {have} of {want} subscribers')
+        for topic, sub in ((topics.MOTOR_TORQUE, self.torque_sub),
+                           (topics.PROCESS_WRENCH, self.wrench_sub)):
+            if sub.get_publisher_count() < 1:
+                missing.append(f'{topic}: no publisher')
+        return missing
+
+    def start(self) -> None:
+        self.started = True
+        info = self.run_info_yaml or yaml.safe_dump({
+            'scenario': self.scenario_name, 'package_version': __version__,
+            'plant_simulator': {name: p.value for name, p
+                                in self.get_parameters_by_prefix('').items()
+                                if name != 'run_info_yaml'}})
+        self.info_pub.publish(String(data=info))
+        self.publish_run_state('running')
+        self.get_logger().info(f'all nodes ready: running {self.n_steps} steps of '
+                               f'{self.dt_s * 1e3:g} ms')
+        self.publish_step()
+
+    def publish_run_state(self, state: str, reason: str = '') -> None:
+        body = {'state': state, 'steps': self.n_steps, 'clock_every': self.clock_every,
+                'completed_steps': self.step_index + (1 if state == 'finished' else 0)}
+        if reason:
+            body['reason'] = reason
+        self.state_pub.publish(String(data=yaml.safe_dump(body)))
+
+    # -- lockstep ------------------------------------------------------------------------
+    def publish_step(self) -> None:
+        stamp_ns = self.step_index * self.dt_ns
+        x = self.x
+        if self.step_index % self.clock_every == 0:
+            self.clock_pub.publish(ClockMsg(clock=ns_to_stamp(stamp_ns)))
+        self.js_pub.publish(joint_state(stamp_ns, self.joint_names, x[0:2], x[2:4],
+                                        elastic_torque(self.model, x)))
+        self.ms_pub.publish(joint_state(stamp_ns, self.joint_names, x[4:6], x[6:8],
+                                        self.gamma_applied))
+        self.published_ns = self.steady.now().nanoseconds
+
+    def on_torque(self, msg) -> None:
+        read = self.read_step_joint_state(msg, topics.MOTOR_TORQUE)
+        if read is None:
+            return
+        if not self._is_current(read[0], topics.MOTOR_TORQUE):
+            return
+        self.gamma = read[3]
+        self._advance()
+
+    def on_wrench(self, msg) -> None:
+        try:
+            stamp_ns, force = read_wrench(msg, topics.TOOL_FRAME)
+        except MessageError as error:
+            self.drops.drop(topics.PROCESS_WRENCH, error.reason)
+            return
+        if not self._is_current(stamp_ns, topics.PROCESS_WRENCH):
+            return
+        self.force = force
+        self._advance()
+
+    def _is_current(self, stamp_ns: int, topic: str) -> bool:
+        if not self.started or self.finished or stamp_ns != self.step_index * self.dt_ns:
+            self.drops.drop(topic, f'stamp {stamp_ns} ns is not the current step')
+            return False
+        return True
+
+    def _advance(self) -> None:
+        if self.gamma is None or self.force is None:
+            return
+        if self.step_index == self.n_steps - 1:
+            self.finished = True
+            self.finished_ns = self.steady.now().nanoseconds
+            self.publish_run_state('finished')
+            self.get_logger().info(f'finished {self.n_steps} steps at t = '
+                                   f'{ns_to_s(self.step_index * self.dt_ns):.4f} s')
+            return
+        self.x = plant_step(self.model, self.x, self.gamma, self.force, self.dt_s,
+                            self.substeps)
+        self.gamma_applied = self.gamma
+        self.gamma = self.force = None
+        self.step_index += 1
+        self.publish_step()
+
+    def on_watchdog(self) -> None:
+        now = self.steady.now().nanoseconds
+        if self.finished:
+            if now - self.finished_ns > self.linger_s * 1e9:
+                self.finish(0)
+            return
+        if not self.started:
+            missing = self.missing_for_start()
+            if not missing:
+                self.start()
+            elif now - self.created_ns > self.start_timeout_s * 1e9:
+                self.fail('start timeout after {:g} s: {}'.format(
+                    self.start_timeout_s, '; '.join(missing)))
+            return
+        if now - self.published_ns > self.reply_timeout_s * 1e9:
+            silent = [t for t, v in ((topics.MOTOR_TORQUE, self.gamma),
+                                     (topics.PROCESS_WRENCH, self.force)) if v is None]
+            self.fail(f'no reply on {", ".join(silent)} for step {self.step_index} within '
+                      f'{self.reply_timeout_s:g} s')
+
+    def fail(self, reason: str) -> None:
+        self.get_logger().error(reason)
+        self.publish_run_state('failed', reason)
+        self.finished = True
+        self.finish(1)
+
+
+def main(args=None):
+    exit_with(PlantSimulatorNode)
+
+
+if __name__ == '__main__':
+    main()

@@ -1,0 +1,1 @@
+"""ROS support shared by the nodes: QoS, message conversion, parameters, diagnostics, spin."""

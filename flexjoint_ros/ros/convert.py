@@ -1,0 +1,90 @@
+"""
+Message conversions: the only place that builds or reads JointState and WrenchStamped.
+
+Readers validate and raise :class:`MessageError` with a short reason; a node
+drops such a message, counts it and warns (never feeds it to the physics).
+"""
+
+import math
+
+from builtin_interfaces.msg import Time
+from geometry_msgs.msg import WrenchStamped
+from sensor_msgs.msg import JointState
+
+from ..core.timebase import NS_PER_S
+
+
+class MessageError(ValueError):
+    """A received message that must not reach the physics; ``reason`` names the fault."""
+
+    def __init__(self, reason: str):
+        super().__init__(reason)
+        self.reason = reason
+
+
+def stamp_to_ns(stamp) -> int:
+    """builtin_interfaces/Time to integer nanoseconds."""
+    return stamp.sec * NS_PER_S + stamp.nanosec
+
+
+def ns_to_stamp(stamp_ns: int) -> Time:
+    """Integer nanoseconds to builtin_interfaces/Time."""
+    return Time(sec=stamp_ns // NS_PER_S, nanosec=stamp_ns % NS_PER_S)
+
+
+def joint_state(stamp_ns: int, names, position, velocity, effort) -> JointState:
+    """JointState with all three arrays filled, in joint order."""
+    msg = JointState()
+    msg.header.stamp = ns_to_stamp(stamp_ns)
+    msg.name = list(names)
+    msg.position = [float(v) for v in position]
+    msg.velocity = [float(v) for v in velocity]
+    msg.effort = [float(v) for v in effort]
+    return msg
+
+
+def read_joint_state(msg, names) -> tuple:
+    """
+    Return (stamp_ns, position, velocity, effort) as tuples in ``names`` order.
+
+    Raises MessageError for unknown or missing joint names, wrong array lengths
+    and non-finite values.
+    """
+    expected = len(names)
+    if list(msg.name) != list(names):
+        if sorted(msg.name) != sorted(names):
+            raise MessageError(f'joint names {list(msg.name)} are not {list(names)}')
+        order = [list(msg.name).index(n) for n in names]
+    else:
+        order = range(expected)
+    arrays = []
+    for field in ('position', 'velocity', 'effort'):
+        values = getattr(msg, field)
+        if len(values) != expected:
+            raise MessageError(f'{field} has {len(values)} entries, expected {expected}')
+        picked = tuple(float(values[i]) for i in order)
+        if not all(math.isfinite(v) for v in picked):
+            raise MessageError(f'{field} has a non-finite value')
+        arrays.append(picked)
+    return (stamp_to_ns(msg.header.stamp), *arrays)
+
+
+def wrench(stamp_ns: int, force_xy, frame_id: str) -> WrenchStamped:
+    """In-plane force as a WrenchStamped (F_z and the torque zero)."""
+    msg = WrenchStamped()
+    msg.header.stamp = ns_to_stamp(stamp_ns)
+    msg.header.frame_id = frame_id
+    msg.wrench.force.x = float(force_xy[0])
+    msg.wrench.force.y = float(force_xy[1])
+    return msg
+
+
+def read_wrench(msg, frame_id: str) -> tuple:
+    """Return (stamp_ns, (F_x, F_y)); MessageError for another frame or non-finite values."""
+    if msg.header.frame_id != frame_id:
+        raise MessageError(f'frame {msg.header.frame_id!r} is not {frame_id!r}')
+    f = msg.wrench.force
+    values = (f.x, f.y)
+    if not all(math.isfinite(v) for v in values + (f.z,)):
+        raise MessageError('force has a non-finite value')
+    return stamp_to_ns(msg.header.stamp), values

@@ -1,0 +1,65 @@
+"""
+The one ``main()`` of every node: init, build, spin, and end cleanly with an exit code.
+
+Spins an EventsExecutor with ``spin_once(timeout_sec=...)`` (its ``spin()``
+hangs in this build of rclpy), falling back to SingleThreadedExecutor. A node
+sets ``exit_code`` to end the run; a bad parameter ends it at start with a
+fatal message naming the parameter and exit status 2.
+"""
+
+import sys
+
+import rclpy
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+
+from .parameters import ParameterError
+
+
+def make_executor(context=None):
+    """EventsExecutor where it works, else SingleThreadedExecutor."""
+    try:
+        from rclpy.experimental import EventsExecutor
+        return EventsExecutor(context=context)
+    except Exception:  # noqa: BLE001 - any failure: use the portable executor
+        return SingleThreadedExecutor(context=context)
+
+
+def spin_nodes(nodes, executor, timeout_s: float = 0.1) -> int:
+    """Spin until a node sets ``exit_code`` or the context shuts down; return the code."""
+    for node in nodes:
+        executor.add_node(node)
+    context = executor.context
+    while context.ok():
+        executor.spin_once(timeout_sec=timeout_s)
+        codes = [n.exit_code for n in nodes if getattr(n, 'exit_code', None) is not None]
+        if codes:
+            return max(codes)
+    return 0
+
+
+def main_for(node_class, args=None) -> int:
+    """Run one node class as a process: the body of each node module's ``main()``."""
+    rclpy.init(args=args)
+    node = None
+    code = 0
+    try:
+        node = node_class()
+        code = spin_nodes([node], make_executor())
+    except ParameterError as error:
+        rclpy.logging.get_logger(node_class.NODE_NAME).fatal(str(error))
+        code = 2
+    except (KeyboardInterrupt, ExternalShutdownException):
+        code = getattr(node, 'exit_code', None) or 0
+    finally:
+        if node is not None:
+            close = getattr(node, 'close', None)
+            if close is not None:
+                close()
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return code
+
+
+def exit_with(node_class) -> None:
+    """``sys.exit`` with the code of :func:`main_for` (for console scripts)."""
+    sys.exit(main_for(node_class, sys.argv))
