@@ -69,8 +69,8 @@ def test_entry_and_exit_are_continuous_and_bracket_the_full_cut():
     # first contact: the arc's far end (60 deg) reaches the corner y = -0.23
     assert first == pytest.approx(-0.23 - 0.01 * math.sin(math.pi / 3), abs=2e-5)
     assert last == pytest.approx(0.23, abs=2e-5)
-    # continuity: the largest jump shrinks with the sampling step (it goes like the
-    # square root of the step at first contact, where the arc opens as asin)
+    # continuity: the largest jump shrinks with the sampling step (a force with a
+    # kink but no step: four times finer sampling, about four times smaller jumps)
     jump = np.max(np.abs(np.diff(f, axis=0)))
     fine_y = np.linspace(-0.25, 0.25, 200001)
     fine = np.array([model.force(0.45, yi, 0.0, FEED_M_S) for yi in fine_y])
