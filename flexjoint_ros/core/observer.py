@@ -96,6 +96,8 @@ class HighGainObserver:
         self.gain1, self.gain2, self.gain3, self.gain4 = params.gains()
         self.literal = params.form == 'literal'
         self.force_saturation = params.jacobian_bound_m * params.force_bound_n
+        self.deflection_bound = params.deflection_bound_rad
+        self.speed_bound = params.speed_bound_rad_s
         # z1 = c y2 with c = K^-1 J_m N^2 (eq. 24)
         self.c1 = model.jmn2_1 / model.k1
         self.c2 = model.jmn2_2 / model.k2
@@ -137,9 +139,9 @@ class HighGainObserver:
         y21, y22 = y2
         e1 = self.c1 * y21 - z11
         e2 = self.c2 * y22 - z12
-        dev1, dev2 = saturate(y11 - z21, y12 - z22, self.params.deflection_bound_rad)
+        dev1, dev2 = saturate(y11 - z21, y12 - z22, self.deflection_bound)
         zb22 = y12 - dev2
-        zb31, zb32 = saturate(z31, z32, self.params.speed_bound_rad_s)
+        zb31, zb32 = saturate(z31, z32, self.speed_bound)
         bs = m.c_b * math.sin(zb22)
         bc = m.c_b * math.cos(zb22)
         r1 = m.k1 * dev1 + bs * (2.0 * zb31 * zb32 + zb32 * zb32) - m.fq1 * zb31

@@ -94,6 +94,10 @@ class RobotModel:
     D(q) = [[c_a + 2 c_b cos q2, c_d + c_b cos q2], [c_d + c_b cos q2, c_d]].
     """
 
+    # slots: attribute reads on the hot path are measurably faster
+    __slots__ = ('params', 'l1', 'l2', 'c_a', 'c_b', 'c_d', 'n1', 'n2', 'k1', 'k2',
+                 'jmn2_1', 'jmn2_2', 'fmn2_1', 'fmn2_2', 'fq1', 'fq2')
+
     def __init__(self, params: RobotParams):
         params.validate()
         self.params = params

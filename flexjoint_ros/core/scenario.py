@@ -127,26 +127,36 @@ def config_dir() -> Path:
     return Path(sys.prefix) / 'share' / 'flexjoint_ros' / 'config'
 
 
-def load_scenario(scenario_file=None, overrides: dict = None) -> Scenario:
-    """
-    Build a :class:`Scenario` from config/robot.yaml, the node files and a scenario file.
+NODE_NAMES = ('plant_simulator', 'encoder_quantizer', 'axis_controller', 'process_force',
+              'observer', 'bag_recorder')
 
-    The same files, in the same order, parameterise the nodes of the graph.
-    """
+
+def parameter_files(node_name: str, scenario_file=None, extra=()) -> list:
+    """List the files a node is given, in order: robot.yaml, scenario, own file, extras."""
     cfg = config_dir()
     scenario_file = Path(scenario_file) if scenario_file else cfg / 'scenario_paper.yaml'
-    base = [cfg / 'robot.yaml', scenario_file]
+    files = [cfg / 'robot.yaml', scenario_file]
+    own = cfg / f'{node_name}.yaml'
+    if own.exists():
+        files.append(own)
+    return files + [Path(p) for p in extra]
 
-    def node(name):
-        return load_parameter_files(base + [cfg / f'{name}.yaml'], name)
 
-    plant = node('plant_simulator')
-    observer = node('observer')
-    controller = node('axis_controller')
-    force = node('process_force')
-    encoder = node('encoder_quantizer')
+def node_parameters(scenario_file=None, extra=()) -> dict:
+    """{node: {dotted name: value}} as each node of the graph reads its files."""
+    return {name: load_parameter_files(parameter_files(name, scenario_file, extra), name)
+            for name in NODE_NAMES}
+
+
+def scenario_from_parameters(params: dict, name: str = None, overrides: dict = None) -> Scenario:
+    """Build a :class:`Scenario` from per-node parameter dicts (files, or a bag's run_info)."""
+    plant = params['plant_simulator']
+    observer = params['observer']
+    controller = params['axis_controller']
+    force = params['process_force']
+    encoder = params['encoder_quantizer']
     values = dict(
-        name=str(plant.get('scenario.name', scenario_file.stem)),
+        name=str(name or plant.get('scenario.name', 'scenario')),
         robot=RobotParams.from_dict(section(plant, 'robot')),
         controller=ControllerParams.from_dict(section(controller, 'controller')),
         observer=ObserverParams.from_dict(section(observer, 'observer')),
@@ -165,3 +175,12 @@ def load_scenario(scenario_file=None, overrides: dict = None) -> Scenario:
     if overrides:
         values.update(overrides)
     return Scenario(**values).validate()
+
+
+def load_scenario(scenario_file=None, overrides: dict = None, extra=()) -> Scenario:
+    """
+    Build a :class:`Scenario` from config/robot.yaml, a scenario file and the node files.
+
+    The same files, in the same order, parameterise the nodes of the graph.
+    """
+    return scenario_from_parameters(node_parameters(scenario_file, extra), overrides=overrides)

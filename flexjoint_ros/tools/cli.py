@@ -24,7 +24,7 @@ def cmd_paper_table(args) -> int:
     """Simulate in process and print the paper table (and plots with --plots)."""
     from ..core.scenario import load_scenario
     from ..core.simulation import simulate
-    from .analysis import case_estimates, CASES, format_table, paper_table
+    from .analysis import format_table, paper_table
 
     overrides = {'duration_s': args.duration} if args.duration else None
     scenario = load_scenario(args.scenario, overrides)
@@ -35,10 +35,44 @@ def cmd_paper_table(args) -> int:
     else:
         print(format_table(table))
     if args.plots:
-        from .plots import write_figures
-        estimates = {case: case_estimates(history, scenario, case) for case in CASES}
-        paths = write_figures(history, scenario, estimates, table['windows'], args.plots)
-        print(f'wrote {len(paths)} figures to {args.plots}', file=sys.stderr)
+        _report(history, scenario, table, args.plots)
+    return 0
+
+
+def _report(history, scenario, table, out_dir) -> None:
+    from .analysis import case_estimates, CASES
+    from .plots import write_figures
+    estimates = {case: case_estimates(history, scenario, case) for case in CASES}
+    paths = write_figures(history, scenario, estimates, table['windows'], out_dir)
+    print(f'wrote {len(paths)} figures to {out_dir}', file=sys.stderr)
+
+
+def cmd_run(args) -> int:
+    """Run the node graph, record the bag, print the table from the bag."""
+    from ..core.scenario import load_scenario
+    from .analysis import format_table, paper_table
+    from .bagdata import history_of, scenario_of
+    from .runner import run_graph, RunError
+
+    name = load_scenario(args.scenario).name
+    bag = args.bag or Path('bags') / f'{name}_{time.strftime("%Y%m%d-%H%M%S")}'
+    if bag.exists():
+        print(f'flexjoint run: {bag} exists; choose another --bag', file=sys.stderr)
+        return 2
+    bag.parent.mkdir(parents=True, exist_ok=True)
+    try:
+        run_graph(args.scenario, bag, args.duration, args.single_process, args.domain_id,
+                  args.wait_subscribers, args.timeout)
+    except RunError as error:
+        print(f'flexjoint run: {error}', file=sys.stderr)
+        return 1
+    history = history_of(bag)
+    scenario = scenario_of(bag)
+    table = paper_table(history, scenario)
+    print(json.dumps(table, indent=2) if args.json else format_table(table))
+    print(f'bag: {bag} ({len(history)} steps)', file=sys.stderr)
+    if not args.no_report:
+        _report(history, scenario, table, bag / 'report')
     return 0
 
 
@@ -51,6 +85,22 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument('--duration', type=float, default=None, help='simulated seconds')
     p.add_argument('--plots', type=Path, default=None, help='directory for the PNG figures')
     p.set_defaults(func=cmd_paper_table)
+
+    p = sub.add_parser('run', help='run the node graph, record a bag, print the table')
+    p.add_argument('scenario', nargs='?', default=None, help='scenario YAML (default: paper)')
+    p.add_argument('--bag', type=Path, default=None,
+                   help='bag directory to create (default bags/<scenario>_<time>)')
+    p.add_argument('--duration', type=float, default=None, help='simulated seconds')
+    p.add_argument('--single-process', action='store_true',
+                   help='all nodes in one process on one executor')
+    p.add_argument('--domain-id', type=int, default=None,
+                   help='ROS_DOMAIN_ID (default: a free one, printed)')
+    p.add_argument('--wait-subscribers', type=int, default=0, metavar='N',
+                   help='hold step 0 until N external subscribers match /estimated_wrench')
+    p.add_argument('--timeout', type=float, default=None, help='wall-clock limit, s')
+    p.add_argument('--json', action='store_true', help='print the table as JSON')
+    p.add_argument('--no-report', action='store_true', help='write no figures')
+    p.set_defaults(func=cmd_run)
     return parser
 
 

@@ -1,0 +1,334 @@
+"""
+``flexjoint run``: the whole graph, one process per node (or one process), recorded.
+
+Starts every node with its YAML files, waits for discovery (the plant's start
+condition), shows progress on stderr, tears everything down (SIGINT, then
+SIGKILL after a grace period; Fast DDS shared-memory files of killed processes
+removed), and leaves a bag and the results table. Each run gets a free DDS
+domain with discovery confined to this machine, so two runs never see each
+other.
+"""
+
+import os
+from pathlib import Path
+import random
+import signal
+import subprocess
+import sys
+import tempfile
+import time
+
+import yaml
+
+from .. import __version__
+from ..core.scenario import NODE_NAMES, node_parameters, parameter_files
+from ..ros import topics
+
+GRACE_S = 5.0
+PROGRESS_PERIOD_S = 2.0
+RECORDER = 'bag_recorder'
+
+
+class RunError(RuntimeError):
+    """A run that failed; the message names the node or topic at fault."""
+
+
+def busy_udp_ports() -> set:
+    """Local UDP ports bound on this machine (from /proc/net/udp and udp6)."""
+    ports = set()
+    for name in ('/proc/net/udp', '/proc/net/udp6'):
+        try:
+            with open(name, encoding='ascii') as stream:
+                next(stream)
+                for line in stream:
+                    ports.add(int(line.split()[1].rsplit(':', 1)[1], 16))
+        except OSError:
+            continue
+    return ports
+
+
+def free_domain_id(rng=random) -> int:
+    """Return a DDS domain id none of whose RTPS ports (7400 + 250 d ..) is bound here."""
+    busy = busy_udp_ports()
+    candidates = list(range(1, 200))
+    rng.shuffle(candidates)
+    for domain in candidates:
+        base = 7400 + 250 * domain
+        if not any(base <= p < base + 250 for p in busy):
+            return domain
+    raise RunError('no free DDS domain id between 1 and 199')
+
+
+def shm_files() -> set:
+    return {p for p in Path('/dev/shm').glob('*fastrtps*')} if Path('/dev/shm').is_dir() \
+        else set()
+
+
+def mapped_shm_files() -> set:
+    """Shared-memory files some living process still maps."""
+    out = set()
+    for maps in Path('/proc').glob('[0-9]*/maps'):
+        try:
+            for line in maps.read_text(errors='ignore').splitlines():
+                if '/dev/shm/' in line:
+                    out.add(Path(line.split(None, 5)[-1].replace(' (deleted)', '')))
+        except OSError:
+            continue
+    return out
+
+
+def remove_stale_shm(before: set) -> list:
+    """Remove Fast DDS shm files created since ``before`` that no process maps any more."""
+    in_use = mapped_shm_files()
+    removed = []
+    for path in shm_files() - before:
+        if path not in in_use:
+            try:
+                path.unlink()
+                removed.append(path)
+            except OSError:
+                pass
+    return removed
+
+
+def recorded_topics() -> list:
+    return [f'{name if name.startswith("/") else "/" + name}:{msgtype}'
+            for name, msgtype in topics.RECORDED]
+
+
+def build_run(scenario_file, bag_path: Path, duration_s, wait_subscribers: int) -> tuple:
+    """Write the runner's parameter overrides; return (overrides file, run_info YAML)."""
+    overrides = {}
+    plant = {'run_info_yaml': ''}
+    if duration_s:
+        plant['scenario.duration_s'] = float(duration_s)
+    overrides['plant_simulator'] = plant
+    overrides['observer'] = {'expected_subscribers': [
+        f'{topics.OBSERVER_JOINT_STATES}=1',
+        f'{topics.ESTIMATED_WRENCH}={1 + int(wait_subscribers)}']}
+    tmp = Path(tempfile.mkdtemp(prefix='flexjoint_run_'))
+    path = tmp / 'runner.yaml'
+
+    def write():
+        doc = {node: {'ros__parameters': values} for node, values in overrides.items()}
+        path.write_text(yaml.safe_dump(doc), encoding='utf-8')
+
+    write()
+    params = node_parameters(scenario_file, [path])
+    for node in params.values():
+        node.pop('run_info_yaml', None)
+    info = yaml.safe_dump({
+        'scenario': params['plant_simulator'].get('scenario.name', 'scenario'),
+        'scenario_file': str(scenario_file or 'config/scenario_paper.yaml'),
+        'package_version': __version__,
+        'node_parameters': params,
+    }, sort_keys=True)
+    plant['run_info_yaml'] = info
+    overrides[RECORDER] = {
+        'bag_path': str(bag_path), 'topics': recorded_topics(),
+        'custom_data_yaml': yaml.safe_dump({'flexjoint_ros.run_info': info,
+                                            'flexjoint_ros.version': __version__})}
+    write()
+    return path, info
+
+
+def node_arguments(node: str, scenario_file, overrides_file: Path) -> list:
+    args = ['--ros-args']
+    for path in parameter_files(node, scenario_file, [overrides_file]):
+        args += ['--params-file', str(path)]
+    if node != 'plant_simulator':
+        args += ['-p', 'use_sim_time:=true']
+    return args
+
+
+class Progress:
+    """A small rclpy node of the runner: /clock and run_state, for progress and faults."""
+
+    def __init__(self, context, n_steps_hint: int = 0):
+        import rclpy
+        from rclpy.qos import QoSProfile
+        from rosgraph_msgs.msg import Clock
+        from std_msgs.msg import String
+
+        from ..ros import qos
+        self.node = rclpy.create_node('flexjoint_runner', context=context)
+        self.sim_ns = 0
+        self.state = {}
+        self.node.create_subscription(Clock, topics.CLOCK, self._on_clock, QoSProfile(depth=10))
+        self.node.create_subscription(String, topics.RUN_STATE, self._on_state, qos.LATCHED)
+        self.started = time.monotonic()
+        self.last_print = 0.0
+        self.last_sim_ns = 0
+        self.last_time = self.started
+
+    def _on_clock(self, msg) -> None:
+        self.sim_ns = msg.clock.sec * 1_000_000_000 + msg.clock.nanosec
+
+    def _on_state(self, msg) -> None:
+        self.state = yaml.safe_load(msg.data) or {}
+
+    def report(self, force: bool = False, dt_ns: int = 100_000) -> None:
+        now = time.monotonic()
+        if not force and now - self.last_print < PROGRESS_PERIOD_S:
+            return
+        rate = (self.sim_ns - self.last_sim_ns) / dt_ns / max(now - self.last_time, 1e-9)
+        total = self.state.get('steps')
+        done = self.sim_ns // dt_ns
+        pct = f' ({100.0 * done / total:5.1f} %)' if total else ''
+        print(f'  sim t {self.sim_ns * 1e-9:7.3f} s  step {done}{pct}  {rate:7.0f} steps/s  '
+              f'wall {now - self.started:6.1f} s', file=sys.stderr, flush=True)
+        self.last_print, self.last_sim_ns, self.last_time = now, self.sim_ns, now
+
+
+def _terminate(procs: dict) -> list:
+    """SIGINT every live child, SIGKILL what is left after the grace period; return killed."""
+    for proc in procs.values():
+        if proc.poll() is None:
+            try:
+                os.killpg(proc.pid, signal.SIGINT)
+            except ProcessLookupError:
+                pass
+    deadline = time.monotonic() + GRACE_S
+    killed = []
+    for name, proc in procs.items():
+        try:
+            proc.wait(timeout=max(0.0, deadline - time.monotonic()))
+        except subprocess.TimeoutExpired:
+            try:
+                os.killpg(proc.pid, signal.SIGKILL)
+            except ProcessLookupError:
+                pass
+            proc.wait()
+            killed.append(name)
+    return killed
+
+
+def run_graph(scenario_file=None, bag_path: Path = None, duration_s=None,
+              single_process: bool = False, domain_id: int = None,
+              wait_subscribers: int = 0, timeout_s: float = None) -> Path:
+    """Run the graph and return the bag directory; RunError names what failed."""
+    overrides_file, _ = build_run(scenario_file, bag_path, duration_s, wait_subscribers)
+    domain = domain_id if domain_id is not None else free_domain_id()
+    env = dict(os.environ, ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
+    print(f'flexjoint run: ROS_DOMAIN_ID={domain}, bag {bag_path}', file=sys.stderr)
+    if single_process:
+        _run_single_process(scenario_file, overrides_file, env, timeout_s)
+    else:
+        _run_processes(scenario_file, overrides_file, env, timeout_s)
+    return bag_path
+
+
+def _run_processes(scenario_file, overrides_file, env, timeout_s) -> None:
+    import rclpy
+    from rclpy.context import Context
+
+    before = shm_files()
+    procs = {}
+    order = [RECORDER] + [n for n in NODE_NAMES if n != RECORDER]
+    os.environ['ROS_DOMAIN_ID'] = env['ROS_DOMAIN_ID']
+    os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+    context = Context()
+    rclpy.init(context=context)
+    progress = Progress(context)
+    from ..ros.spin import make_executor
+    executor = make_executor(context)
+    executor.add_node(progress.node)
+    failure = None
+    try:
+        for node in order:
+            cmd = [sys.executable, '-m', f'flexjoint_ros.nodes.{node}',
+                   *node_arguments(node, scenario_file, overrides_file)]
+            procs[node] = subprocess.Popen(cmd, env=env, start_new_session=True)
+        started = time.monotonic()
+        while True:
+            executor.spin_once(timeout_sec=0.05)
+            progress.report()
+            codes = {n: p.poll() for n, p in procs.items()}
+            dead = [n for n, c in codes.items() if c not in (None, 0)]
+            if dead:
+                name = dead[0]
+                reason = progress.state.get('reason', '')
+                failure = (f'node {name} exited with status {codes[name]}'
+                           + (f' ({reason})' if reason else ''))
+                break
+            if codes[RECORDER] == 0 and codes['plant_simulator'] == 0:
+                break
+            if codes[RECORDER] == 0:
+                failure = 'bag_recorder stopped before the plant finished'
+                break
+            if timeout_s and time.monotonic() - started > timeout_s:
+                failure = f'run did not finish within {timeout_s:g} s'
+                break
+        progress.report(force=True)
+    except KeyboardInterrupt:
+        failure = 'interrupted'
+    finally:
+        killed = _terminate(procs)
+        executor.shutdown()
+        progress.node.destroy_node()
+        rclpy.try_shutdown(context=context)
+        removed = remove_stale_shm(before)
+        if killed:
+            print(f'flexjoint run: killed {", ".join(killed)} after {GRACE_S:g} s; removed '
+                  f'{len(removed)} shared-memory files', file=sys.stderr)
+    if failure:
+        raise RunError(failure)
+
+
+def _run_single_process(scenario_file, overrides_file, env, timeout_s) -> None:
+    """Run the node classes in one process on one executor, talking only through topics."""
+    import importlib
+
+    import rclpy
+    from rclpy.context import Context
+
+    from ..ros.parameters import ParameterError
+    from ..ros.spin import make_executor
+
+    os.environ['ROS_DOMAIN_ID'] = env['ROS_DOMAIN_ID']
+    os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+    context = Context()
+    rclpy.init(context=context)
+    nodes = {}
+    failure = None
+    executor = make_executor(context)
+    progress = Progress(context)
+    executor.add_node(progress.node)
+    try:
+        for name in NODE_NAMES:
+            module = importlib.import_module(f'flexjoint_ros.nodes.{name}')
+            cls = next(c for c in vars(module).values()
+                       if isinstance(c, type) and getattr(c, 'NODE_NAME', None) == name)
+            nodes[name] = cls(context=context, use_global_arguments=False,
+                              cli_args=node_arguments(name, scenario_file, overrides_file))
+            executor.add_node(nodes[name])
+        started = time.monotonic()
+        while context.ok():
+            executor.spin_once(timeout_sec=0.05)
+            progress.report()
+            codes = {n: getattr(node, 'exit_code', None) for n, node in nodes.items()}
+            bad = [n for n, c in codes.items() if c not in (None, 0)]
+            if bad:
+                failure = f'node {bad[0]} failed ({progress.state.get("reason", "")})'
+                break
+            if codes[RECORDER] == 0:
+                break
+            if timeout_s and time.monotonic() - started > timeout_s:
+                failure = f'run did not finish within {timeout_s:g} s'
+                break
+        progress.report(force=True)
+    except ParameterError as error:
+        failure = str(error)
+    except KeyboardInterrupt:
+        failure = 'interrupted'
+    finally:
+        for node in nodes.values():
+            close = getattr(node, 'close', None)
+            if close is not None:
+                close()
+        executor.shutdown()
+        for node in list(nodes.values()) + [progress.node]:
+            node.destroy_node()
+        rclpy.try_shutdown(context=context)
+    if failure:
+        raise RunError(failure)
