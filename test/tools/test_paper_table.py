@@ -1,0 +1,89 @@
+"""The paper table: its stable JSON, its windows, and the figures the paper states."""
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from flexjoint_ros.core.scenario import load_scenario
+from flexjoint_ros.core.simulation import simulate
+from flexjoint_ros.tools.analysis import CASES, paper_table
+
+METRICS = ('q_err_max_rad', 'q_err_rms_rad', 'qd_err_max_rad_s', 'qd_err_rms_rad_s',
+           'q_track_err_max_rad', 'force_err_max_n', 'force_err_rms_n',
+           'tool_err_along_max_m', 'tool_err_across_max_m')
+
+
+@pytest.fixture(scope='module')
+def table():
+    """Table of a 1.2 s run: ramp, first contact, entry and 0.5 s of steady cut."""
+    scenario = load_scenario(overrides={'duration_s': 1.2})
+    return paper_table(simulate(scenario), scenario)
+
+
+def test_json_has_the_documented_keys(table):
+    assert set(table['windows']) == {'entry', 'steady_cut', 'whole_cut'}
+    assert set(table['cases']) == set(CASES)
+    assert table['sources']['quantized_exact_speed'] == 'recorded'
+    assert table['sources']['exact'] == 'observer pass'
+    for case in CASES:
+        for window in table['windows']:
+            row = table['cases'][case][window]
+            assert set(METRICS) <= set(row)
+            for key in ('q_err_max_rad', 'qd_err_max_rad_s', 'q_track_err_max_rad'):
+                assert len(row[key]) == 2
+    json.dumps(table)
+
+
+def test_windows_follow_the_engagement_geometry(table):
+    """First contact when the 60 degree end of the arc reaches the corner (at full speed)."""
+    t0, t1 = table['windows']['entry']
+    scenario = load_scenario()
+    path = scenario.path
+    travel_to_contact = 0.03 - 0.010 * np.sin(np.pi / 3)
+    t_contact = (path.dwell_s + path.ramp_s
+                 + (travel_to_contact - 0.5 * path.speed_m_s * path.ramp_s) / path.speed_m_s)
+    assert t0 == pytest.approx(t_contact, abs=2e-4)
+    t_full = t_contact + 0.010 * np.sin(np.pi / 3) / path.speed_m_s
+    assert t1 == pytest.approx(t_full + 0.020, abs=2e-4)
+
+
+def test_stated_figures_of_the_paper(table):
+    """
+    Hold what reproduces the paper (docs/results.md), so a regression fails CI.
+
+    Steady F_y about 60 N; exact case 1e-7 rad, 1e-4 rad/s, 1 N in the steady
+    cut (the entry peaks on axis 2 are derived in docs/observer_derivation.md);
+    quantized case about 1e-5 rad and 1e-2 rad/s.
+    """
+    assert table['steady_force_n']['y'] == pytest.approx(60.0, rel=0.05)
+    exact = table['cases']['exact']['steady_cut']
+    assert max(exact['q_err_max_rad']) < 1e-7
+    assert max(exact['qd_err_max_rad_s']) < 2e-4
+    assert exact['force_err_max_n'] < 1.0
+    entry = table['cases']['exact']['entry']
+    assert entry['q_err_max_rad'][0] < 1e-7 and entry['q_err_max_rad'][1] < 1.5e-6
+    quant = table['cases']['quantized_exact_speed']['whole_cut']
+    assert 2e-6 < max(quant['q_err_max_rad']) < 3e-5
+    assert 3e-3 < max(quant['qd_err_max_rad_s']) < 5e-2
+    assert quant['force_err_rms_n'] < 5.0
+
+
+def test_cli_prints_the_json():
+    result = subprocess.run(
+        [sys.executable, '-m', 'flexjoint_ros.tools.cli', 'paper-table', '--json',
+         '--duration', '0.7'], capture_output=True, text=True, timeout=120, check=True)
+    table = json.loads(result.stdout)
+    assert table['scenario'] == 'paper_milling'
+    assert 'steady_force_n' in table
+
+
+def test_cli_names_a_missing_scenario_file(tmp_path):
+    result = subprocess.run(
+        [sys.executable, '-m', 'flexjoint_ros.tools.cli', 'paper-table',
+         str(tmp_path / 'nope.yaml')], capture_output=True, text=True, timeout=60)
+    assert result.returncode == 2
+    assert 'nope.yaml' in result.stderr
+    assert 'Traceback' not in result.stderr
