@@ -8,7 +8,7 @@ publishes (STYLE.md).
 from rclpy.node import Node
 
 from ..core.robot import RobotParams
-from ..core.timebase import period_ns
+from ..core.timebase import ns_to_s, period_ns
 from ..ros import lockstep
 from ..ros.convert import MessageError, read_joint_state
 from ..ros.diagnostics import DropCounter
@@ -42,7 +42,7 @@ class GraphNode(Node):
             self.dt_ns = period_ns(period_s)
         except ValueError as error:
             raise ParameterError(f"parameter 'control_period_s': {error}") from None
-        self.dt_s = self.dt_ns * 1e-9
+        self.dt_s = ns_to_s(self.dt_ns)
         entries = declare(self, 'expected_subscribers',
                           [f'{k}={v}' for k, v in self.EXPECTED_SUBSCRIBERS.items()],
                           'topic=count: subscribers each publisher waits for before ready',

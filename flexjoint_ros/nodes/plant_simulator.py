@@ -216,6 +216,7 @@ class PlantSimulatorNode(GraphNode):
         self.get_logger().error(reason)
         self.publish_run_state('failed', reason)
         self.finished = True
+        self.finished_ns = self.steady.now().nanoseconds
         self.finish(1)
 
 

@@ -73,11 +73,19 @@ def _ros_value(value):
 
 def declare(node, name: str, default, description: str, read_only: bool = False):
     """Declare one parameter; a type clash with an override becomes a ParameterError."""
-    descriptor = ParameterDescriptor(description=description, read_only=read_only)
+    value = _ros_value(default)
+    # An empty default ([]) gives rclpy no element type to infer (it would take a byte
+    # array and refuse every real value): let the parameter files type it.
+    descriptor = ParameterDescriptor(description=description, read_only=read_only,
+                                     dynamic_typing=isinstance(value, list) and not value)
     try:
-        return node.declare_parameter(name, _ros_value(default), descriptor).value
+        declared = node.declare_parameter(name, value, descriptor).value
     except (InvalidParameterTypeException, ParameterException) as error:
         raise ParameterError(f'parameter {name!r}: {error}') from None
+    if declared is None and isinstance(value, list):
+        # rcl cannot type an empty list override (`-p name:=[]`): it arrives unset.
+        return []
+    return declared
 
 
 def declare_dataclass(node, prefix: str, instance, read_only: bool = False) -> dict:
