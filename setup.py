@@ -7,12 +7,12 @@ package_name = 'flexjoint_ros'
 # One executable per node, for `ros2 run flexjoint_ros <name>`: each name is a module
 # flexjoint_ros/nodes/<name>.py with a main(). Uncomment a name when its module lands.
 NODE_EXECUTABLES = [
-    # 'plant_simulator',
-    # 'encoder_quantizer',
-    # 'axis_controller',
-    # 'process_force',
-    # 'observer',
-    # 'bag_recorder',
+    'plant_simulator',
+    'encoder_quantizer',
+    'axis_controller',
+    'process_force',
+    'observer',
+    'bag_recorder',
 ]
 
 CONSOLE_SCRIPTS = [

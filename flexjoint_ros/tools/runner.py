@@ -180,6 +180,11 @@ class Progress:
         self.last_print, self.last_sim_ns, self.last_time = now, self.sim_ns, now
 
 
+def _reason(progress) -> str:
+    reason = progress.state.get('reason', '')
+    return f' ({reason})' if reason else ''
+
+
 def _terminate(procs: dict) -> list:
     """SIGINT every live child, SIGKILL what is left after the grace period; return killed."""
     for proc in procs.values():
@@ -247,14 +252,17 @@ def _run_processes(scenario_file, overrides_file, env, timeout_s) -> None:
             dead = [n for n, c in codes.items() if c not in (None, 0)]
             if dead:
                 name = dead[0]
-                reason = progress.state.get('reason', '')
-                failure = (f'node {name} exited with status {codes[name]}'
-                           + (f' ({reason})' if reason else ''))
-                break
-            if codes[RECORDER] == 0 and codes['plant_simulator'] == 0:
+                failure = f'node {name} exited with status {codes[name]}' + _reason(progress)
                 break
             if codes[RECORDER] == 0:
-                failure = 'bag_recorder stopped before the plant finished'
+                # the recorder only ends by itself after run_state finished (or failed)
+                deadline = time.monotonic() + 2.0
+                while progress.state.get('state') not in ('finished', 'failed') \
+                        and time.monotonic() < deadline:
+                    executor.spin_once(timeout_sec=0.05)
+                if progress.state.get('state') != 'finished':
+                    failure = ('bag_recorder stopped before the plant finished'
+                               + _reason(progress))
                 break
             if timeout_s and time.monotonic() - started > timeout_s:
                 failure = f'run did not finish within {timeout_s:g} s'
@@ -309,7 +317,7 @@ def _run_single_process(scenario_file, overrides_file, env, timeout_s) -> None:
             codes = {n: getattr(node, 'exit_code', None) for n, node in nodes.items()}
             bad = [n for n, c in codes.items() if c not in (None, 0)]
             if bad:
-                failure = f'node {bad[0]} failed ({progress.state.get("reason", "")})'
+                failure = f'node {bad[0]} failed' + _reason(progress)
                 break
             if codes[RECORDER] == 0:
                 break

@@ -1,0 +1,1 @@
+"""The graph's rclpy nodes: one module and one executable per node."""

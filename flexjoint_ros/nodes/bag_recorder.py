@@ -1,0 +1,431 @@
+"""
+bag_recorder: record topics, byte for byte, into an MCAP rosbag2 bag until the run ends.
+
+Each topic of ``topics`` ('name:package/msg/Type') is subscribed with ``raw=True`` and the
+serialized bytes are written unchanged (re-serializing in rclpy can append bytes that
+rosbags refuses). QoS: reliable and KEEP_ALL; transient-local for flexjoint/run_info and
+flexjoint/run_state, so that the run description published before the recorder matched
+is still recorded. Offered QoS profiles of the publishers go into the bag metadata.
+
+Log time (docs/interfaces.md): a message with a std_msgs/Header is logged at its header
+stamp, a rosgraph_msgs/Clock at its value (both read from the first 8 bytes after the CDR
+header, without deserializing); a message without either (std_msgs/String) at the latest
+sim time seen so far (0 before any).
+
+End of run: the plant publishes on flexjoint/run_state a YAML std_msgs/String
+``{state: finished, steps: N, clock_every: M}``. The recorder then waits until every
+per-step topic (all but Clock, flexjoint/*, diagnostics) holds N messages, the Clock
+topic ceil(N / M) and flexjoint/run_info (when recorded) one message, or until
+``drain_timeout_s`` passes on the steady clock (a warning names the short topics); it
+closes the bag and exits 0. run_info counts because DDS does not order it before the
+other topics (it was seen to arrive after all the data of a short run).
+``state: failed`` closes the bag at once and exits 1.
+
+Signals: SIGINT and SIGTERM close the bag (summary and metadata.yaml written) and exit 0;
+a bad parameter exits 2. rclpy's own signal handlers are not installed: they would raise
+inside a write, and the bag would lose its open chunk.
+"""
+
+from dataclasses import dataclass
+import importlib
+import math
+import signal
+import sys
+import time
+
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
+import rclpy
+from rclpy.clock import Clock, ClockType
+from rclpy.exceptions import InvalidParameterTypeException, ParameterException
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.qos import (
+    DurabilityPolicy,
+    HistoryPolicy,
+    LivelinessPolicy,
+    QoSProfile,
+    ReliabilityPolicy,
+)
+from rclpy.signals import SignalHandlerOptions
+from std_msgs.msg import String
+import yaml
+
+from ..bag import BagError, BagWriter
+from ..bag.cdr import decode_string, stamp_ns
+from ..bag.writer import DEFAULT_CHUNK_SIZE_BYTES, log_time_source, MAX_CHUNK_SIZE_BYTES
+from ..ros import qos, topics
+from ..ros.diagnostics import DropCounter
+from ..ros.lockstep import Readiness
+from ..ros.parameters import ParameterError
+from ..ros.spin import make_executor
+
+NODE_NAME = 'bag_recorder'
+CLOCK_TYPE = 'rosgraph_msgs/msg/Clock'
+DIAGNOSTICS_TYPE = 'diagnostic_msgs/msg/DiagnosticArray'
+# The open chunk is written out at least this often (steady clock), so a crash while the
+# plant waits loses little.
+FLUSH_PERIOD_S = 1.0
+SPIN_TIMEOUT_S = 0.1
+# Reliable, every sample kept, and late joiners get what was published before.
+LATCHED_KEEP_ALL = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE,
+                              durability=DurabilityPolicy.TRANSIENT_LOCAL,
+                              history=HistoryPolicy.KEEP_ALL)
+
+
+@dataclass
+class RecordedTopic:
+    """One recorded topic: resolved name, type, where its log time comes from, its count."""
+
+    name: str
+    msgtype: str
+    time_source: str  # 'header' | 'time' | 'none' (see bag.writer.log_time_source)
+    # 'step' (one message per control step) | 'clock' | 'info' (run_info: one) | 'other'
+    kind: str
+    connection: object = None
+    count: int = 0
+
+
+def parse_topic_entry(entry: str) -> tuple:
+    """Split 'name:package/msg/Type' (or 'name:package/Type'); ValueError names the rule."""
+    name, sep, msgtype = entry.partition(':')
+    name, msgtype = name.strip(), msgtype.strip()
+    if not sep or not name or not msgtype:
+        raise ValueError(f"entry {entry!r} is not 'name:package/msg/Type'")
+    parts = msgtype.split('/')
+    if len(parts) == 2:
+        parts = [parts[0], 'msg', parts[1]]
+    if len(parts) != 3 or parts[1] != 'msg' or not all(parts):
+        raise ValueError(f"entry {entry!r}: type must be 'package/msg/Type'")
+    return name, '/'.join(parts)
+
+
+def parse_custom_data(text: str) -> dict:
+    """Parse a YAML mapping of str to str (scalars are converted); ValueError names the rule."""
+    if not text.strip():
+        return {}
+    try:
+        data = yaml.safe_load(text)
+    except yaml.YAMLError as error:
+        raise ValueError(f'not YAML: {error}'.replace('\n', ' ')) from None
+    if data is None:
+        return {}
+    if not isinstance(data, dict):
+        raise ValueError(f'must be a YAML mapping of str to str, got {type(data).__name__}')
+    custom = {}
+    for key, value in data.items():
+        if isinstance(value, (dict, list)) or value is None:
+            raise ValueError(f'key {key!r}: value must be a string (quote YAML in YAML), '
+                             f'got {type(value).__name__}')
+        custom[str(key)] = value if isinstance(value, str) else str(value)
+    return custom
+
+
+def _message_class(msgtype: str):
+    package, _, name = msgtype.split('/')
+    return getattr(importlib.import_module(f'{package}.msg'), name)
+
+
+def _policy_name(value, policy_class) -> str:
+    name = getattr(value, 'name', None) or policy_class(value).name
+    return name.lower()
+
+
+def _duration(duration) -> dict:
+    ns = duration.nanoseconds
+    return {'sec': ns // 1_000_000_000, 'nsec': ns % 1_000_000_000}
+
+
+def qos_profile_dict(profile) -> dict:
+    """Convert an rclpy QoSProfile to a rosbag2 metadata ``offered_qos_profiles`` entry."""
+    return {
+        'history': _policy_name(profile.history, HistoryPolicy),
+        'depth': int(profile.depth),
+        'reliability': _policy_name(profile.reliability, ReliabilityPolicy),
+        'durability': _policy_name(profile.durability, DurabilityPolicy),
+        'deadline': _duration(profile.deadline),
+        'lifespan': _duration(profile.lifespan),
+        'liveliness': _policy_name(profile.liveliness, LivelinessPolicy),
+        'liveliness_lease_duration': _duration(profile.liveliness_lease_duration),
+        'avoid_ros_namespace_conventions': bool(profile.avoid_ros_namespace_conventions),
+    }
+
+
+class BagRecorderNode(Node):
+    """Record ``topics`` into the new bag ``bag_path``; set ``exit_code`` when done."""
+
+    NODE_NAME = NODE_NAME
+
+    def __init__(self, **kwargs):
+        super().__init__(NODE_NAME, **kwargs)
+        self.exit_code = None
+        self._writer = None
+        bag_path = self._declare_required(
+            'bag_path', Parameter.Type.STRING, 'bag directory to create; it must not exist')
+        entries = self._declare_required(
+            'topics', Parameter.Type.STRING_ARRAY,
+            "topics to record, each 'name:package/msg/Type', e.g. "
+            "'/plant/joint_states:sensor_msgs/msg/JointState'")
+        custom_yaml = self._declare(
+            'custom_data_yaml', '',
+            "YAML mapping of str to str, written as the bag's custom metadata")
+        self.drain_timeout_s = self._declare(
+            'drain_timeout_s', 10.0,
+            'after run_state finished, longest wait for the last messages, s (steady clock)',
+            floating_point_range=[FloatingPointRange(from_value=0.0, to_value=3600.0)])
+        chunk_size_bytes = self._declare(
+            'chunk_size_bytes', DEFAULT_CHUNK_SIZE_BYTES,
+            'MCAP chunk size, bytes: a chunk is written out when full; a crash loses at '
+            'most the open one',
+            integer_range=[IntegerRange(from_value=1024, to_value=MAX_CHUNK_SIZE_BYTES)])
+        if not bag_path.strip():
+            raise ParameterError("parameter 'bag_path': must name a new bag directory")
+        self._state_topic = self.resolve_topic_name(topics.RUN_STATE)
+        self._info_topic = self.resolve_topic_name(topics.RUN_INFO)
+        latched = {self._info_topic, self._state_topic}
+        self._topics = self._parse_topics(entries)
+        try:
+            custom = parse_custom_data(custom_yaml)
+        except ValueError as error:
+            raise ParameterError(f"parameter 'custom_data_yaml': {error}") from None
+
+        try:
+            self._writer = BagWriter(bag_path, custom, chunk_size_bytes=chunk_size_bytes)
+        except (BagError, OSError) as error:
+            raise ParameterError(f"parameter 'bag_path': {error}") from None
+        self.bag_path = self._writer.path
+        self._sim_time_ns = 0
+        self._finish = None  # (steps, clock_every, steady deadline) once the run finished
+        self._last_flush = time.monotonic()
+        try:
+            self.drops = DropCounter(self)
+            subscriptions = {}
+            for topic in self._topics.values():
+                profile = LATCHED_KEEP_ALL if topic.name in latched else qos.KEEP_ALL
+                subscriptions[topic.name] = self.create_subscription(
+                    _message_class(topic.msgtype), topic.name,
+                    lambda data, t=topic: self._on_message(t, data), profile, raw=True)
+            if self._state_topic not in self._topics:
+                self.create_subscription(String, self._state_topic, self._on_state_only,
+                                         LATCHED_KEEP_ALL, raw=True)
+            # ready (flexjoint/ready) once every recorded topic has a publisher
+            self.readiness = Readiness(self, {}, {
+                name: sub for name, sub in subscriptions.items()
+                if self._topics[name].kind in ('step', 'clock')})
+            self.create_timer(SPIN_TIMEOUT_S, self.tick,
+                              clock=Clock(clock_type=ClockType.STEADY_TIME))
+        except BaseException:
+            self.close_bag()  # the node is not returned: leave a closed, empty bag
+            raise
+        self.get_logger().info(
+            f'recording {len(self._topics)} topics into {self.bag_path}: '
+            + ', '.join(self._topics))
+
+    # -- parameters ------------------------------------------------------------------------
+    def _declare(self, name, default, description, **ranges):
+        descriptor = ParameterDescriptor(description=description, read_only=True, **ranges)
+        try:
+            return self.declare_parameter(name, default, descriptor).value
+        except (InvalidParameterTypeException, ParameterException) as error:
+            raise ParameterError(f'parameter {name!r}: {error}') from None
+
+    def _declare_required(self, name, parameter_type, description):
+        descriptor = ParameterDescriptor(description=description, read_only=True)
+        try:
+            value = self.declare_parameter(name, parameter_type, descriptor).value
+        except (InvalidParameterTypeException, ParameterException) as error:
+            raise ParameterError(f'parameter {name!r}: {error}') from None
+        if value is None:
+            raise ParameterError(f'parameter {name!r} is required: {description}')
+        return value
+
+    def _parse_topics(self, entries) -> dict:
+        if not entries:
+            raise ParameterError("parameter 'topics': name at least one topic to record")
+        result = {}
+        for entry in entries:
+            try:
+                name, msgtype = parse_topic_entry(entry)
+                name = self.resolve_topic_name(name)
+                source = log_time_source(msgtype)
+                _message_class(msgtype)
+            except (ValueError, ImportError, AttributeError, RuntimeError) as error:
+                # RuntimeError: rclpy's RCLError for a name that does not resolve.
+                raise ParameterError(f"parameter 'topics': {entry!r}: {error}") from None
+            if name in result:
+                raise ParameterError(f"parameter 'topics': {name} is listed twice")
+            result[name] = RecordedTopic(name, msgtype, source, self._kind(name, msgtype))
+        return result
+
+    def _kind(self, name: str, msgtype: str) -> str:
+        if msgtype == CLOCK_TYPE:
+            return 'clock'
+        if name == self._info_topic:
+            return 'info'
+        if '/flexjoint/' in name or msgtype == DIAGNOSTICS_TYPE \
+                or name.rsplit('/', 1)[-1] == 'diagnostics':
+            return 'other'
+        return 'step'
+
+    # -- recording -------------------------------------------------------------------------
+    def _on_message(self, topic: RecordedTopic, data: bytes) -> None:
+        # Never raises: a raising callback would end the spin and lose the open chunk.
+        try:
+            if self._writer is None:
+                return
+            if topic.time_source == 'none':
+                log_time_ns = self._sim_time_ns
+            else:
+                log_time_ns = stamp_ns(data)
+                if log_time_ns < 0:
+                    raise ValueError(f'negative stamp {log_time_ns} ns')
+                self._sim_time_ns = max(self._sim_time_ns, log_time_ns)
+            if topic.connection is None:
+                topic.connection = self._writer.add_topic(
+                    topic.name, topic.msgtype, self._offered_qos(topic.name))
+            self._writer.write_raw(topic.connection, log_time_ns, data)
+            topic.count += 1
+        except (ValueError, TypeError, BagError, OSError) as error:
+            self.drops.drop(topic.name, str(error))
+            return
+        if topic.name == self._state_topic:
+            self._on_run_state(data)
+        elif self._finish is not None:
+            self._check_drained()
+
+    def _on_state_only(self, data: bytes) -> None:
+        self._on_run_state(data)
+
+    def _on_run_state(self, data: bytes) -> None:
+        try:
+            body = yaml.safe_load(decode_string(data))
+            state = body.get('state') if isinstance(body, dict) else None
+            if state == 'finished':
+                steps, clock_every = int(body['steps']), int(body.get('clock_every', 1))
+                if steps < 0 or clock_every < 1:
+                    raise ValueError(f'steps {steps} and clock_every {clock_every} out of range')
+        except (ValueError, TypeError, KeyError, yaml.YAMLError) as error:
+            self.drops.drop(self._state_topic, f'bad run_state: {error}')
+            return
+        if state == 'failed' and self.exit_code is None:
+            reason = body.get('reason', '')
+            self.get_logger().error(f'run failed ({reason}): closing the bag')
+            self.close_bag()
+            self.exit_code = 1
+        elif state == 'finished' and self._finish is None and self.exit_code is None:
+            self._finish = (steps, clock_every, time.monotonic() + self.drain_timeout_s)
+            self.get_logger().info(f'run finished after {steps} steps: draining')
+            self._check_drained()
+
+    def _offered_qos(self, name: str) -> list:
+        try:
+            return [qos_profile_dict(info.qos_profile)
+                    for info in self.get_publishers_info_by_topic(name)]
+        except (ValueError, TypeError, AttributeError, RuntimeError):
+            return []
+
+    def short_topics(self) -> dict:
+        """Topics still short of their end-of-run count: {name: (count, expected)}."""
+        if self._finish is None:
+            return {}
+        steps, clock_every, _ = self._finish
+        expected = {'step': steps, 'clock': math.ceil(steps / clock_every), 'info': 1}
+        return {t.name: (t.count, expected[t.kind]) for t in self._topics.values()
+                if t.kind in expected and t.count < expected[t.kind]}
+
+    def _check_drained(self) -> None:
+        if self._finish is None or self.exit_code is not None:
+            return
+        short = self.short_topics()
+        if short and time.monotonic() < self._finish[2]:
+            return
+        if short:
+            self.get_logger().warning(
+                f'drain timeout ({self.drain_timeout_s:g} s): short topics '
+                + ', '.join(f'{name} {got}/{want}' for name, (got, want) in short.items()))
+        self.close_bag()
+        self.exit_code = 0
+
+    def tick(self) -> None:
+        """Between spins: end a drain that timed out; write out an old open chunk."""
+        self._check_drained()
+        now = time.monotonic()
+        if self._writer is not None and now - self._last_flush >= FLUSH_PERIOD_S:
+            self._last_flush = now
+            try:
+                self._writer.flush()
+            except (BagError, OSError) as error:
+                self.get_logger().error(f'cannot write bag {self.bag_path}: {error}')
+
+    def close(self) -> None:
+        """Close the bag (the name every node's shutdown path calls)."""
+        self.close_bag()
+
+    def close_bag(self) -> None:
+        """Close the bag (summary, metadata.yaml); topics without messages are listed too."""
+        writer, self._writer = self._writer, None
+        if writer is None:
+            return
+        for topic in self._topics.values():
+            if topic.connection is None:
+                try:
+                    topic.connection = writer.add_topic(topic.name, topic.msgtype,
+                                                        self._offered_qos(topic.name))
+                except (BagError, ValueError):
+                    pass
+        writer.close()
+        counts = writer.message_counts
+        self.get_logger().info(
+            f'closed bag {writer.path}: {sum(counts.values())} messages ('
+            + ', '.join(f'{name} {n}' for name, n in counts.items()) + ')')
+
+
+class _StopSignals:
+    """SIGINT and SIGTERM only set a flag: the spin loop ends and the bag is closed."""
+
+    def __init__(self, signums=(signal.SIGINT, signal.SIGTERM)):
+        self.signum = None
+        self._previous = {s: signal.signal(s, self._handle) for s in signums}
+
+    def _handle(self, signum, frame) -> None:
+        self.signum = signum
+
+    def restore(self) -> None:
+        for signum, handler in self._previous.items():
+            signal.signal(signum, handler)
+
+
+def main(args=None) -> int:
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    stop = _StopSignals()
+    node = None
+    executor = None
+    code = 0
+    try:
+        node = BagRecorderNode()
+        executor = make_executor()
+        executor.add_node(node)
+        # EventsExecutor.spin() hangs in this build; spin_once in a loop does not.
+        while node.exit_code is None and stop.signum is None and rclpy.ok():
+            executor.spin_once(timeout_sec=SPIN_TIMEOUT_S)
+        if node.exit_code is None and stop.signum is not None:
+            node.get_logger().info(f'{signal.Signals(stop.signum).name}: closing the bag')
+        code = node.exit_code or 0
+    except ParameterError as error:
+        rclpy.logging.get_logger(NODE_NAME).fatal(str(error))
+        code = 2
+    except (KeyboardInterrupt, ExternalShutdownException):
+        code = 0
+    finally:
+        if node is not None:
+            node.close_bag()
+            if executor is not None:
+                executor.remove_node(node)
+            node.destroy_node()
+        stop.restore()
+        rclpy.try_shutdown()
+    return code
+
+
+if __name__ == '__main__':
+    sys.exit(main())

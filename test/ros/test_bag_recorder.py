@@ -1,0 +1,380 @@
+"""
+bag_recorder as a process: end of run, SIGINT/SIGTERM, SIGKILL + recover, bad input.
+
+Each test runs the recorder in its own ROS domain (from the pid) and publishes from a
+private rclpy Context of the test process. Every process started is ended (SIGINT, then
+SIGKILL after a grace period); the shared-memory files of a killed one are removed.
+"""
+
+import fcntl
+import itertools
+import os
+from pathlib import Path
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+import rclpy
+from rclpy.context import Context
+from rclpy.duration import Duration
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState
+from std_msgs.msg import String
+import yaml
+
+from flexjoint_ros.bag import (
+    _mcap,
+    BagError,
+    custom_data,
+    open_bag,
+    read_joint_states,
+    read_strings,
+    recover,
+    topic_counts,
+)
+
+REPO = Path(__file__).resolve().parents[2]
+PERIOD_NS = 100_000
+CLOCK_EVERY = 10
+TOPICS = [
+    '/plant/joint_states:sensor_msgs/msg/JointState',
+    '/clock:rosgraph_msgs/msg/Clock',
+    '/flexjoint/run_info:std_msgs/msg/String',
+    '/flexjoint/run_state:std_msgs/msg/String',
+]
+RUN_INFO = 'scenario: test\nnode_parameters: {}\n'
+CUSTOM_YAML = yaml.safe_dump({'flexjoint_ros.run_info': RUN_INFO, 'flexjoint_ros.version': '0'})
+MATCH_TIMEOUT_S = 20.0
+EXIT_TIMEOUT_S = 30.0
+GRACE_S = 5.0
+_domains = itertools.count()
+
+RELIABLE_ALL = QoSProfile(depth=1000, history=HistoryPolicy.KEEP_ALL,
+                          reliability=ReliabilityPolicy.RELIABLE,
+                          durability=DurabilityPolicy.VOLATILE)
+LATCHED = QoSProfile(depth=1, history=HistoryPolicy.KEEP_LAST,
+                     reliability=ReliabilityPolicy.RELIABLE,
+                     durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+
+def unique_domain_id() -> int:
+    # Distinct per test in this process, spread by pid across concurrent test runs.
+    return 20 + (os.getpid() * 7 + 11 * next(_domains)) % 200
+
+
+def _shm_files() -> set:
+    shm = Path('/dev/shm')
+    return {p.name for p in shm.glob('fastrtps_*')} if shm.is_dir() else set()
+
+
+def _mapped_shm_files() -> set:
+    """Names of the /dev/shm files some live process has mapped."""
+    mapped = set()
+    for maps in Path('/proc').glob('[0-9]*/maps'):
+        try:
+            text = maps.read_text()
+        except OSError:
+            continue
+        mapped.update(line.rsplit('/', 1)[-1] for line in text.splitlines()
+                      if '/dev/shm/fastrtps_' in line)
+    return mapped
+
+
+def remove_dead_shm(before: set) -> None:
+    """
+    Remove the Fast DDS shared-memory files that appeared since ``before`` and have no owner.
+
+    A segment or port is alive while its owner holds the flock on its ``_el``/``_sl`` file;
+    a port file without a lock file is one a sender re-created for a listener that is gone,
+    dead once no process maps it.
+    """
+    shm = Path('/dev/shm')
+    new = _shm_files() - before
+    for name in sorted(n for n in new if n.endswith(('_el', '_sl'))):
+        try:
+            with open(shm / name, 'ab') as handle:
+                fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            continue  # locked: its owner lives
+        base = name[:-3]
+        for leftover in (base, name, f'sem.{base}_mutex'):
+            (shm / leftover).unlink(missing_ok=True)
+    mapped = _mapped_shm_files()
+    for name in sorted(new):
+        lockless = not name.endswith(('_el', '_sl')) and not (shm / f'{name}_el').exists() \
+            and not (shm / f'{name}_sl').exists()
+        if lockless and name not in mapped and (shm / name).exists():
+            (shm / name).unlink(missing_ok=True)
+            Path(shm / f'sem.{name}_mutex').unlink(missing_ok=True)
+
+
+class Recorder:
+    """The recorder process of one test."""
+
+    def __init__(self, tmp_path: Path, domain_id: int, shm_before: set, **params):
+        self.bag = tmp_path / 'bag'
+        self.log_path = tmp_path / 'recorder.log'
+        params_file = tmp_path / 'recorder.yaml'
+        values = {'custom_data_yaml': CUSTOM_YAML, 'drain_timeout_s': 10.0}
+        values.update(params)
+        params_file.write_text(yaml.safe_dump({'bag_recorder': {'ros__parameters': values}}))
+        topics = '[' + ','.join(f"'{t}'" for t in TOPICS) + ']'
+        env = dict(os.environ, ROS_DOMAIN_ID=str(domain_id), PYTHONUNBUFFERED='1',
+                   ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
+        env.setdefault('AMENT_PREFIX_PATH', sys.prefix)
+        env.setdefault('ROS_LOG_DIR', str(tmp_path / 'ros_log'))
+        self.shm_before = shm_before
+        self.log = open(self.log_path, 'w')
+        self.process = subprocess.Popen(
+            [sys.executable, '-m', 'flexjoint_ros.nodes.bag_recorder', '--ros-args',
+             '-p', f'bag_path:={self.bag}', '-p', f'topics:={topics}',
+             '--params-file', str(params_file)],
+            cwd=REPO, env=env, stdout=self.log, stderr=subprocess.STDOUT)
+        self.killed = False
+
+    def output(self) -> str:
+        self.log.flush()
+        return self.log_path.read_text()
+
+    def wait(self, timeout_s: float = EXIT_TIMEOUT_S) -> int:
+        try:
+            return self.process.wait(timeout=timeout_s)
+        except subprocess.TimeoutExpired:
+            pytest.fail(f'recorder still running after {timeout_s} s:\n{self.output()}')
+
+    def kill(self) -> None:
+        self.process.send_signal(signal.SIGKILL)
+        self.process.wait()
+        self.killed = True
+
+    def end(self) -> None:
+        """SIGINT, then SIGKILL after a grace period; clean up what a kill leaves behind."""
+        if self.process.poll() is None:
+            self.process.send_signal(signal.SIGINT)
+            try:
+                self.process.wait(timeout=GRACE_S)
+            except subprocess.TimeoutExpired:
+                self.kill()
+        if self.killed:
+            # After the test's own participant is gone: it re-creates the port of a
+            # reader it still believes alive.
+            remove_dead_shm(self.shm_before)
+        self.log.close()
+
+
+class Publisher:
+    """The plant's side of a run, in a private rclpy Context of the test process."""
+
+    def __init__(self, domain_id: int):
+        self.context = Context()
+        rclpy.init(context=self.context, domain_id=domain_id)
+        self.node = rclpy.create_node('fake_plant', context=self.context)
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(self.node)
+        self.joints = self.node.create_publisher(JointState, '/plant/joint_states',
+                                                 RELIABLE_ALL)
+        self.clock = self.node.create_publisher(Clock, '/clock', RELIABLE_ALL)
+        self.run_info = self.node.create_publisher(String, '/flexjoint/run_info', LATCHED)
+        self.run_state = self.node.create_publisher(String, '/flexjoint/run_state', LATCHED)
+        self.step = 0
+
+    def wait_for_recorder(self, recorder: Recorder) -> None:
+        publishers = (self.joints, self.clock, self.run_info, self.run_state)
+        deadline = time.monotonic() + MATCH_TIMEOUT_S
+        while any(p.get_subscription_count() < 1 for p in publishers):
+            if recorder.process.poll() is not None or time.monotonic() > deadline:
+                pytest.fail(f'recorder did not subscribe:\n{recorder.output()}')
+            self.executor.spin_once(timeout_sec=0.05)
+
+    def publish_steps(self, count: int) -> None:
+        for _ in range(count):
+            stamp_ns = self.step * PERIOD_NS
+            msg = JointState()
+            msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(stamp_ns, 1_000_000_000)
+            msg.name = ['joint1', 'joint2']
+            msg.position = [float(self.step), -float(self.step)]
+            msg.velocity = [0.5 * self.step, 1.0]
+            msg.effort = [0.0, 1e-3 * self.step]
+            if self.step % CLOCK_EVERY == 0:
+                tick = Clock()
+                tick.clock = msg.header.stamp
+                self.clock.publish(tick)
+            self.joints.publish(msg)
+            self.step += 1
+
+    def all_acked(self, timeout_s: float = 20.0) -> None:
+        for publisher in (self.joints, self.clock):
+            assert publisher.wait_for_all_acked(Duration(seconds=timeout_s))
+
+    def publish_state(self, **body) -> None:
+        self.run_state.publish(String(data=yaml.safe_dump(body)))
+
+    def close(self) -> None:
+        self.executor.shutdown()
+        self.node.destroy_node()
+        rclpy.try_shutdown(context=self.context)
+        # Finalize the DDS participant now, not at interpreter exit: the shared-memory
+        # clean-up after a killed recorder must come after its last write.
+        self.context.destroy()
+
+
+@pytest.fixture
+def graph(tmp_path):
+    """Start a recorder and a publisher in a fresh domain; end both afterwards."""
+    started = []
+
+    def start(**params):
+        domain_id = unique_domain_id()
+        # Before the publisher: its own port can be left behind too, after a kill.
+        shm_before = _shm_files()
+        publisher = Publisher(domain_id)
+        started.append(publisher)
+        recorder = Recorder(tmp_path, domain_id, shm_before, **params)
+        started.append(recorder)
+        publisher.wait_for_recorder(recorder)
+        publisher.run_info.publish(String(data=RUN_INFO))
+        # Received before the data, as the plant's run_info normally is (DDS does not order
+        # it before the other topics by itself).
+        assert publisher.run_info.wait_for_all_acked(Duration(seconds=MATCH_TIMEOUT_S))
+        return recorder, publisher
+
+    yield start
+    # The publisher first: alive, it keeps writing to a killed recorder's shared memory.
+    for item in started:
+        if isinstance(item, Publisher):
+            item.close()
+    for item in started:
+        if isinstance(item, Recorder):
+            item.end()
+
+
+def assert_steps_recorded(bag: Path, count: int) -> None:
+    """Check that the bag holds steps 0..count-1 once each, logged at their stamps."""
+    joints = read_joint_states(bag, '/plant/joint_states')
+    k = np.arange(count)
+    np.testing.assert_array_equal(joints['stamp_ns'], k * PERIOD_NS)
+    np.testing.assert_array_equal(joints['position'], np.stack([k, -k], axis=1))
+    assert joints['names'] == ['joint1', 'joint2']
+    raw = open_bag(bag).raw_messages('/plant/joint_states')
+    np.testing.assert_array_equal(raw.log_time_ns, k * PERIOD_NS)
+
+
+def test_run_finished_closes_the_bag_with_every_message(graph):
+    recorder, plant = graph()
+    plant.publish_steps(500)
+    plant.publish_state(state='finished', steps=500, clock_every=CLOCK_EVERY)
+    assert recorder.wait() == 0, recorder.output()
+
+    assert_steps_recorded(recorder.bag, 500)
+    counts = topic_counts(recorder.bag)
+    assert counts['/plant/joint_states'] == 500
+    assert counts['/clock'] == 50
+    clock = open_bag(recorder.bag).raw_messages('/clock')
+    np.testing.assert_array_equal(clock.log_time_ns, np.arange(0, 500, 10) * PERIOD_NS)
+    # A message without a header is logged at the latest sim time seen when it arrives;
+    # DDS does not order run_info before the other topics' first messages.
+    (info_time, info), = read_strings(recorder.bag, '/flexjoint/run_info')
+    assert info == RUN_INFO and 0 <= info_time <= 499 * PERIOD_NS
+    (state_time, state), = read_strings(recorder.bag, '/flexjoint/run_state')
+    assert yaml.safe_load(state)['state'] == 'finished'
+    assert 0 <= state_time <= 499 * PERIOD_NS  # the latest sim time seen
+    assert custom_data(recorder.bag) == yaml.safe_load(CUSTOM_YAML)
+    info = yaml.safe_load((recorder.bag / 'metadata.yaml').read_text())
+    qos = {t['topic_metadata']['name']: t['topic_metadata']['offered_qos_profiles']
+           for t in info['rosbag2_bagfile_information']['topics_with_message_count']}
+    assert qos['/flexjoint/run_info'][0]['durability'] == 'transient_local'
+    assert qos['/plant/joint_states'][0]['reliability'] == 'reliable'
+    assert 'closed bag' in recorder.output()
+
+
+def test_drain_timeout_names_the_short_topics(graph):
+    recorder, plant = graph(drain_timeout_s=1.0)
+    plant.publish_steps(20)
+    plant.publish_state(state='finished', steps=30, clock_every=CLOCK_EVERY)
+    assert recorder.wait() == 0, recorder.output()
+    assert_steps_recorded(recorder.bag, 20)
+    assert '/plant/joint_states 20/30' in recorder.output()
+
+
+def test_run_failed_closes_at_once_and_exits_1(graph):
+    recorder, plant = graph()
+    plant.publish_steps(10)
+    plant.all_acked()
+    time.sleep(0.3)
+    plant.publish_state(state='failed', steps=100, clock_every=CLOCK_EVERY, reason='boom')
+    assert recorder.wait() == 1, recorder.output()
+    assert_steps_recorded(recorder.bag, 10)
+    assert 'boom' in recorder.output()
+
+
+@pytest.mark.parametrize('signum', [signal.SIGINT, signal.SIGTERM])
+def test_signal_mid_stream_closes_a_readable_bag(graph, signum):
+    recorder, plant = graph()
+    plant.publish_steps(200)
+    plant.all_acked()
+    time.sleep(0.5)  # acked is received by DDS; give the callbacks time to write them
+    plant.publish_steps(50)
+    recorder.process.send_signal(signum)
+    plant.publish_steps(50)
+    assert recorder.wait() == 0, recorder.output()
+    assert (recorder.bag / 'metadata.yaml').is_file()
+    count = topic_counts(recorder.bag)['/plant/joint_states']
+    assert 200 <= count <= 300
+    assert_steps_recorded(recorder.bag, count)
+    assert f'{signal.Signals(signum).name}: closing the bag' in recorder.output()
+
+
+def test_sigkill_leaves_chunks_that_recover_salvages(graph, tmp_path):
+    recorder, plant = graph(chunk_size_bytes=4096)
+    plant.publish_steps(300)
+    plant.all_acked()
+    time.sleep(2.5)  # longer than the recorder's flush period: the open chunk is written
+    recorder.kill()
+    assert not (recorder.bag / 'metadata.yaml').exists()
+    with pytest.raises(BagError, match='flexjoint bag recover'):
+        open_bag(recorder.bag)
+    scanned = _mcap.scan((recorder.bag / 'bag.mcap').read_bytes())
+    assert scanned.complete_chunks >= 5
+
+    counts = recover(recorder.bag, tmp_path / 'recovered')
+    assert counts['/plant/joint_states'] == 300
+    assert counts['/clock'] == 30
+    assert_steps_recorded(tmp_path / 'recovered', 300)
+    assert custom_data(tmp_path / 'recovered') == {'flexjoint_ros.run_info': RUN_INFO}
+
+
+@pytest.mark.parametrize('args, words', [
+    (['-p', "topics:=['/a:std_msgs/msg/String']"], "parameter 'bag_path' is required"),
+    (['-p', 'bag_path:={bag}', '-p', "topics:=['/a']"], "parameter 'topics'"),
+    (['-p', 'bag_path:={bag}', '-p', "topics:=['/a:no_msgs/msg/Nothing']"], 'no_msgs'),
+    (['-p', 'bag_path:={tmp}', '-p', "topics:=['/a:std_msgs/msg/String']"], 'exists already'),
+])
+def test_bad_parameters_exit_2_naming_them(tmp_path, args, words):
+    args = [a.format(bag=tmp_path / 'bag', tmp=tmp_path) for a in args]
+    env = dict(os.environ, ROS_DOMAIN_ID=str(unique_domain_id()),
+               ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
+    env.setdefault('AMENT_PREFIX_PATH', sys.prefix)
+    env.setdefault('ROS_LOG_DIR', str(tmp_path / 'ros_log'))
+    before = _shm_files()
+    process = subprocess.Popen(
+        [sys.executable, '-m', 'flexjoint_ros.nodes.bag_recorder', '--ros-args', *args],
+        cwd=REPO, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    try:
+        output, _ = process.communicate(timeout=EXIT_TIMEOUT_S)
+    finally:
+        if process.poll() is None:
+            process.send_signal(signal.SIGINT)
+            try:
+                process.wait(timeout=GRACE_S)
+            except subprocess.TimeoutExpired:
+                process.kill()
+                process.wait()
+                remove_dead_shm(before)
+    assert process.returncode == 2, output
+    assert words in output
+    assert not (tmp_path / 'bag').exists()

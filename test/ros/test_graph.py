@@ -1,0 +1,162 @@
+"""
+The node graph end to end: equal to the core loop, lossless, isolated, observable.
+
+Each test runs ``flexjoint run`` as a user would (its own DDS domain, every node
+its own process unless ``--single-process``) and reads the bag back.
+"""
+
+import math
+import os
+from pathlib import Path
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+
+from flexjoint_ros.bag import reader
+from flexjoint_ros.core.simulation import simulate
+from flexjoint_ros.ros import topics
+from flexjoint_ros.tools.bagdata import history_of, run_info, scenario_of
+
+REPO = Path(__file__).resolve().parents[2]
+# first contact at 0.531 s: 0.62 s gives the entry and more than 50 ms of cutting
+DURATION_S = 0.62
+N_STEPS = int(round(DURATION_S / 1e-4)) + 1
+
+
+def _env():
+    env = dict(os.environ)
+    env['PYTHONPATH'] = str(REPO) + os.pathsep + env.get('PYTHONPATH', '')
+    env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+    return env
+
+
+def run_cli(bag: Path, *extra, timeout=240, check=True):
+    cmd = [sys.executable, '-m', 'flexjoint_ros.tools.cli', 'run', '--bag', str(bag),
+           '--duration', str(DURATION_S), '--no-report', '--timeout', '200', *extra]
+    result = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout, env=_env(),
+                            cwd=REPO)
+    if check:
+        assert result.returncode == 0, result.stderr[-4000:]
+    return result
+
+
+@pytest.fixture(scope='module')
+def multi_bag(tmp_path_factory):
+    bag = tmp_path_factory.mktemp('graph') / 'multi'
+    result = run_cli(bag)
+    return bag, result
+
+
+def test_graph_equals_core_loop_bit_for_bit(multi_bag):
+    """Every recorded per-step topic equals the in-process loop exactly (float64 end to end)."""
+    bag, _ = multi_bag
+    history = history_of(bag)
+    scenario = scenario_of(bag)
+    core = simulate(scenario)
+    assert len(history) == len(core) == N_STEPS
+    for field in ('stamp_ns', 'state', 'measured_q_m', 'measured_qd_m', 'gamma_m', 'force',
+                  'q_ref', 'qd_ref', 'est_q', 'est_qd', 'est_force'):
+        ours, theirs = getattr(history, field), getattr(core, field)
+        assert np.array_equal(ours, theirs), (
+            f'{field}: max difference {np.abs(ours - theirs).max()}')
+    # the run includes first contact and at least 50 ms of cutting
+    cutting = np.flatnonzero(np.linalg.norm(history.force, axis=1) > 0)
+    assert cutting.size > 500
+    assert history.t_s[cutting[0]] < DURATION_S - 0.05
+
+
+def test_every_topic_is_complete(multi_bag):
+    bag, result = multi_bag
+    counts = reader.topic_counts(bag)
+    for topic in topics.PER_STEP:
+        assert counts['/' + topic] == N_STEPS, topic
+    assert counts[topics.CLOCK] == math.ceil(N_STEPS / 10)
+    assert counts['/' + topics.RUN_INFO] >= 1
+    info = run_info(bag)
+    assert info['node_parameters']['observer']['observer.a'] == 2000.0
+    assert 'steady cut force' in result.stdout or 'q err max' in result.stdout
+
+
+def test_single_process_bag_equals_multi_process_bag(multi_bag, tmp_path):
+    bag, _ = multi_bag
+    single = tmp_path / 'single'
+    run_cli(single, '--single-process')
+    a, b = history_of(bag), history_of(single)
+    for field in ('stamp_ns', 'state', 'gamma_m', 'force', 'est_q', 'est_qd', 'est_force'):
+        assert np.array_equal(getattr(a, field), getattr(b, field)), field
+
+
+def test_lossless_with_a_cpu_hog_beside_the_graph(tmp_path):
+    hog = subprocess.Popen([sys.executable, '-c', 'while True: pass'])
+    try:
+        bag = tmp_path / 'hog'
+        run_cli(bag)
+    finally:
+        hog.kill()
+        hog.wait()
+    counts = reader.topic_counts(bag)
+    for topic in topics.PER_STEP:
+        assert counts['/' + topic] == N_STEPS, topic
+
+
+SUBSCRIBER = r"""
+import sys
+import rclpy
+from geometry_msgs.msg import WrenchStamped
+from rclpy.qos import QoSProfile, HistoryPolicy, ReliabilityPolicy
+rclpy.init()
+node = rclpy.create_node('cell_controller')
+stamps = []
+qos = QoSProfile(depth=1000, history=HistoryPolicy.KEEP_ALL,
+                 reliability=ReliabilityPolicy.RELIABLE)
+node.create_subscription(WrenchStamped, '/estimated_wrench',
+                         lambda m: stamps.append(m.header.stamp.sec * 10**9
+                                                 + m.header.stamp.nanosec), qos)
+n = int(sys.argv[1])
+while rclpy.ok() and len(stamps) < n:
+    rclpy.spin_once(node, timeout_sec=0.1)
+print(len(stamps), stamps[0], stamps[-1],
+      all(b - a == 100000 for a, b in zip(stamps, stamps[1:])), flush=True)
+"""
+
+
+def test_external_subscriber_receives_every_estimate_in_order(tmp_path):
+    """--wait-subscribers 1 holds step 0 until a cell controller has matched."""
+    domain = str(110 + os.getpid() % 60)
+    env = dict(_env(), ROS_DOMAIN_ID=domain)
+    sub = subprocess.Popen([sys.executable, '-c', SUBSCRIBER, str(N_STEPS)], env=env,
+                           stdout=subprocess.PIPE, text=True, start_new_session=True)
+    try:
+        time.sleep(0.5)   # not needed for correctness: the run waits for the match
+        run_cli(tmp_path / 'ext', '--domain-id', domain, '--wait-subscribers', '1')
+        out, _ = sub.communicate(timeout=60)
+    finally:
+        if sub.poll() is None:
+            os.killpg(sub.pid, signal.SIGKILL)
+    count, first, last, ordered = out.split()
+    assert int(count) == N_STEPS
+    assert int(first) == 0 and int(last) == (N_STEPS - 1) * 100000
+    assert ordered == 'True'
+
+
+def test_two_runs_at_once_do_not_cross_talk(tmp_path):
+    procs = []
+    for name in ('one', 'two'):
+        cmd = [sys.executable, '-m', 'flexjoint_ros.tools.cli', 'run', '--bag',
+               str(tmp_path / name), '--duration', '0.3', '--no-report', '--timeout', '200']
+        procs.append(subprocess.Popen(cmd, env=_env(), cwd=REPO, stdout=subprocess.PIPE,
+                                      stderr=subprocess.PIPE, text=True))
+    for proc in procs:
+        _, err = proc.communicate(timeout=240)
+        assert proc.returncode == 0, err[-3000:]
+    n = int(round(0.3 / 1e-4)) + 1
+    for name in ('one', 'two'):
+        counts = reader.topic_counts(tmp_path / name)
+        for topic in topics.PER_STEP:
+            assert counts['/' + topic] == n, (name, topic)
+    a, b = history_of(tmp_path / 'one'), history_of(tmp_path / 'two')
+    assert np.array_equal(a.state, b.state)
