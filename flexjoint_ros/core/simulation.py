@@ -143,6 +143,42 @@ def _to_history(rows: list) -> History:
     return History(np.asarray(cols[0], dtype=np.int64), *arrays)
 
 
+def measure(history: History, scenario: Scenario, case: str) -> tuple:
+    """Measurements (q_m, qd_m), arrays (n, 2), of ``case`` re-derived from the true motor state."""
+    encoder = make_encoder(scenario, case)
+    dt_s = ns_to_s(period_ns(scenario.control_period_s))
+    rows = [encoder.step(q, qd, dt_s) for q, qd in zip(history.state[:, 4:6].tolist(),
+                                                     history.state[:, 6:8].tolist())]
+    q_meas, qd_meas = zip(*rows)
+    return np.asarray(q_meas), np.asarray(qd_meas)
+
+
+def observe_measurements(q_meas: np.ndarray, qd_meas: np.ndarray, gamma_m: np.ndarray,
+                         observer_params: ObserverParams, robot, dt_s: float,
+                         initial_error: tuple = (0.0, 0.0, 0.0, 0.0)) -> tuple:
+    """
+    Run the observer alone over measurement and torque histories, as the node does.
+
+    Sample k uses the measurement of step k and the torque of step k-1. The
+    observer starts from the first measurement with the robot at rest (the
+    scenarios start at rest, unloaded); ``initial_error`` (dq1, dq2 in rad,
+    dF_x, dF_y in N) is added to that start. Returns (est_q, est_qd, est_force),
+    arrays of shape (n, 2).
+    """
+    observer = HighGainObserver(observer_params, RobotModel(robot))
+    q_list, qd_list, gamma = q_meas.tolist(), qd_meas.tolist(), gamma_m.tolist()
+    observer.reset(q_list[0], qd_list[0],
+                   q=(q_list[0][0] + initial_error[0], q_list[0][1] + initial_error[1]),
+                   force=(initial_error[2], initial_error[3]))
+    out = [observer.estimate()]
+    step, estimate = observer.step, observer.estimate
+    for k in range(1, len(q_list)):
+        step(q_list[k], qd_list[k], gamma[k - 1], dt_s)
+        out.append(estimate())
+    q_hat, qd_hat, f_hat = zip(*out)
+    return np.asarray(q_hat), np.asarray(qd_hat), np.asarray(f_hat)
+
+
 def observe(history: History, scenario: Scenario, case: str,
             observer_params: ObserverParams = None, robot=None,
             initial_error: tuple = (0.0, 0.0, 0.0, 0.0)) -> tuple:
@@ -150,29 +186,11 @@ def observe(history: History, scenario: Scenario, case: str,
     Run the observer alone over a recorded run, with the measurements of ``case``.
 
     The measurements are re-derived from the recorded true motor state through
-    the encoder of ``case``; the torques are the recorded ones. Returns
-    (est_q, est_qd, est_force) arrays of shape (n, 2). The observer starts as
-    the node does, from the first measurement with the robot at rest (the
-    scenarios start at rest, unloaded); ``initial_error`` (dq1, dq2 in rad,
-    dF_x, dF_y in N) is added to that start.
+    the encoder of ``case``; the torques are the recorded ones. See
+    :func:`observe_measurements` for the start and the return value.
     """
-    model = RobotModel(robot or scenario.observer_robot)
-    observer = HighGainObserver(observer_params or scenario.observer, model)
-    encoder = make_encoder(scenario, case)
-    dt_s = ns_to_s(period_ns(scenario.control_period_s))
-    q_m = history.state[:, 4:6].tolist()
-    qd_m = history.state[:, 6:8].tolist()
-    gamma = history.gamma_m.tolist()
-    out = []
-    for k in range(len(history)):
-        q_meas, qd_meas = encoder.step(q_m[k], qd_m[k], dt_s)
-        if k == 0:
-            # as the observer node does: from the first measurement (robot at rest)
-            observer.reset(q_meas, qd_meas,
-                           q=(q_meas[0] + initial_error[0], q_meas[1] + initial_error[1]),
-                           force=(initial_error[2], initial_error[3]))
-        else:
-            observer.step(q_meas, qd_meas, gamma[k - 1], dt_s)
-        out.append(observer.estimate())
-    q_hat, qd_hat, f_hat = zip(*out)
-    return np.asarray(q_hat), np.asarray(qd_hat), np.asarray(f_hat)
+    q_meas, qd_meas = measure(history, scenario, case)
+    return observe_measurements(q_meas, qd_meas, history.gamma_m,
+                                observer_params or scenario.observer,
+                                robot or scenario.observer_robot,
+                                ns_to_s(period_ns(scenario.control_period_s)), initial_error)

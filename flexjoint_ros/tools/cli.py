@@ -76,6 +76,38 @@ def cmd_run(args) -> int:
     return 0
 
 
+def cmd_replay(args) -> int:
+    """Re-estimate a bag with a new observer tuning; print metrics; optionally a new bag."""
+    from .analysis import _fmt
+    from .replay import parse_assignments, public, replay, tuning_from_file, write_replay_bag
+
+    changes = tuning_from_file(args.params) if args.params else {}
+    changes.update(parse_assignments(args.p))
+    result = replay(args.bag, changes, args.case)
+    if args.out:
+        counts = write_replay_bag(args.bag, args.out, result)
+        print(f'wrote {args.out}: {sum(counts.values())} messages', file=sys.stderr)
+    if args.json:
+        print(json.dumps(public(result), indent=2))
+        return 0
+    print(f"case {result['case']}; tuning " + ', '.join(
+        f'{k.split(".", 1)[1]}={v}' for k, v in result['tuning'].items()))
+    for name, row in result['windows'].items():
+        print(f"  {name:11s} q err max {_fmt(row['q_err_max_rad'])} rad   qd err max "
+              f"{_fmt(row['qd_err_max_rad_s'])} rad/s   F err max {row['force_err_max_n']:.3g} N"
+              f"  rms {row['force_err_rms_n']:.3g} N")
+    return 0
+
+
+def cmd_bag_recover(args) -> int:
+    """Salvage the complete chunks of a bag whose recorder died."""
+    from ..bag.recover import recover
+    counts = recover(args.src, args.dst)
+    print(f'recovered {sum(counts.values())} messages into {args.dst}: ' + ', '.join(
+        f'{t} {n}' for t, n in sorted(counts.items())))
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog='flexjoint', description=__doc__.splitlines()[1])
     sub = parser.add_subparsers(dest='command', required=True)
@@ -101,6 +133,25 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument('--json', action='store_true', help='print the table as JSON')
     p.add_argument('--no-report', action='store_true', help='write no figures')
     p.set_defaults(func=cmd_run)
+
+    p = sub.add_parser('replay', help='re-estimate a recorded bag with a new observer tuning')
+    p.add_argument('bag', type=Path, help='recorded bag directory')
+    p.add_argument('--params', type=Path, default=None,
+                   help="ROS parameter file with the observer's new tuning")
+    p.add_argument('-p', action='append', default=[], metavar='NAME:=VALUE',
+                   help='one observer parameter (a, G, ..., robot.<field>); repeatable')
+    p.add_argument('--case', default=None,
+                   help='re-derive the measurements of another case from the truth')
+    p.add_argument('--out', type=Path, default=None, help='write a new bag with the estimates')
+    p.add_argument('--json', action='store_true', help='print the result as JSON')
+    p.set_defaults(func=cmd_replay)
+
+    p = sub.add_parser('bag', help='bag utilities')
+    bag_sub = p.add_subparsers(dest='bag_command', required=True)
+    q = bag_sub.add_parser('recover', help='salvage the complete chunks of a broken bag')
+    q.add_argument('src', type=Path)
+    q.add_argument('dst', type=Path)
+    q.set_defaults(func=cmd_bag_recover)
     return parser
 
 
@@ -108,7 +159,7 @@ def main(argv=None) -> int:
     args = build_parser().parse_args(argv)
     try:
         return args.func(args)
-    except (ValueError, FileNotFoundError) as error:
+    except (ValueError, FileNotFoundError, OSError) as error:
         print(f'flexjoint {args.command}: {error}', file=sys.stderr)
         return 2
 

@@ -1,0 +1,177 @@
+"""
+``flexjoint replay``: re-estimate a recorded run with another observer tuning.
+
+Reads the measurement and command topics of a recorded bag (or, with
+``--case``, re-derives the measurements of another case from the recorded
+truth), runs the observer core with the new tuning and reports the metrics
+against the recorded ground truth, optionally writing a new bag with the new
+estimates beside the recorded ones (docs/interfaces.md, Replay).
+"""
+
+from dataclasses import fields
+
+import numpy as np
+import yaml
+
+from ..bag import reader
+from ..bag.writer import BagWriter, typestore
+from ..core import metrics
+from ..core.observer import ObserverParams
+from ..core.robot import RobotParams
+from ..core.scenario import ENCODER_CASES, load_parameter_files
+from ..core.simulation import measure, observe_measurements
+from ..core.timebase import ns_to_s, period_ns
+from ..ros import topics
+from .analysis import windows_of
+from .bagdata import _abs, history_of, run_info, scenario_of
+
+OBSERVER_FIELDS = {f.name for f in fields(ObserverParams)}
+ROBOT_FIELDS = {f.name for f in fields(RobotParams)}
+RECORDED_PREFIX = '/recorded'
+TRUTH_TOPICS = (topics.PLANT_JOINT_STATES, topics.PLANT_MOTOR_STATES, topics.PROCESS_WRENCH,
+                topics.ENCODER_JOINT_STATES, topics.MOTOR_TORQUE, topics.CLOCK,
+                topics.RUN_INFO)
+
+
+class ReplayError(ValueError):
+    """A replay request that cannot run; the message names the parameter or topic."""
+
+
+def canonical_name(name: str) -> str:
+    """Map 'a' to 'observer.a'; keep 'observer.a', 'robot.<field>'; else ReplayError."""
+    if name in OBSERVER_FIELDS:
+        return f'observer.{name}'
+    prefix, _, field = name.partition('.')
+    if (prefix == 'observer' and field in OBSERVER_FIELDS) or \
+            (prefix == 'robot' and field in ROBOT_FIELDS):
+        return name
+    raise ReplayError(f'unknown observer parameter {name!r} (known: '
+                      f'{", ".join(sorted(OBSERVER_FIELDS))}, robot.<Table 1 field>)')
+
+
+def parse_assignments(items) -> dict:
+    """Parse ['a:=1500', 'G:=2'] to {'observer.a': 1500, 'observer.G': 2} (YAML values)."""
+    out = {}
+    for item in items or ():
+        name, sep, text = item.partition(':=')
+        if not sep:
+            raise ReplayError(f'-p {item!r}: expected NAME:=VALUE')
+        out[canonical_name(name.strip())] = yaml.safe_load(text)
+    return out
+
+
+def tuning_from_file(path) -> dict:
+    """Return observer.* and robot.* of the observer's section of a ROS parameter file."""
+    try:
+        values = load_parameter_files([path], 'observer')
+    except (OSError, ValueError, yaml.YAMLError) as error:
+        raise ReplayError(f'--params {path}: {error}') from None
+    return {k: v for k, v in values.items() if k.split('.', 1)[0] in ('observer', 'robot')}
+
+
+def resolve_tuning(recorded: dict, changes: dict) -> tuple:
+    """Return (ObserverParams, RobotParams, observer.* dict) of the recorded tuning + changes."""
+    merged = dict(recorded)
+    merged.update(changes)
+    obs = {k.split('.', 1)[1]: v for k, v in merged.items() if k.startswith('observer.')}
+    rob = {k.split('.', 1)[1]: v for k, v in merged.items() if k.startswith('robot.')}
+    try:
+        params = ObserverParams.from_dict(obs)
+        robot = RobotParams.from_dict(rob)
+    except (ValueError, TypeError) as error:
+        raise ReplayError(f'bad tuning: {error}') from None
+    return params, robot, {f'observer.{k}': v for k, v in sorted(obs.items())}
+
+
+def recorded_tuning(bag) -> dict:
+    """Return the observer node's observer.* and robot.* parameters in the bag's run_info."""
+    params = run_info(bag)['node_parameters']['observer']
+    return {k: v for k, v in params.items() if k.split('.', 1)[0] in ('observer', 'robot')}
+
+
+def replay(bag, changes: dict = None, case: str = None) -> dict:
+    """
+    Re-estimate a bag with a new tuning; return the result dict (and the arrays).
+
+    ``{"case", "tuning", "windows": {WINDOW: {METRIC: ..}}}`` plus, under
+    ``"_estimates"``, (est_q, est_qd, est_force) for writing a bag.
+    """
+    scenario = scenario_of(bag)
+    history = history_of(bag)
+    params, robot, tuning = resolve_tuning(recorded_tuning(bag), changes or {})
+    if case is None:
+        case = scenario.encoder_case
+        q_meas, qd_meas = history.measured_q_m, history.measured_qd_m
+    elif case not in ENCODER_CASES:
+        raise ReplayError(f'--case must be one of {list(ENCODER_CASES)}, got {case!r}')
+    else:
+        q_meas, qd_meas = measure(history, scenario, case)
+    dt_s = ns_to_s(period_ns(scenario.control_period_s))
+    q_hat, qd_hat, f_hat = observe_measurements(q_meas, qd_meas, history.gamma_m, params,
+                                                robot, dt_s)
+    t_s, x = history.t_s, history.state
+    windows = windows_of(scenario, t_s)
+    result = {'case': case, 'tuning': tuning, 'window_times': windows, 'windows': {
+        name: metrics.window_metrics(t_s, x[:, :2], x[:, 2:4], history.force, q_hat, qd_hat,
+                                     f_hat, window)
+        for name, window in windows.items()}}
+    result['_estimates'] = (history, q_hat, qd_hat, f_hat, q_meas, robot)
+    return result
+
+
+def write_replay_bag(src, dst, result: dict) -> dict:
+    """
+    Write a new bag: the new estimates, the recorded ones under /recorded/..., the truth.
+
+    Truth, measurement and command topics are copied byte for byte; the new
+    estimates are serialized with rosbags' CDR serializer, every array filled.
+    """
+    from rosbags.typesys.stores.ros2_jazzy import (
+        builtin_interfaces__msg__Time as Time,
+        geometry_msgs__msg__Vector3 as Vector3,
+        geometry_msgs__msg__Wrench as Wrench,
+        geometry_msgs__msg__WrenchStamped as WStamped,
+        sensor_msgs__msg__JointState as JState,
+        std_msgs__msg__Header as Header,
+    )
+
+    history, q_hat, qd_hat, f_hat, q_meas, robot = result['_estimates']
+    src_bag = reader.open_bag(src)
+    store = typestore()
+    names = reader.read_joint_states(src_bag, _abs(topics.OBSERVER_JOINT_STATES))['names']
+    model_k = np.array(robot.joint_stiffness_nm_per_rad)
+    custom = dict(src_bag.custom_data)
+    custom['flexjoint_ros.replay'] = yaml.safe_dump({'case': result['case'],
+                                                     'tuning': result['tuning']})
+    with BagWriter(dst, custom) as out:
+        for topic in TRUTH_TOPICS + (topics.OBSERVER_JOINT_STATES, topics.ESTIMATED_WRENCH):
+            name = _abs(topic)
+            if name not in src_bag.topics:
+                continue
+            target = RECORDED_PREFIX + name if topic in (
+                topics.OBSERVER_JOINT_STATES, topics.ESTIMATED_WRENCH) else name
+            conn = out.add_topic(target, src_bag.topics[name])
+            raw = src_bag.raw_messages(name)
+            for i in np.argsort(raw.log_time_ns, kind='stable'):
+                out.write_raw(conn, int(raw.log_time_ns[i]), raw.message(i))
+        js = out.add_topic(_abs(topics.OBSERVER_JOINT_STATES), 'sensor_msgs/msg/JointState')
+        wr = out.add_topic(_abs(topics.ESTIMATED_WRENCH), 'geometry_msgs/msg/WrenchStamped')
+        effort = model_k * (q_meas - q_hat)
+        for k, stamp in enumerate(history.stamp_ns.tolist()):
+            header = Header(stamp=Time(sec=stamp // 1_000_000_000, nanosec=stamp % 1_000_000_000),
+                            frame_id='')
+            msg = JState(header=header, name=list(names), position=q_hat[k].copy(),
+                         velocity=qd_hat[k].copy(), effort=effort[k].copy())
+            out.write_raw(js, stamp, store.serialize_cdr(msg, 'sensor_msgs/msg/JointState'))
+            wheader = Header(stamp=header.stamp, frame_id=topics.TOOL_FRAME)
+            wmsg = WStamped(header=wheader, wrench=Wrench(
+                force=Vector3(x=float(f_hat[k, 0]), y=float(f_hat[k, 1]), z=0.0),
+                torque=Vector3(x=0.0, y=0.0, z=0.0)))
+            out.write_raw(wr, stamp, store.serialize_cdr(wmsg, 'geometry_msgs/msg/WrenchStamped'))
+    return reader.topic_counts(dst)
+
+
+def public(result: dict) -> dict:
+    """Return the JSON part of a replay result."""
+    return {'case': result['case'], 'tuning': result['tuning'], 'windows': result['windows']}
+
