@@ -47,15 +47,57 @@ def busy_udp_ports() -> set:
     return ports
 
 
-def free_domain_id(rng=random) -> int:
-    """Return a DDS domain id none of whose RTPS ports (7400 + 250 d ..) is bound here."""
+LOCK_DIR = Path(tempfile.gettempdir()) / 'flexjoint_ros_domains'
+
+
+class DomainLease:
+    """
+    A DDS domain id held for one run through an advisory lock file.
+
+    Free ports alone do not make a choice safe: two runners starting together
+    see the same free ports. Each runner therefore holds an exclusive
+    ``flock`` on ``<tmp>/flexjoint_ros_domains/<id>.lock`` for its whole run;
+    the kernel drops it when the process ends, however it ends.
+    """
+
+    def __init__(self, domain: int, stream):
+        self.domain = domain
+        self._stream = stream
+
+    @classmethod
+    def try_acquire(cls, domain: int):
+        import fcntl
+        LOCK_DIR.mkdir(parents=True, exist_ok=True)
+        stream = open(LOCK_DIR / f'{domain}.lock', 'a+')
+        try:
+            fcntl.flock(stream, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            stream.close()
+            return None
+        return cls(domain, stream)
+
+    def release(self) -> None:
+        if self._stream is not None:
+            self._stream.close()
+            self._stream = None
+
+
+def free_domain_id(rng=random) -> DomainLease:
+    """
+    Lease a DDS domain id that no runner holds and whose RTPS ports are unbound here.
+
+    The ports of domain d are 7400 + 250 d to 7400 + 250 d + 249 (RTPS defaults).
+    """
     busy = busy_udp_ports()
     candidates = list(range(1, 200))
     rng.shuffle(candidates)
     for domain in candidates:
         base = 7400 + 250 * domain
-        if not any(base <= p < base + 250 for p in busy):
-            return domain
+        if any(base <= p < base + 250 for p in busy):
+            continue
+        lease = DomainLease.try_acquire(domain)
+        if lease is not None:
+            return lease
     raise RunError('no free DDS domain id between 1 and 199')
 
 
@@ -213,13 +255,21 @@ def run_graph(scenario_file=None, bag_path: Path = None, duration_s=None,
               wait_subscribers: int = 0, timeout_s: float = None) -> Path:
     """Run the graph and return the bag directory; RunError names what failed."""
     overrides_file, _ = build_run(scenario_file, bag_path, duration_s, wait_subscribers)
-    domain = domain_id if domain_id is not None else free_domain_id()
-    env = dict(os.environ, ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
-    print(f'flexjoint run: ROS_DOMAIN_ID={domain}, bag {bag_path}', file=sys.stderr)
-    if single_process:
-        _run_single_process(scenario_file, overrides_file, env, timeout_s)
+    if domain_id is None:
+        lease = free_domain_id()
     else:
-        _run_processes(scenario_file, overrides_file, env, timeout_s)
+        # a fixed id is the user's choice; hold its lock if we can, so runners avoid it
+        lease = DomainLease.try_acquire(domain_id) or DomainLease(domain_id, None)
+    env = dict(os.environ, ROS_DOMAIN_ID=str(lease.domain),
+               ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
+    print(f'flexjoint run: ROS_DOMAIN_ID={lease.domain}, bag {bag_path}', file=sys.stderr)
+    try:
+        if single_process:
+            _run_single_process(scenario_file, overrides_file, env, timeout_s)
+        else:
+            _run_processes(scenario_file, overrides_file, env, timeout_s)
+    finally:
+        lease.release()
     return bag_path
 
 
