@@ -144,7 +144,7 @@ def _to_history(rows: list) -> History:
 
 
 def measure(history: History, scenario: Scenario, case: str) -> tuple:
-    """Measurements (q_m, qd_m), arrays (n, 2), of ``case`` re-derived from the true motor state."""
+    """Return the measurements (q_m, qd_m), arrays (n, 2), of ``case`` from the true state."""
     encoder = make_encoder(scenario, case)
     dt_s = ns_to_s(period_ns(scenario.control_period_s))
     rows = [encoder.step(q, qd, dt_s) for q, qd in zip(history.state[:, 4:6].tolist(),

@@ -47,6 +47,18 @@ def _report(history, scenario, table, out_dir) -> None:
     print(f'wrote {len(paths)} figures to {out_dir}', file=sys.stderr)
 
 
+def cmd_report(args) -> int:
+    """Write the figures and the summary of a recorded run."""
+    from .report import write_report
+    result = write_report(args.bag, args.out)
+    if args.json:
+        print(json.dumps({'figures': result['figures'], 'summary': result['summary'],
+                          'table': result['table']}, indent=2))
+    else:
+        print(f"wrote {len(result['figures'])} figures and {result['summary']}")
+    return 0
+
+
 def cmd_run(args) -> int:
     """Run the node graph, record the bag, print the table from the bag."""
     from ..core.scenario import load_scenario
@@ -66,13 +78,16 @@ def cmd_run(args) -> int:
     except RunError as error:
         print(f'flexjoint run: {error}', file=sys.stderr)
         return 1
-    history = history_of(bag)
-    scenario = scenario_of(bag)
-    table = paper_table(history, scenario)
+    if args.no_report:
+        table = paper_table(history_of(bag), scenario_of(bag))
+    else:
+        from .report import write_report
+        result = write_report(bag)
+        table = result['table']
+        print(f"report: {len(result['figures'])} figures and {result['summary']}",
+              file=sys.stderr)
     print(json.dumps(table, indent=2) if args.json else format_table(table))
-    print(f'bag: {bag} ({len(history)} steps)', file=sys.stderr)
-    if not args.no_report:
-        _report(history, scenario, table, bag / 'report')
+    print(f'bag: {bag}', file=sys.stderr)
     return 0
 
 
@@ -96,6 +111,25 @@ def cmd_replay(args) -> int:
         print(f"  {name:11s} q err max {_fmt(row['q_err_max_rad'])} rad   qd err max "
               f"{_fmt(row['qd_err_max_rad_s'])} rad/s   F err max {row['force_err_max_n']:.3g} N"
               f"  rms {row['force_err_rms_n']:.3g} N")
+    return 0
+
+
+def cmd_play(args) -> int:
+    """Publish a bag's measurements and commands to a live observer, lockstep or paced."""
+    from .play import play, PlayError
+
+    try:
+        result = play(args.bag, args.topics, args.rate, args.domain_id, args.timeout)
+    except PlayError as error:
+        print(f'flexjoint play: {error}', file=sys.stderr)
+        return 1
+    except KeyboardInterrupt:
+        print('flexjoint play: interrupted', file=sys.stderr)
+        return 130
+    nominal = f' (nominal {result["nominal_s"]:.3f} s)' if result['nominal_s'] else ''
+    print(f"flexjoint play: played {result['steps']} steps, "
+          f"{sum(result['messages'].values())} messages in {result['play_s']:.3f} s{nominal}; "
+          f"{len(result['estimates'])} estimates received", file=sys.stderr)
     return 0
 
 
@@ -145,6 +179,25 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument('--out', type=Path, default=None, help='write a new bag with the estimates')
     p.add_argument('--json', action='store_true', help='print the result as JSON')
     p.set_defaults(func=cmd_replay)
+
+    p = sub.add_parser('play', help='publish a bag to a live observer (lockstep or --rate)')
+    p.add_argument('bag', type=Path, help='recorded bag directory')
+    p.add_argument('--topics', nargs='+', default=None, metavar='T',
+                   help='topics to publish (default: /motor_encoder/joint_states '
+                   '/axis_controller/motor_torque); /clock always, one per step')
+    p.add_argument('--rate', type=float, default=None, metavar='R',
+                   help='pace to R x real time instead of waiting for each estimate')
+    p.add_argument('--domain-id', type=int, default=None,
+                   help="ROS_DOMAIN_ID (default: the environment's)")
+    p.add_argument('--timeout', type=float, default=10.0, metavar='S',
+                   help='steady-clock wait for the observer and for each estimate, s')
+    p.set_defaults(func=cmd_play)
+
+    p = sub.add_parser('report', help='figures and a summary of a recorded run')
+    p.add_argument('bag', type=Path, help='recorded bag directory')
+    p.add_argument('--out', type=Path, default=None, help='directory (default BAG/report)')
+    p.add_argument('--json', action='store_true', help='print the figure list and table')
+    p.set_defaults(func=cmd_report)
 
     p = sub.add_parser('bag', help='bag utilities')
     bag_sub = p.add_subparsers(dest='bag_command', required=True)

@@ -64,9 +64,7 @@ def write_figures(history, scenario, estimates: dict, windows: dict, out_dir) ->
     ref = np.array([scenario.path.tool_reference(float(t))[0] for t in t_s])
     paths = []
 
-    fig, ax = plt.subplots(figsize=(6, 6))
-    ax.plot(ref[:, 0], ref[:, 1], 'k--', lw=1.0, label='desired X_d')
-    ax.plot(tool[:, 0], tool[:, 1], color='tab:red', lw=0.8, label='real X_l (link side)')
+    fig, (ax, zoom) = plt.subplots(1, 2, figsize=(11, 5.5))
     wp = scenario.workpiece
     if scenario.process_model == 'milling':
         ef, en = np.array(wp.line_direction), np.array(wp.side_normal())
@@ -76,11 +74,35 @@ def write_figures(history, scenario, estimates: dict, windows: dict, out_dir) ->
             (wp.stock_end_m, wp.edge_offset_m + wp.stock_depth_m),
             (wp.stock_start_m, wp.edge_offset_m + wp.stock_depth_m))]
         ax.add_patch(plt.Polygon(corners, color='0.8', label='stock'))
+    for k in np.linspace(0, len(t_s) - 1, 3).astype(int):
+        q1 = x[k, 0]
+        elbow = (model.l1 * np.cos(q1), model.l1 * np.sin(q1))
+        ax.plot([0.0, elbow[0], tool[k, 0]], [0.0, elbow[1], tool[k, 1]], 'o-',
+                color='0.45', lw=2, ms=4, label='arm' if k == 0 else None)
+    ax.plot(ref[:, 0], ref[:, 1], 'k--', lw=1.0, label='desired X_d')
+    ax.plot(tool[:, 0], tool[:, 1], color='tab:red', lw=0.8, label='real X_l (link side)')
     ax.set_aspect('equal', adjustable='datalim')
     ax.set_xlabel('x (m)')
     ax.set_ylabel('y (m)')
-    ax.set_title('Tool path (base_link)')
-    ax.legend(loc='best')
+    ax.set_title('Tool path in base_link')
+    ax.legend(loc='lower left', fontsize=8)
+    ex, ey = scenario.path.line_direction
+    s_along = (ref[:, 0] - ref[0, 0]) * ex + (ref[:, 1] - ref[0, 1]) * ey
+    dev = tool - ref
+    zoom.plot(s_along * 1e3, (-dev[:, 0] * ey + dev[:, 1] * ex) * 1e3, color='tab:red',
+              lw=0.8, label='across (left normal)')
+    zoom.plot(s_along * 1e3, (dev[:, 0] * ex + dev[:, 1] * ey) * 1e3, color='tab:blue',
+              lw=0.8, label='along')
+    contact = [(s_along[np.searchsorted(t_s, w[0])] * 1e3,
+                     s_along[min(np.searchsorted(t_s, w[1]), len(t_s) - 1)] * 1e3)
+                    for n, w in windows.items() if n == 'whole_cut']
+    for lo, hi in contact:
+        zoom.axvspan(lo, hi, color='0.92', zorder=0, lw=0, label='in contact')
+    zoom.set_xlabel('distance along the tool line (mm)')
+    zoom.set_ylabel('real minus desired (mm)')
+    zoom.set_title('Deviation from the desired path')
+    zoom.grid(alpha=0.3)
+    zoom.legend(loc='best', fontsize=8)
     paths.append(_finish(fig, out_dir, 'tool_path.png'))
 
     along, across = metrics.tool_errors(model, x[:, :2], scenario.path, t_s)
@@ -141,7 +163,8 @@ def write_figures(history, scenario, estimates: dict, windows: dict, out_dir) ->
     paths.append(_finish(fig, out_dir, 'observer_force_error.png'))
 
     fig, axes = plt.subplots(2, 1, figsize=(8, 5), sharex=True)
-    case, est = next(iter(estimates.items()))
+    case = scenario.encoder_case if scenario.encoder_case in estimates else next(iter(estimates))
+    est = estimates[case]
     for axis, ax in enumerate(axes):
         _shade(ax, windows)
         ax.plot(t_s, est[2][:, axis], color='tab:green', lw=0.6, label=f'estimated ({case})')

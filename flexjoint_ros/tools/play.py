@@ -1,0 +1,332 @@
+"""
+``flexjoint play``: feed a recorded run's measurements and commands to a live observer.
+
+Publishes the played topics of a bag (default: the measurement
+``/motor_encoder/joint_states`` and the command ``/axis_controller/motor_torque``),
+with the recorded bytes unchanged, plus one ``/clock`` per step from the
+stamps, so that a running ``observer`` node (with another tuning, say)
+re-estimates the run live while another process records its output.
+
+A step is every message of one log time (= header stamp, docs/interfaces.md,
+Bags): its ``/clock`` first, then its messages in the order of ``--topics``.
+Both modes start only when the observer is ready (its ``flexjoint/ready`` flag
+``observer``, transient-local) and every publisher of the player, and its own
+reader of ``observer/joint_states``, has matched; the messages are otherwise
+lost to discovery.
+
+- lockstep (default): after a step with a measurement stamped t_k, wait for
+  the estimate stamped t_k before the next step. Nothing is dropped and the
+  result is deterministic; a steady-clock ``timeout_s`` names the silent topic.
+- ``rate``: pace the steps to ``rate`` x real time from the stamps, like
+  ``ros2 bag play --clock -r RATE``, without waiting for estimates.
+
+The observer's ``expected_subscribers`` should count the player's reader of
+``observer/joint_states`` beside any recorder's (``observer/joint_states=2``
+with one recorder): its ready flag then means every reader is matched.
+"""
+
+from dataclasses import dataclass, field
+import importlib
+import math
+import struct
+import sys
+import time
+
+import numpy as np
+import rclpy
+from rclpy.context import Context
+from rclpy.duration import Duration
+from rclpy.serialization import deserialize_message
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState
+from std_msgs.msg import String
+
+from ..bag import reader
+from ..core.timebase import ns_to_s
+from ..ros import qos, topics
+from ..ros.convert import ns_to_stamp
+from ..ros.spin import make_executor
+
+DEFAULT_TOPICS = ('/' + topics.ENCODER_JOINT_STATES, '/' + topics.MOTOR_TORQUE)
+MEASUREMENT = '/' + topics.ENCODER_JOINT_STATES
+ESTIMATE = '/' + topics.OBSERVER_JOINT_STATES
+OBSERVER = 'observer'
+DEFAULT_TIMEOUT_S = 10.0
+PROGRESS_PERIOD_S = 2.0
+_SPIN_S = 0.05
+
+
+class PlayError(RuntimeError):
+    """A play that could not finish; the one-line message names the topic at fault."""
+
+
+@dataclass
+class Steps:
+    """A bag's played messages, grouped by log time into steps."""
+
+    types: dict                       # topic -> message type name
+    stamp_ns: list                    # per step: its log time
+    messages: list                    # per step: [(topic, CDR bytes), ...]
+    measured: list                    # per step: True if it holds a measurement
+    counts: dict = field(default_factory=dict)
+
+    def __len__(self) -> int:
+        return len(self.stamp_ns)
+
+
+def topic_names(names) -> tuple:
+    """Return the played topics as absolute names, in order, each once; ValueError if bad."""
+    out = []
+    for name in names or DEFAULT_TOPICS:
+        name = name if name.startswith('/') else '/' + name
+        if name == topics.CLOCK:
+            raise ValueError('--topics: /clock is published from the stamps; leave it out')
+        if name not in out:
+            out.append(name)
+    return tuple(out)
+
+
+def load_steps(bag, names=None) -> Steps:
+    """Read the played topics of ``bag``; group them into steps (log time, then topic order)."""
+    bag = reader.open_bag(bag)
+    names = topic_names(names)
+    times, ranks, raws, counts = [], [], [], {}
+    for rank, name in enumerate(names):
+        bag.check_topic(name)
+        raw = bag.raw_messages(name)
+        times.append(np.asarray(raw.log_time_ns, dtype=np.int64))
+        ranks.append(np.full(len(raw.length), rank))
+        raws.append(raw)
+        counts[name] = len(raw.length)
+    if not sum(counts.values()):
+        raise ValueError(f'bag {bag.path} has no message on {", ".join(names)}')
+    time_all = np.concatenate(times)
+    rank_all = np.concatenate(ranks)
+    index_all = np.concatenate([np.arange(len(t)) for t in times])
+    order = np.lexsort((index_all, rank_all, time_all))   # by time, topic, file order
+    stamps, messages, measured = [], [], []
+    last = None
+    for i in order.tolist():
+        stamp, rank = int(time_all[i]), int(rank_all[i])
+        if stamp != last:
+            stamps.append(stamp)
+            messages.append([])
+            measured.append(False)
+            last = stamp
+        messages[-1].append((names[rank], raws[rank].message(int(index_all[i]))))
+        measured[-1] = measured[-1] or names[rank] == MEASUREMENT
+    return Steps({n: bag.topics[n] for n in names}, stamps, messages, measured, counts)
+
+
+def message_class(type_name: str):
+    """Import the class of a message type name such as ``sensor_msgs/msg/JointState``."""
+    package, kind, name = type_name.split('/')
+    try:
+        return getattr(importlib.import_module(f'{package}.{kind}'), name)
+    except (ImportError, AttributeError):
+        raise ValueError(f'message type {type_name} is not installed') from None
+
+
+def cdr_stamp_ns(data: bytes) -> int:
+    """Return the header stamp of a serialized stamped message (CDR, either byte order)."""
+    sec, nanosec = struct.unpack_from('<iI' if data[1] & 1 else '>iI', data, 4)
+    return sec * 1_000_000_000 + nanosec
+
+
+class Player:
+    """The player's node: the played topics' publishers, /clock, the ready flag, estimates."""
+
+    def __init__(self, context, types: dict, observer: str = OBSERVER):
+        self.node = rclpy.create_node('flexjoint_play', context=context)
+        self.observer = observer
+        self.observer_ready = False
+        self.estimates = []
+        self.received = set()
+        # Created before the ready reader: discovery announces a participant's endpoints
+        # in order, so the observer has matched this reader once the ready flag comes in.
+        self.estimate_sub = self.node.create_subscription(
+            JointState, ESTIMATE, self._on_estimate, qos.KEEP_ALL, raw=True)
+        self.publishers = {}
+        self.raw = {}
+        for name, type_name in types.items():
+            msg_type = message_class(type_name)
+            self.publishers[name] = self.node.create_publisher(msg_type, name, qos.KEEP_ALL)
+            self.raw[name] = True
+        self.clock_pub = self.node.create_publisher(Clock, topics.CLOCK, qos.KEEP_ALL)
+        self.ready_sub = self.node.create_subscription(String, '/' + topics.READY,
+                                                       self._on_ready, qos.READY)
+
+    def _on_ready(self, msg) -> None:
+        if msg.data == self.observer:
+            self.observer_ready = True
+
+    def _on_estimate(self, data: bytes) -> None:
+        stamp = cdr_stamp_ns(data)
+        self.estimates.append(stamp)
+        self.received.add(stamp)
+
+    def missing(self) -> list:
+        """List what the start waits for, as readable strings."""
+        out = []
+        if not self.observer_ready:
+            out.append(f'/{topics.READY}: no ready flag {self.observer!r} (is the observer '
+                       'up on this domain, with its expected_subscribers met?)')
+        for name, pub in self.publishers.items():
+            if pub.get_subscription_count() < 1:
+                out.append(f'{name}: no subscriber')
+        if self.estimate_sub.get_publisher_count() < 1:
+            out.append(f'{ESTIMATE}: no publisher')
+        return out
+
+    def publish_step(self, stamp_ns: int, messages) -> None:
+        self.clock_pub.publish(Clock(clock=ns_to_stamp(stamp_ns)))
+        for name, data in messages:
+            pub = self.publishers[name]
+            if self.raw[name]:
+                try:
+                    pub.publish(data)
+                    continue
+                except (TypeError, AttributeError, NotImplementedError, RuntimeError):
+                    self.raw[name] = False   # no serialized publishing: deserialize from now on
+            pub.publish(deserialize_message(data, pub.msg_type))
+
+    def unacked(self, timeout_s: float) -> list:
+        """Topics whose publisher has not had every sample acknowledged within the time."""
+        out = []
+        for name, pub in list(self.publishers.items()) + [(topics.CLOCK, self.clock_pub)]:
+            if pub.get_subscription_count() and not pub.wait_for_all_acked(
+                    Duration(nanoseconds=int(timeout_s * 1e9))):
+                out.append(name)
+        return out
+
+    def destroy(self) -> None:
+        self.node.destroy_node()
+
+
+class _Progress:
+    """One line on stderr every PROGRESS_PERIOD_S of wall time."""
+
+    def __init__(self, steps: Steps, stream):
+        self.steps = steps
+        self.stream = stream
+        self.started = self.last_time = time.monotonic()
+        self.last_step = 0
+
+    def report(self, step: int, estimates: int, force: bool = False) -> None:
+        now = time.monotonic()
+        if not force and now - self.last_time < PROGRESS_PERIOD_S:
+            return
+        if self.stream is not None:
+            n = len(self.steps)
+            rate = (step - self.last_step) / max(now - self.last_time, 1e-9)
+            sim_s = ns_to_s(self.steps.stamp_ns[min(step, n) - 1]) if step else 0.0
+            print(f'  step {step:>7d} / {n} ({100.0 * step / n:5.1f} %)  sim t {sim_s:7.4f} s  '
+                  f'{rate:7.0f} steps/s  estimates {estimates}  '
+                  f'wall {now - self.started:6.1f} s', file=self.stream, flush=True)
+        self.last_time, self.last_step = now, step
+
+
+def _wait_ready(player: Player, executor, timeout_s: float) -> None:
+    deadline = time.monotonic() + timeout_s
+    while True:
+        missing = player.missing()
+        if not missing:
+            return
+        if time.monotonic() > deadline:
+            raise PlayError(f'not ready after {timeout_s:g} s: ' + '; '.join(missing))
+        executor.spin_once(timeout_sec=_SPIN_S)
+
+
+def _wait_estimate(player: Player, executor, stamp_ns: int, step: int, timeout_s: float,
+                   progress) -> None:
+    if stamp_ns in player.received:
+        return
+    deadline = time.monotonic() + timeout_s
+    while stamp_ns not in player.received:
+        now = time.monotonic()
+        if now > deadline:
+            raise PlayError(f'no estimate stamped {ns_to_s(stamp_ns):.4f} s (step {step}) on '
+                            f'{ESTIMATE} within {timeout_s:g} s')
+        executor.spin_once(timeout_sec=min(_SPIN_S, deadline - now))
+        progress.report(step, len(player.estimates))
+
+
+def _wait_until(executor, due: float, player, step, progress) -> None:
+    """Spin until the monotonic time ``due``; spin once at least, so estimates drain."""
+    while True:
+        remaining = due - time.monotonic()
+        executor.spin_once(timeout_sec=max(0.0, min(_SPIN_S, remaining)))
+        progress.report(step, len(player.estimates))
+        if remaining <= 0.0 or time.monotonic() >= due:
+            return
+
+
+def play(bag, names=None, rate: float = None, domain_id: int = None,
+         timeout_s: float = DEFAULT_TIMEOUT_S, stream=sys.stderr,
+         observer: str = OBSERVER) -> dict:
+    """
+    Play ``bag`` to a live observer; return what was played.
+
+    Lockstep unless ``rate`` (x real time) is given. ``domain_id`` None: the
+    environment's ROS_DOMAIN_ID. Raises PlayError (naming the topic) when the
+    observer is not ready or an estimate does not come within ``timeout_s``
+    (steady clock), ValueError for a bad bag or argument. The result:
+    ``steps``, ``messages`` ({topic: count}), ``estimates`` (stamps received
+    on observer/joint_states, in arrival order), ``ready_s``, ``play_s`` (wall
+    time of the steps), ``nominal_s`` (sim time span / rate, or None), ``unacked``
+    (topics with samples not acknowledged at the end, rate mode).
+    """
+    if rate is not None and not (math.isfinite(rate) and rate > 0.0):
+        raise ValueError(f'--rate must be a positive number, got {rate!r}')
+    if not timeout_s > 0.0:
+        raise ValueError(f'--timeout must be > 0, got {timeout_s!r}')
+    steps = load_steps(bag, names)
+    for type_name in steps.types.values():
+        message_class(type_name)
+    context = Context()
+    if domain_id is None:
+        rclpy.init(context=context)
+    else:
+        rclpy.init(context=context, domain_id=int(domain_id))
+    player = executor = None
+    try:
+        executor = make_executor(context)
+        player = Player(context, steps.types, observer)
+        executor.add_node(player.node)
+        if stream is not None:
+            mode = f'rate {rate:g}' if rate is not None else 'lockstep'
+            print(f'flexjoint play: {len(steps)} steps of {", ".join(steps.types)} '
+                  f'({mode}, ROS_DOMAIN_ID={context.get_domain_id()})',
+                  file=stream, flush=True)
+        started = time.monotonic()
+        _wait_ready(player, executor, timeout_s)
+        ready_s = time.monotonic() - started
+        progress = _Progress(steps, stream)
+        t0_ns = steps.stamp_ns[0]
+        play_start = time.monotonic()
+        for k, (stamp_ns, messages) in enumerate(zip(steps.stamp_ns, steps.messages)):
+            if rate is not None:
+                _wait_until(executor, play_start + ns_to_s(stamp_ns - t0_ns) / rate, player,
+                            k, progress)
+            player.publish_step(stamp_ns, messages)
+            if rate is None and steps.measured[k]:
+                _wait_estimate(player, executor, stamp_ns, k, timeout_s, progress)
+            else:
+                progress.report(k + 1, len(player.estimates))
+        play_s = time.monotonic() - play_start
+        progress.report(len(steps), len(player.estimates), force=True)
+        unacked = player.unacked(timeout_s) if rate is not None else []
+        if unacked and stream is not None:
+            print(f'flexjoint play: warning: {", ".join(unacked)}: not every sample '
+                  f'acknowledged within {timeout_s:g} s', file=stream, flush=True)
+        span_s = ns_to_s(steps.stamp_ns[-1] - t0_ns)
+        return {'steps': len(steps), 'messages': dict(steps.counts),
+                'estimates': list(player.estimates), 'ready_s': ready_s, 'play_s': play_s,
+                'nominal_s': span_s / rate if rate is not None else None,
+                'unacked': unacked}
+    finally:
+        if executor is not None:
+            executor.shutdown()
+        if player is not None:
+            player.destroy()
+        rclpy.try_shutdown(context=context)

@@ -1,0 +1,60 @@
+"""
+``flexjoint report``: the figures of a recorded run and a short summary against the paper.
+
+Writes every figure of :data:`~flexjoint_ros.tools.plots.FIGURES` and
+``summary.md`` (the paper table of the bag, each figure the paper states beside
+ours) into the output directory, default ``<BAG>/report/``.
+"""
+
+from pathlib import Path
+
+from .analysis import case_estimates, CASES, format_table, PAPER, paper_table
+from .bagdata import history_of, scenario_of
+from .plots import FIGURES, write_figures
+
+
+def summary_markdown(table: dict, bag) -> str:
+    """Markdown summary: run, windows, the metrics table against the paper's figures."""
+    lines = [f'# Run report: {Path(bag).name}', '',
+             f"Scenario `{table['scenario']}`, closed loop with `{table['closed_loop_case']}` "
+             'measurements. Per-axis values are axis 1 / axis 2.', '']
+    if 'steady_force_n' in table:
+        f = table['steady_force_n']
+        lines += [f"Steady-cut force: F_x = {f['x']:.2f} N, F_y = {f['y']:.2f} N "
+                  f"(paper: F_y about {PAPER['steady_force_y_n']:.0f} N).", '']
+    lines += ['| case | source | window | q err max (rad) | qd err max (rad/s) | '
+              'F err max (N) | F err RMS (N) | paper (q, qd, F) |',
+              '|---|---|---|---|---|---|---|---|']
+    for case, per_window in table['cases'].items():
+        paper = PAPER.get(case)
+        ref = (f"{paper['q_err_rad']:.0e} rad, {paper['qd_err_rad_s']:.0e} rad/s, "
+               f"{paper['force_err_n']:.0f} N" if paper else 'no claim')
+        for name, row in per_window.items():
+            q = ' / '.join(f'{v:.2e}' for v in row['q_err_max_rad'])
+            qd = ' / '.join(f'{v:.2e}' for v in row['qd_err_max_rad_s'])
+            lines.append(f"| {case} | {table['sources'][case]} | {name} | {q} | {qd} | "
+                         f"{row['force_err_max_n']:.3g} | {row['force_err_rms_n']:.3g} | {ref} |")
+    first = next(iter(table['cases'].values()))
+    lines += ['', '| window | joint tracking max (rad) | tool along max (m) | '
+              'tool across max (m) | paper |', '|---|---|---|---|---|']
+    for name, row in first.items():
+        joint = ' / '.join(f'{v:.2e}' for v in row['q_track_err_max_rad'])
+        lines.append(f"| {name} | {joint} | {row['tool_err_along_max_m']:.2e} | "
+                     f"{row['tool_err_across_max_m']:.2e} | 1e-4 along, 1e-6 across |")
+    lines += ['', 'Why figures differ from the paper: `docs/results.md`.', '', '## Figures', '']
+    lines += [f'- [{name}]({name}): {text}' for name, text in FIGURES.items()]
+    lines += ['', '```', format_table(table), '```', '']
+    return '\n'.join(lines)
+
+
+def write_report(bag, out_dir=None) -> dict:
+    """Write the figures and summary.md; return {'table': .., 'figures': [...], 'summary': ..}."""
+    out_dir = Path(out_dir) if out_dir else Path(bag) / 'report'
+    history = history_of(bag)
+    scenario = scenario_of(bag)
+    table = paper_table(history, scenario)
+    estimates = {case: case_estimates(history, scenario, case) for case in CASES}
+    figures = write_figures(history, scenario, estimates, table['windows'], out_dir)
+    summary = out_dir / 'summary.md'
+    summary.write_text(summary_markdown(table, bag), encoding='utf-8')
+    return {'table': table, 'figures': [str(p) for p in figures], 'summary': str(summary)}

@@ -1,0 +1,149 @@
+"""Report, replay and bad bags on a bag recorded by the real graph."""
+
+import json
+import os
+import shutil
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from flexjoint_ros.bag import reader
+from flexjoint_ros.tools.bagdata import history_of
+from flexjoint_ros.tools.plots import FIGURES
+from flexjoint_ros.tools.replay import parse_assignments, replay, ReplayError
+from flexjoint_ros.tools.report import write_report
+
+
+def cli(*args, timeout=120):
+    return subprocess.run([sys.executable, '-m', 'flexjoint_ros.tools.cli', *map(str, args)],
+                          capture_output=True, text=True, timeout=timeout,
+                          env=dict(os.environ, MPLBACKEND='Agg'))
+
+
+def test_report_writes_every_listed_figure(recorded_bag, tmp_path):
+    result = write_report(recorded_bag, tmp_path / 'report')
+    for name in FIGURES:
+        path = tmp_path / 'report' / name
+        assert path.stat().st_size > 10_000, name
+        assert path.read_bytes()[:8] == b'\x89PNG\r\n\x1a\n'
+    summary = (tmp_path / 'report' / 'summary.md').read_text()
+    assert 'paper' in summary and '| exact |' in summary
+    assert set(result['table']['cases']) == {'exact', 'quantized_exact_speed',
+                                             'quantized_fd_speed'}
+
+
+def test_replay_with_the_recorded_tuning_reproduces_the_recorded_estimates(recorded_bag):
+    result = replay(recorded_bag, {})
+    history, q_hat, qd_hat, f_hat = result['_estimates'][:4]
+    assert np.array_equal(q_hat, history.est_q)
+    assert np.array_equal(qd_hat, history.est_qd)
+    assert np.array_equal(f_hat, history.est_force)
+    assert result['tuning']['observer.a'] == 2000.0
+
+
+def test_replay_with_another_gain_changes_the_estimates(recorded_bag):
+    slow = replay(recorded_bag, parse_assignments(['a:=800']))
+    assert slow['tuning']['observer.a'] == 800
+    fast = replay(recorded_bag, {})
+    assert slow['windows']['entry']['q_err_max_rad'][1] > \
+        fast['windows']['entry']['q_err_max_rad'][1]
+
+
+def test_replay_cli_json_and_out_bag(recorded_bag, tmp_path):
+    out = tmp_path / 'replayed'
+    result = cli('replay', recorded_bag, '-p', 'a:=1500', '--case', 'exact', '--json',
+                 '--out', out)
+    assert result.returncode == 0, result.stderr
+    doc = json.loads(result.stdout)
+    assert doc['case'] == 'exact' and doc['tuning']['observer.a'] == 1500
+    assert set(doc['windows']) == {'entry', 'steady_cut', 'whole_cut'}
+    counts = reader.topic_counts(out)
+    n = len(history_of(recorded_bag))
+    for topic in ('/observer/joint_states', '/estimated_wrench', '/recorded/estimated_wrench',
+                  '/recorded/observer/joint_states', '/plant/joint_states'):
+        assert counts[topic] == n, topic
+    new = reader.read_wrenches(out, '/estimated_wrench')
+    replayed = replay(recorded_bag, {'observer.a': 1500}, 'exact')['_estimates'][3]
+    assert np.array_equal(new['force'][:, :2], replayed)
+
+
+@pytest.mark.parametrize('args, words', [
+    (['-p', 'bogus:=1'], 'bogus'),
+    (['-p', 'a:=fast'], 'a must be a number'),
+    (['-p', 'G:=0.5'], 'G'),
+    (['--case', 'nonsense'], 'nonsense'),
+])
+def test_replay_errors_are_one_line(recorded_bag, args, words):
+    result = cli('replay', recorded_bag, *args)
+    assert result.returncode == 2
+    assert words in result.stderr
+    assert 'Traceback' not in result.stderr
+    assert len(result.stderr.strip().splitlines()) == 1
+
+
+def test_parse_assignments_rejects_malformed():
+    with pytest.raises(ReplayError, match='NAME:=VALUE'):
+        parse_assignments(['a=5'])
+
+
+def _broken_copies(recorded_bag, tmp_path):
+    cases = {}
+    no_meta = tmp_path / 'no_metadata'
+    shutil.copytree(recorded_bag, no_meta)
+    (no_meta / 'metadata.yaml').unlink()
+    cases['no_metadata'] = (no_meta, 'metadata.yaml')
+    empty = tmp_path / 'empty'
+    empty.mkdir()
+    cases['empty'] = (empty, 'metadata.yaml')
+    truncated = tmp_path / 'truncated'
+    shutil.copytree(recorded_bag, truncated)
+    mcap = next(truncated.glob('*.mcap'))
+    data = mcap.read_bytes()
+    mcap.write_bytes(data[:len(data) // 2])
+    cases['no_summary'] = (truncated, 'recover')
+    corrupt = tmp_path / 'corrupt'
+    shutil.copytree(recorded_bag, corrupt)
+    mcap = next(corrupt.glob('*.mcap'))
+    data = bytearray(mcap.read_bytes())
+    middle = len(data) // 3
+    data[middle:middle + 64] = bytes(64)
+    mcap.write_bytes(bytes(data))
+    cases['corrupt_chunk'] = (corrupt, str(corrupt.name))
+    return cases
+
+
+@pytest.mark.parametrize('command', ['report', 'replay'])
+def test_bad_bags_get_one_line_errors(recorded_bag, tmp_path, command):
+    for name, (bag, words) in _broken_copies(recorded_bag, tmp_path / command).items():
+        result = cli(command, bag)
+        assert result.returncode == 2, (name, result.stderr[-2000:])
+        assert 'Traceback' not in result.stderr, name
+        assert words in result.stderr, (name, result.stderr)
+
+
+def test_a_bag_of_another_graph_is_named(tmp_path):
+    from flexjoint_ros.bag.writer import BagWriter
+    bag = tmp_path / 'other_graph'
+    with BagWriter(bag) as writer:
+        conn = writer.add_topic('/chatter', 'std_msgs/msg/String')
+        writer.write_raw(conn, 1, b'\x00\x01\x00\x00\x03\x00\x00\x00hi\x00\x00')
+    result = cli('report', bag)
+    assert result.returncode == 2
+    assert 'not a flexjoint_ros bag' in result.stderr or 'no topic' in result.stderr
+
+
+def test_recover_cli_salvages_a_truncated_bag(recorded_bag, tmp_path):
+    truncated = tmp_path / 'cut'
+    shutil.copytree(recorded_bag, truncated)
+    (truncated / 'metadata.yaml').unlink()
+    mcap = next(truncated.glob('*.mcap'))
+    data = mcap.read_bytes()
+    mcap.write_bytes(data[:int(len(data) * 0.7)])
+    result = cli('bag', 'recover', truncated, tmp_path / 'saved')
+    assert result.returncode == 0, result.stderr
+    counts = reader.topic_counts(tmp_path / 'saved')
+    assert 0 < counts['/plant/joint_states'] < len(history_of(recorded_bag))
+    from flexjoint_ros.tools.bagdata import run_info
+    assert run_info(tmp_path / 'saved')['node_parameters']['observer']['observer.a'] == 2000.0
