@@ -88,7 +88,7 @@ def format_table(table: dict) -> str:
                      f"(paper: F_y about {PAPER['steady_force_y_n']:.0f} N)")
     for name, (t0, t1) in table['windows'].items():
         lines.append(f'window {name:11s} {t0:7.4f} s .. {t1:7.4f} s')
-    header = f"{'case / window':34s} {'q err max rad':>19s} {'qd err max rad/s':>19s} " \
+    header = f"{'case [source] window':46s} {'q err max rad':>19s} {'qd err max rad/s':>19s} " \
              f"{'F err max N':>11s} {'F err rms N':>11s}  paper (q, qd, F)"
     lines += ['', header, '-' * len(header)]
     for case, per_window in table['cases'].items():
@@ -96,8 +96,8 @@ def format_table(table: dict) -> str:
         ref = (f"{paper['q_err_rad']:.0e}, {paper['qd_err_rad_s']:.0e}, "
                f"{paper['force_err_n']:.0f}" if paper else 'no claim')
         for name, row in per_window.items():
-            label = f"{case} [{table['sources'][case][:8]}] {name}"
-            lines.append(f"{label:34s} {_fmt(row['q_err_max_rad']):>19s} "
+            label = f"{case} [{table['sources'][case]}] {name}"
+            lines.append(f"{label:46s} {_fmt(row['q_err_max_rad']):>19s} "
                          f"{_fmt(row['qd_err_max_rad_s']):>19s} "
                          f"{row['force_err_max_n']:11.3g} {row['force_err_rms_n']:11.3g}  {ref}")
     first = next(iter(table['cases'].values()))
