@@ -50,6 +50,12 @@ def main_for(node_class, args=None) -> int:
         code = 2
     except (KeyboardInterrupt, ExternalShutdownException):
         code = getattr(node, 'exit_code', None) or 0
+    except Exception:  # noqa: BLE001 - decided by the context below
+        # SIGINT shuts the context down under a running callback, whose next publish
+        # then raises: that is a clean shutdown, not a failure.
+        if rclpy.ok():
+            raise
+        code = getattr(node, 'exit_code', None) or 0
     finally:
         if node is not None:
             close = getattr(node, 'close', None)

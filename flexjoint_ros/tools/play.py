@@ -60,6 +60,17 @@ class PlayError(RuntimeError):
     """A play that could not finish; the one-line message names the topic at fault."""
 
 
+def _spin(executor, timeout_s: float) -> None:
+    """
+    Spin once; raise KeyboardInterrupt once the context is shut down.
+
+    rclpy's SIGINT handler shuts the context down instead of raising.
+    """
+    if not executor.context.ok():
+        raise KeyboardInterrupt
+    executor.spin_once(timeout_sec=timeout_s)
+
+
 @dataclass
 class Steps:
     """A bag's played messages, grouped by log time into steps."""
@@ -190,14 +201,21 @@ class Player:
                     self.raw[name] = False   # no serialized publishing: deserialize from now on
             pub.publish(deserialize_message(data, pub.msg_type))
 
-    def unacked(self, timeout_s: float) -> list:
-        """Topics whose publisher has not had every sample acknowledged within the time."""
-        out = []
-        for name, pub in list(self.publishers.items()) + [(topics.CLOCK, self.clock_pub)]:
-            if pub.get_subscription_count() and not pub.wait_for_all_acked(
-                    Duration(nanoseconds=int(timeout_s * 1e9))):
-                out.append(name)
-        return out
+    def unacked(self, executor, timeout_s: float) -> list:
+        """
+        Wait until every sample is acknowledged; return the topics still unacknowledged.
+
+        Spins meanwhile, so that the estimates coming in never hold the observer up.
+        """
+        pending = dict(self.publishers, **{topics.CLOCK: self.clock_pub})
+        deadline = time.monotonic() + timeout_s
+        while pending and time.monotonic() < deadline:
+            pending = {name: pub for name, pub in pending.items()
+                       if pub.get_subscription_count()
+                       and not pub.wait_for_all_acked(Duration(nanoseconds=0))}
+            if pending:
+                _spin(executor, 0.01)
+        return list(pending)
 
     def destroy(self) -> None:
         self.node.destroy_node()
@@ -234,7 +252,7 @@ def _wait_ready(player: Player, executor, timeout_s: float) -> None:
             return
         if time.monotonic() > deadline:
             raise PlayError(f'not ready after {timeout_s:g} s: ' + '; '.join(missing))
-        executor.spin_once(timeout_sec=_SPIN_S)
+        _spin(executor, _SPIN_S)
 
 
 def _wait_estimate(player: Player, executor, stamp_ns: int, step: int, timeout_s: float,
@@ -245,20 +263,34 @@ def _wait_estimate(player: Player, executor, stamp_ns: int, step: int, timeout_s
     while stamp_ns not in player.received:
         now = time.monotonic()
         if now > deadline:
+            hint = '' if player.estimates else (
+                ' (an observer estimates each stamp once: restart it for another play)')
             raise PlayError(f'no estimate stamped {ns_to_s(stamp_ns):.4f} s (step {step}) on '
-                            f'{ESTIMATE} within {timeout_s:g} s')
-        executor.spin_once(timeout_sec=min(_SPIN_S, deadline - now))
+                            f'{ESTIMATE} within {timeout_s:g} s{hint}')
+        _spin(executor, min(_SPIN_S, deadline - now))
         progress.report(step, len(player.estimates))
 
 
-def _wait_until(executor, due: float, player, step, progress) -> None:
-    """Spin until the monotonic time ``due``; spin once at least, so estimates drain."""
-    while True:
-        remaining = due - time.monotonic()
-        executor.spin_once(timeout_sec=max(0.0, min(_SPIN_S, remaining)))
-        progress.report(step, len(player.estimates))
-        if remaining <= 0.0 or time.monotonic() >= due:
-            return
+class _Pacer:
+    """Hold each step until its due time (rate mode); drain the estimates meanwhile."""
+
+    DRAIN_PERIOD_S = 0.01
+
+    def __init__(self, executor, player: Player, progress):
+        self.executor, self.player, self.progress = executor, player, progress
+        self.last_spin = time.monotonic()
+
+    def wait_until(self, due: float, step: int) -> None:
+        """Spin until the monotonic time ``due``; behind time, spin only every 10 ms."""
+        now = time.monotonic()
+        if now >= due and now - self.last_spin < self.DRAIN_PERIOD_S:
+            return   # a spin costs about 0.1 ms: behind time, publish first
+        while True:
+            _spin(self.executor, max(0.0, min(_SPIN_S, due - now)))
+            now = self.last_spin = time.monotonic()
+            self.progress.report(step, len(self.player.estimates))
+            if now >= due:
+                return
 
 
 def play(bag, names=None, rate: float = None, domain_id: int = None,
@@ -281,6 +313,9 @@ def play(bag, names=None, rate: float = None, domain_id: int = None,
     if not timeout_s > 0.0:
         raise ValueError(f'--timeout must be > 0, got {timeout_s!r}')
     steps = load_steps(bag, names)
+    if rate is None and MEASUREMENT not in steps.types:
+        raise ValueError(f'lockstep waits for the estimate of each {MEASUREMENT} message: '
+                         'play that topic too, or give --rate')
     for type_name in steps.types.values():
         message_class(type_name)
     context = Context()
@@ -303,19 +338,18 @@ def play(bag, names=None, rate: float = None, domain_id: int = None,
         ready_s = time.monotonic() - started
         progress = _Progress(steps, stream)
         t0_ns = steps.stamp_ns[0]
+        pacer = _Pacer(executor, player, progress)
         play_start = time.monotonic()
         for k, (stamp_ns, messages) in enumerate(zip(steps.stamp_ns, steps.messages)):
             if rate is not None:
-                _wait_until(executor, play_start + ns_to_s(stamp_ns - t0_ns) / rate, player,
-                            k, progress)
+                pacer.wait_until(play_start + ns_to_s(stamp_ns - t0_ns) / rate, k)
             player.publish_step(stamp_ns, messages)
             if rate is None and steps.measured[k]:
                 _wait_estimate(player, executor, stamp_ns, k, timeout_s, progress)
-            else:
-                progress.report(k + 1, len(player.estimates))
+            progress.report(k + 1, len(player.estimates))
         play_s = time.monotonic() - play_start
         progress.report(len(steps), len(player.estimates), force=True)
-        unacked = player.unacked(timeout_s) if rate is not None else []
+        unacked = player.unacked(executor, timeout_s) if rate is not None else []
         if unacked and stream is not None:
             print(f'flexjoint play: warning: {", ".join(unacked)}: not every sample '
                   f'acknowledged within {timeout_s:g} s', file=stream, flush=True)
@@ -324,6 +358,10 @@ def play(bag, names=None, rate: float = None, domain_id: int = None,
                 'estimates': list(player.estimates), 'ready_s': ready_s, 'play_s': play_s,
                 'nominal_s': span_s / rate if rate is not None else None,
                 'unacked': unacked}
+    except Exception:
+        if not context.ok():   # SIGINT: rclpy shut the context down under a publish
+            raise KeyboardInterrupt from None
+        raise
     finally:
         if executor is not None:
             executor.shutdown()

@@ -1,0 +1,266 @@
+"""
+``flexjoint play`` against a live observer process, recorded by a subscriber here.
+
+A short run is recorded once; an observer with another tuning (observer.a
+1500 instead of 2000) runs in its own process on a private DDS domain; the
+recorded measurements and commands are played to it; this process records
+its output. Lockstep, the live estimates equal ``flexjoint replay``'s with the
+same tuning bit for bit; with ``--rate`` the play is paced and estimates come.
+"""
+
+import os
+from pathlib import Path
+import re
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+import rclpy
+from rclpy.context import Context
+import yaml
+
+from flexjoint_ros.ros import qos, topics
+from flexjoint_ros.ros.convert import stamp_to_ns
+from flexjoint_ros.ros.spin import make_executor
+from flexjoint_ros.tools.replay import replay
+from flexjoint_ros.tools.runner import free_domain_id, remove_stale_shm, shm_files
+
+REPO = Path(__file__).resolve().parents[2]
+CONFIG = REPO / 'config'
+DURATION_S = 0.3
+N_STEPS = int(round(DURATION_S / 1e-4)) + 1
+NEW_A = 1500.0
+GRACE_S = 5.0
+
+
+def _env(domain: int, tmp_path: Path, repo_on_path: bool = True) -> dict:
+    env = dict(os.environ, ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST',
+               ROS_LOG_DIR=str(tmp_path / 'ros_log'))
+    if repo_on_path:
+        env['PYTHONPATH'] = str(REPO) + os.pathsep + env.get('PYTHONPATH', '')
+    return env
+
+
+@pytest.fixture(scope='module')
+def bag(tmp_path_factory):
+    path = tmp_path_factory.mktemp('play') / 'recorded'
+    env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST',
+               PYTHONPATH=str(REPO) + os.pathsep + os.environ.get('PYTHONPATH', ''))
+    result = subprocess.run(
+        [sys.executable, '-m', 'flexjoint_ros.tools.cli', 'run', '--bag', str(path),
+         '--duration', str(DURATION_S), '--no-report', '--timeout', '120'],
+        capture_output=True, text=True, timeout=180, env=env, cwd=REPO)
+    assert result.returncode == 0, result.stderr[-3000:]
+    return path
+
+
+@pytest.fixture(scope='module')
+def replayed(bag):
+    return replay(bag, {'observer.a': NEW_A})
+
+
+def observer_command(tmp_path: Path) -> tuple:
+    """
+    Return (argv prefix, whether the repo must be on PYTHONPATH) to start the observer.
+
+    The installed console script when this interpreter's environment has the
+    package installed (the project's .venv), else the module from the repo.
+    """
+    script = os.path.join(sys.prefix, 'bin', 'observer')
+    if os.path.exists(script):
+        env = {k: v for k, v in os.environ.items() if k != 'PYTHONPATH'}
+        probe = subprocess.run([sys.executable, '-c', 'import flexjoint_ros'], cwd=tmp_path,
+                               env=env, capture_output=True, timeout=60)
+        if probe.returncode == 0:
+            return [script], False
+    return [sys.executable, '-m', 'flexjoint_ros.nodes.observer'], True
+
+
+class Recorder:
+    """A subscriber in this process (private context) of the observer's two outputs."""
+
+    def __init__(self, domain: int):
+        from geometry_msgs.msg import WrenchStamped
+        from sensor_msgs.msg import JointState
+
+        self.context = Context()
+        rclpy.init(context=self.context, domain_id=domain)
+        self.executor = make_executor(self.context)
+        self.node = rclpy.create_node('play_test_recorder', context=self.context)
+        self.executor.add_node(self.node)
+        self.states, self.wrenches, self.arrivals = [], [], []
+        self.node.create_subscription(JointState, topics.OBSERVER_JOINT_STATES,
+                                      self._on_state, qos.KEEP_ALL)
+        self.node.create_subscription(WrenchStamped, topics.ESTIMATED_WRENCH,
+                                      self._on_wrench, qos.KEEP_ALL)
+
+    def _on_state(self, msg) -> None:
+        self.states.append((stamp_to_ns(msg.header.stamp), tuple(msg.position),
+                            tuple(msg.velocity), tuple(msg.effort)))
+        self.arrivals.append(time.monotonic())
+
+    def _on_wrench(self, msg) -> None:
+        f = msg.wrench.force
+        self.wrenches.append((stamp_to_ns(msg.header.stamp), (f.x, f.y, f.z),
+                              msg.header.frame_id))
+
+    def spin_until(self, condition, timeout_s: float) -> bool:
+        deadline = time.monotonic() + timeout_s
+        while not condition():
+            if time.monotonic() > deadline:
+                return False
+            self.executor.spin_once(timeout_sec=0.01)
+        return True
+
+    def close(self) -> None:
+        self.executor.shutdown()
+        self.node.destroy_node()
+        rclpy.try_shutdown(context=self.context)
+
+
+class Live:
+    """The observer process with the new tuning, and the recorder, on one private domain."""
+
+    def __init__(self, tmp_path: Path):
+        self.tmp_path = tmp_path
+        self.lease = free_domain_id()      # held (a lock file) until close()
+        self.domain = self.lease.domain
+        params = tmp_path / 'new.yaml'
+        # observer/joint_states=2: the player's reader and the recorder's; the observer's
+        # ready flag then means both are matched, so neither misses the first estimates.
+        params.write_text(yaml.safe_dump({'observer': {'ros__parameters': {
+            'observer': {'a': NEW_A},
+            'expected_subscribers': [f'{topics.OBSERVER_JOINT_STATES}=2',
+                                     f'{topics.ESTIMATED_WRENCH}=1']}}}), encoding='utf-8')
+        argv, repo_on_path = observer_command(tmp_path)
+        argv = argv + ['--ros-args']
+        for path in (CONFIG / 'robot.yaml', CONFIG / 'scenario_paper.yaml',
+                     CONFIG / 'observer.yaml', params):
+            argv += ['--params-file', str(path)]
+        self.log_path = tmp_path / 'observer.log'
+        self.log = self.log_path.open('w')
+        self.observer = self.recorder = None
+        try:
+            self.observer = subprocess.Popen(
+                argv, env=_env(self.domain, tmp_path, repo_on_path), stdout=self.log,
+                stderr=subprocess.STDOUT, start_new_session=True)
+            self.recorder = Recorder(self.domain)
+        except BaseException:
+            self.close()
+            raise
+
+    def play(self, bag: Path, *extra: str, timeout_s: float = 60.0) -> str:
+        """Run ``flexjoint play`` while spinning the recorder; return its stderr."""
+        err_path = self.tmp_path / 'play.err'
+        with err_path.open('w') as err:
+            proc = subprocess.Popen(
+                [sys.executable, '-m', 'flexjoint_ros.tools.cli', 'play', str(bag),
+                 '--domain-id', str(self.domain), '--timeout', '20', *extra],
+                env=_env(self.domain, self.tmp_path), cwd=REPO, stdout=subprocess.DEVNULL,
+                stderr=err, start_new_session=True)
+            try:
+                finished = self.recorder.spin_until(lambda: proc.poll() is not None,
+                                                    timeout_s)
+            finally:
+                _stop(proc)
+        stderr = err_path.read_text()
+        assert finished, f'play did not end within {timeout_s} s: {stderr[-2000:]}'
+        assert proc.returncode == 0, stderr[-2000:] + self.observer_log()
+        return stderr
+
+    def observer_log(self) -> str:
+        self.log.flush()
+        return '\nobserver log:\n' + self.log_path.read_text()[-2000:]
+
+    def close(self) -> None:
+        try:
+            if self.observer is not None:
+                _stop(self.observer)
+        finally:
+            self.log.close()
+            if self.recorder is not None:
+                self.recorder.close()
+            self.lease.release()
+
+
+def _stop(proc) -> None:
+    """SIGINT the process group, SIGKILL it after the grace period."""
+    if proc.poll() is not None:
+        return
+    try:
+        os.killpg(proc.pid, signal.SIGINT)
+    except ProcessLookupError:
+        return
+    try:
+        proc.wait(timeout=GRACE_S)
+    except subprocess.TimeoutExpired:
+        try:
+            os.killpg(proc.pid, signal.SIGKILL)
+        except ProcessLookupError:
+            pass
+        proc.wait()
+
+
+@pytest.fixture
+def live(tmp_path):
+    before = shm_files()
+    graph = Live(tmp_path)
+    try:
+        yield graph
+    finally:
+        graph.close()
+        remove_stale_shm(before)
+
+
+def test_lockstep_play_equals_replay_bit_for_bit(bag, replayed, live):
+    """Every estimate of the live observer equals the offline replay with the same tuning."""
+    stderr = live.play(bag)
+    recorder = live.recorder
+    complete = recorder.spin_until(
+        lambda: len(recorder.states) >= N_STEPS and len(recorder.wrenches) >= N_STEPS, 10.0)
+    assert complete, (f'{len(recorder.states)} states, {len(recorder.wrenches)} wrenches of '
+                      f'{N_STEPS}' + live.observer_log())
+    assert f'played {N_STEPS} steps' in stderr
+    assert f'{N_STEPS} estimates received' in stderr
+
+    history, q_hat, qd_hat, f_hat, q_meas, robot = replayed['_estimates']
+    expected_stamps = history.stamp_ns.tolist()
+    stamps = [s[0] for s in recorder.states]
+    assert stamps == expected_stamps          # all 3001, in order, none twice
+    assert [w[0] for w in recorder.wrenches] == expected_stamps
+    position = np.array([s[1] for s in recorder.states])
+    velocity = np.array([s[2] for s in recorder.states])
+    effort = np.array([s[3] for s in recorder.states])
+    force = np.array([w[1] for w in recorder.wrenches])
+    stiffness = np.array(robot.joint_stiffness_nm_per_rad)
+    for name, ours, theirs in (('q_hat', position, q_hat), ('qd_hat', velocity, qd_hat),
+                               ('joint torque', effort, stiffness * (q_meas - q_hat)),
+                               ('F_hat', force[:, :2], f_hat)):
+        assert np.array_equal(ours, theirs), (
+            f'{name}: max difference {np.abs(ours - theirs).max()}')
+    assert not force[:, 2].any()
+    assert {w[2] for w in recorder.wrenches} == {topics.TOOL_FRAME}
+    # the new tuning was applied: the recorded run (a = 2000) estimated otherwise
+    assert not np.array_equal(position, history.est_q)
+
+
+def test_rate_paces_the_play_and_estimates_arrive(bag, live):
+    """--rate 5 plays the 0.3 s run in about 0.06 s of wall time, without waiting."""
+    rate = 5.0
+    stderr = live.play(bag, '--rate', str(rate))
+    match = re.search(r'played (\d+) steps, \d+ messages in ([0-9.]+) s', stderr)
+    assert match, stderr
+    assert int(match.group(1)) == N_STEPS
+    play_s = float(match.group(2))
+    nominal_s = (N_STEPS - 1) * 1e-4 / rate
+    assert 0.9 * nominal_s <= play_s <= nominal_s + 3.0, stderr
+    recorder = live.recorder
+    # lossless is not required here; let the observer work off its backlog, then look
+    recorder.spin_until(lambda: len(recorder.states) >= N_STEPS, 10.0)
+    assert len(recorder.states) > 0, live.observer_log()
+    stamps = [s[0] for s in recorder.states]
+    assert stamps == sorted(set(stamps))
+    assert set(stamps) <= {k * 100_000 for k in range(N_STEPS)}
