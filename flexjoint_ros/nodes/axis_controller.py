@@ -43,6 +43,8 @@ class AxisControllerNode(GraphNode):
         RuntimeUpdates(self, {'controller': (ControllerParams, self.apply_gains)})
         self.pending_measurement = None
         self.estimates = {}
+        self.last_stamp_ns = None
+        self.last_output = None
         self.pub = self.create_publisher(JointState, topics.MOTOR_TORQUE, qos.KEEP_ALL)
         self.sub = self.create_subscription(JointState, topics.ENCODER_JOINT_STATES,
                                             self.on_measurement, qos.STEP)
@@ -59,6 +61,10 @@ class AxisControllerNode(GraphNode):
     def on_measurement(self, msg) -> None:
         read = self.read_step_joint_state(msg, topics.ENCODER_JOINT_STATES)
         if read is None:
+            return
+        if read[0] == self.last_stamp_ns:
+            # a resent step: answer again without stepping the integrators twice
+            self.pub.publish(self.last_output)
             return
         self.pending_measurement = read
         self._answer()
@@ -82,7 +88,9 @@ class AxisControllerNode(GraphNode):
         self.pending_measurement = None
         q_ref, qd_ref = joint_reference(self.model, self.path, ns_to_s(stamp_ns))
         gamma = self.controller.step(q_ref, qd_ref, q_m, qd_m, self.dt_s)
-        self.pub.publish(joint_state(stamp_ns, self.joint_names, q_ref, qd_ref, gamma))
+        self.last_stamp_ns = stamp_ns
+        self.last_output = joint_state(stamp_ns, self.joint_names, q_ref, qd_ref, gamma)
+        self.pub.publish(self.last_output)
 
 
 def main(args=None):

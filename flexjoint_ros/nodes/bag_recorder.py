@@ -84,6 +84,7 @@ class RecordedTopic:
     kind: str
     connection: object = None
     count: int = 0
+    last_stamp_ns: int = -1
 
 
 def parse_topic_entry(entry: str) -> tuple:
@@ -280,6 +281,10 @@ class BagRecorderNode(Node):
                 if log_time_ns < 0:
                     raise ValueError(f'negative stamp {log_time_ns} ns')
                 self._sim_time_ns = max(self._sim_time_ns, log_time_ns)
+                if topic.kind == 'step':
+                    if log_time_ns <= topic.last_stamp_ns:
+                        return  # a step the plant resent: recorded already
+                    topic.last_stamp_ns = log_time_ns
             if topic.connection is None:
                 topic.connection = self._writer.add_topic(
                     topic.name, topic.msgtype, self._offered_qos(topic.name))

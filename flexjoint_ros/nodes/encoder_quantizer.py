@@ -35,6 +35,7 @@ class EncoderQuantizerNode(GraphNode):
         except ValueError as error:
             raise ParameterError(f'encoder parameters: {error}') from None
         self.last_stamp_ns = None
+        self.last_output = None
         self.pub = self.create_publisher(JointState, topics.ENCODER_JOINT_STATES, qos.KEEP_ALL)
         self.sub = self.create_subscription(JointState, topics.PLANT_MOTOR_STATES,
                                             self.on_motor_state, qos.STEP)
@@ -46,13 +47,19 @@ class EncoderQuantizerNode(GraphNode):
         if read is None:
             return
         stamp_ns, q_m, qd_m, _ = read
+        if stamp_ns == self.last_stamp_ns:
+            # the plant resent this step (an answer went missing): answer it again,
+            # without measuring twice (the speed by differences keeps its state)
+            self.pub.publish(self.last_output)
+            return
         if self.last_stamp_ns is not None and stamp_ns != self.last_stamp_ns + self.dt_ns:
             self.drops.drop(topics.PLANT_MOTOR_STATES,
                             f'stamp {stamp_ns} ns does not follow {self.last_stamp_ns} ns')
             return
         self.last_stamp_ns = stamp_ns
         position, speed = self.encoder.step(q_m, qd_m, self.dt_s)
-        self.pub.publish(joint_state(stamp_ns, self.joint_names, position, speed, (0.0, 0.0)))
+        self.last_output = joint_state(stamp_ns, self.joint_names, position, speed, (0.0, 0.0))
+        self.pub.publish(self.last_output)
 
 
 def main(args=None):

@@ -58,15 +58,19 @@ class ObserverNode(GraphNode):
 
     def on_measurement(self, msg) -> None:
         read = self.read_step_joint_state(msg, topics.ENCODER_JOINT_STATES)
-        if read is not None:
+        if read is not None and not self._done(read[0]):
             self.measurements[read[0]] = read
             self._advance()
 
     def on_torque(self, msg) -> None:
         read = self.read_step_joint_state(msg, topics.MOTOR_TORQUE)
-        if read is not None:
+        if read is not None and not self._done(read[0] + self.dt_ns):
             self.torques[read[0]] = read[3]
             self._advance()
+
+    def _done(self, stamp_ns: int) -> bool:
+        """Tell whether the estimate of ``stamp_ns`` is out already (a resent step)."""
+        return self.next_stamp_ns is not None and stamp_ns < self.next_stamp_ns
 
     def _advance(self) -> None:
         """Estimate every step whose measurement and previous torque have arrived, in order."""

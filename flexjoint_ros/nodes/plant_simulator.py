@@ -64,6 +64,11 @@ class PlantSimulatorNode(GraphNode):
                                      'empty: this node composes one', read_only=True)
         self.linger_s = declare(self, 'linger_s', 1.0,
                                 'steady-clock time to stay up after the last step, s')
+        self.resend_after_s = declare(
+            self, 'resend_after_s', 0.5,
+            'steady-clock wait before the current step is published again, s: '
+            'every node answers a repeated stamp from its cache, so a message or '
+            'executor event lost under load cannot stall the lockstep')
         for name, value in (('plant_substeps', self.substeps),
                             ('clock_every_n_steps', self.clock_every)):
             if value < 1:
@@ -85,6 +90,9 @@ class PlantSimulatorNode(GraphNode):
         self.steady = Clock(clock_type=ClockType.STEADY_TIME)
         self.created_ns = self.steady.now().nanoseconds
         self.published_ns = None
+        self.resent_ns = None
+        self.resends = 0
+        self.duplicate_replies = 0
 
         self.js_pub = self.create_publisher(JointState, topics.PLANT_JOINT_STATES, qos.KEEP_ALL)
         self.ms_pub = self.create_publisher(JointState, topics.PLANT_MOTOR_STATES, qos.KEEP_ALL)
@@ -148,6 +156,8 @@ class PlantSimulatorNode(GraphNode):
         self.ms_pub.publish(joint_state(stamp_ns, self.joint_names, x[4:6], x[6:8],
                                         self.gamma_applied))
         self.published_ns = self.steady.now().nanoseconds
+        self.resent_ns = self.published_ns
+        self._step_messages = (stamp_ns, x)
 
     def on_torque(self, msg) -> None:
         read = self.read_step_joint_state(msg, topics.MOTOR_TORQUE)
@@ -170,7 +180,11 @@ class PlantSimulatorNode(GraphNode):
         self._advance()
 
     def _is_current(self, stamp_ns: int, topic: str) -> bool:
-        if not self.started or self.finished or stamp_ns != self.step_index * self.dt_ns:
+        current_ns = self.step_index * self.dt_ns
+        if self.started and stamp_ns < current_ns:
+            self.duplicate_replies += 1   # an answer to a resent step: already used
+            return False
+        if not self.started or self.finished or stamp_ns != current_ns:
             self.drops.drop(topic, f'stamp {stamp_ns} ns is not the current step')
             return False
         return True
@@ -206,11 +220,26 @@ class PlantSimulatorNode(GraphNode):
                 self.fail('start timeout after {:g} s: {}'.format(
                     self.start_timeout_s, '; '.join(missing)))
             return
+        if now - self.resent_ns > self.resend_after_s * 1e9:
+            self.resend_step()
         if now - self.published_ns > self.reply_timeout_s * 1e9:
             silent = [t for t, v in ((topics.MOTOR_TORQUE, self.gamma),
                                      (topics.PROCESS_WRENCH, self.force)) if v is None]
             self.fail(f'no reply on {", ".join(silent)} for step {self.step_index} within '
                       f'{self.reply_timeout_s:g} s')
+
+    def resend_step(self) -> None:
+        """Publish the current step's state again (same stamp, same values)."""
+        stamp_ns, x = self._step_messages
+        self.resends += 1
+        self.resent_ns = self.steady.now().nanoseconds
+        self.get_logger().warning(
+            f'no reply for step {self.step_index} after {self.resend_after_s:g} s: '
+            f'publishing it again ({self.resends} resends so far)', throttle_duration_sec=1.0)
+        self.js_pub.publish(joint_state(stamp_ns, self.joint_names, x[0:2], x[2:4],
+                                        elastic_torque(self.model, x)))
+        self.ms_pub.publish(joint_state(stamp_ns, self.joint_names, x[4:6], x[6:8],
+                                        self.gamma_applied))
 
     def fail(self, reason: str) -> None:
         self.get_logger().error(reason)

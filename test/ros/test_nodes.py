@@ -453,21 +453,28 @@ def test_plant_simulator_steps_in_lockstep_with_the_core(make_node, probe, execu
         gamma_applied = gamma
         check_step(k + 1)
         if k == 0:
-            # A reply for the step before is dropped and counted; the plant waits on.
+            # A late answer to an earlier step (a resent one) is counted as a duplicate,
+            # a reply stamped ahead of the current step is dropped; the plant waits on.
             drops = node.drops.total
             io['torque'].publish(joint_state(0, NAMES, x[0:2], x[2:4], (1.0, 1.0)))
+            assert spin_until(executor, lambda: node.duplicate_replies == 1)
+            future_ns = 5 * DT_NS
+            io['torque'].publish(joint_state(future_ns, NAMES, x[0:2], x[2:4], (1.0, 1.0)))
             assert spin_until(executor, lambda: node.drops.total == drops + 1)
             assert node.drops.counts == {
-                (topics.MOTOR_TORQUE, 'stamp 0 ns is not the current step'): 1}
+                (topics.MOTOR_TORQUE, f'stamp {future_ns} ns is not the current step'): 1}
             spin_for(executor, 0.05)
-            assert len(io['motor_states']) == 2 and node.gamma is None
+            assert node.gamma is None
+            assert {stamp_to_ns(m.header.stamp) for m in io['motor_states']} == {0, DT_NS}
 
     reply(3)
     assert spin_until(executor, lambda: node.exit_code is not None)
     assert node.exit_code == 0
     assert run_states(io)[-1] == {'state': 'finished', 'steps': 4, 'clock_every': 10,
                                   'completed_steps': 4}
-    assert len(io['motor_states']) == 4
+    # every step published (a step waiting over resend_after_s is published again)
+    assert {stamp_to_ns(m.header.stamp) for m in io['motor_states']} == {
+        k * DT_NS for k in range(4)}
 
 
 def test_plant_simulator_names_the_silent_topics(make_node, probe, executor):
@@ -541,3 +548,49 @@ def test_node_time_base_is_the_cores(make_node):
     node = make_node(AxisControllerNode, 'control_period_s:=0.0003')
     assert node.dt_ns == 300_000
     assert node.dt_s == ns_to_s(300_000)
+
+
+def test_a_resent_step_is_answered_from_the_cache(make_node, probe, executor):
+    """
+    The plant's resend (a lost message or executor event) changes no state anywhere.
+
+    Encoder and controller answer a repeated stamp with their previous answer,
+    without measuring or integrating again; the observer skips stamps it has
+    estimated.
+    """
+    encoder = make_node(EncoderQuantizerNode,
+                        'expected_subscribers:=[motor_encoder/joint_states=1]',
+                        'speed_source:=finite_difference')
+    states = probe.publisher(JointState, topics.PLANT_MOTOR_STATES)
+    measured = probe.inbox(JointState, topics.ENCODER_JOINT_STATES)
+    ready = probe.inbox(String, topics.READY, qos.READY)
+    wait_ready(executor, ready, 'encoder_quantizer')
+    core = EncoderQuantizer(SCENARIO.robot.gear_ratios, 4096, 'finite_difference', True)
+    for k, resend in ((0, False), (1, False), (1, True), (2, False)):
+        q_m, qd_m = (0.3 + 1e-4 * k, -1.2 - 2e-4 * k), (0.1, 0.2)
+        count = len(measured)
+        states.publish(joint_state(k * DT_NS, NAMES, q_m, qd_m, (0.0, 0.0)))
+        assert spin_until(executor, lambda: len(measured) == count + 1)
+        if resend:
+            assert measured[-1] == measured[-2]
+        else:
+            assert (positions(measured[-1]), tuple(measured[-1].velocity)) == \
+                core.step(q_m, qd_m, DT_S)
+    assert encoder.drops.counts == {}
+
+    controller = make_node(AxisControllerNode,
+                           'expected_subscribers:=[axis_controller/motor_torque=1]')
+    measurements = probe.publisher(JointState, topics.ENCODER_JOINT_STATES)
+    torques = probe.inbox(JointState, topics.MOTOR_TORQUE)
+    wait_ready(executor, ready, 'axis_controller')
+    assert spin_until(executor, lambda: measurements.get_subscription_count() >= 1)
+    for k, resend in ((0, False), (0, True), (1, False)):
+        count = len(torques)
+        integrals = list(controller.controller.position_integral)
+        measurements.publish(joint_state(k * DT_NS, NAMES, (0.1, 0.2), (0.0, 0.0), (0.0, 0.0)))
+        assert spin_until(executor, lambda: len(torques) == count + 1)
+        if resend:
+            assert torques[-1] == torques[-2]
+            assert controller.controller.position_integral == integrals
+        else:
+            assert controller.controller.position_integral != integrals
