@@ -27,6 +27,7 @@ inside a write, and the bag would lose its open chunk.
 """
 
 from dataclasses import dataclass
+import faulthandler
 import importlib
 import math
 import signal
@@ -401,6 +402,7 @@ class _StopSignals:
 
 
 def main(args=None) -> int:
+    faulthandler.register(signal.SIGUSR1, all_threads=True)   # stacks of a stuck recorder
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     stop = _StopSignals()
     node = None

@@ -7,6 +7,8 @@ sets ``exit_code`` to end the run; a bad parameter ends it at start with a
 fatal message naming the parameter and exit status 2.
 """
 
+import faulthandler
+import signal
 import sys
 
 import rclpy
@@ -39,6 +41,8 @@ def spin_nodes(nodes, executor, timeout_s: float = 0.1) -> int:
 
 def main_for(node_class, args=None) -> int:
     """Run one node class as a process: the body of each node module's ``main()``."""
+    # `kill -USR1 <pid>` prints every thread's Python stack: what a stuck node is doing
+    faulthandler.register(signal.SIGUSR1, all_threads=True)
     rclpy.init(args=args)
     node = None
     code = 0

@@ -25,6 +25,7 @@ from ..core.scenario import NODE_NAMES, node_parameters, parameter_files
 from ..ros import topics
 
 GRACE_S = 5.0
+TRANSPORT = 'UDPv4'    # docs/decisions.md: why not shared memory
 PROGRESS_PERIOD_S = 2.0
 RECORDER = 'bag_recorder'
 
@@ -262,6 +263,10 @@ def run_graph(scenario_file=None, bag_path: Path = None, duration_s=None,
         lease = DomainLease.try_acquire(domain_id) or DomainLease(domain_id, None)
     env = dict(os.environ, ROS_DOMAIN_ID=str(lease.domain),
                ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
+    # Fast DDS's shared-memory transport stalled whole runs under load (every node
+    # idle in spin, no delivery, resends unanswered; in about one run in three on a
+    # loaded 2-core machine); loopback UDP did not, at the same throughput.
+    env.setdefault('FASTDDS_BUILTIN_TRANSPORTS', TRANSPORT)
     print(f'flexjoint run: ROS_DOMAIN_ID={lease.domain}, bag {bag_path}', file=sys.stderr)
     try:
         if single_process:
@@ -280,8 +285,8 @@ def _run_processes(scenario_file, overrides_file, env, timeout_s) -> None:
     before = shm_files()
     procs = {}
     order = [RECORDER] + [n for n in NODE_NAMES if n != RECORDER]
-    os.environ['ROS_DOMAIN_ID'] = env['ROS_DOMAIN_ID']
-    os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+    for key in ('ROS_DOMAIN_ID', 'ROS_AUTOMATIC_DISCOVERY_RANGE', 'FASTDDS_BUILTIN_TRANSPORTS'):
+        os.environ[key] = env[key]
     context = Context()
     rclpy.init(context=context)
     progress = Progress(context)
@@ -343,8 +348,8 @@ def _run_single_process(scenario_file, overrides_file, env, timeout_s) -> None:
     from ..ros.parameters import ParameterError
     from ..ros.spin import make_executor
 
-    os.environ['ROS_DOMAIN_ID'] = env['ROS_DOMAIN_ID']
-    os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+    for key in ('ROS_DOMAIN_ID', 'ROS_AUTOMATIC_DISCOVERY_RANGE', 'FASTDDS_BUILTIN_TRANSPORTS'):
+        os.environ[key] = env[key]
     context = Context()
     rclpy.init(context=context)
     nodes = {}
