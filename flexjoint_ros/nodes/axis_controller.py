@@ -45,13 +45,13 @@ class AxisControllerNode(GraphNode):
         self.estimates = {}
         self.last_stamp_ns = None
         self.last_output = None
-        self.pub = self.create_publisher(JointState, topics.MOTOR_TORQUE, qos.KEEP_ALL)
+        self.pub = self.create_publisher(JointState, topics.MOTOR_TORQUE, qos.DEEP)
         self.sub = self.create_subscription(JointState, topics.ENCODER_JOINT_STATES,
                                             self.on_measurement, qos.STEP)
         subs = {topics.ENCODER_JOINT_STATES: self.sub}
         if self.wait_for_estimate:
             self.est_sub = self.create_subscription(JointState, topics.OBSERVER_JOINT_STATES,
-                                                    self.on_estimate, qos.KEEP_ALL)
+                                                    self.on_estimate, qos.DEEP)
             subs[topics.OBSERVER_JOINT_STATES] = self.est_sub
         self.start_readiness({topics.MOTOR_TORQUE: self.pub}, subs)
 

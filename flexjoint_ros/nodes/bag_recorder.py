@@ -3,9 +3,10 @@ bag_recorder: record topics, byte for byte, into an MCAP rosbag2 bag until the r
 
 Each topic of ``topics`` ('name:package/msg/Type') is subscribed with ``raw=True`` and the
 serialized bytes are written unchanged (re-serializing in rclpy can append bytes that
-rosbags refuses). QoS: reliable and KEEP_ALL; transient-local for flexjoint/run_info and
-flexjoint/run_state, so that the run description published before the recorder matched
-is still recorded. Offered QoS profiles of the publishers go into the bag metadata.
+rosbags refuses). QoS: reliable, deep KEEP_LAST (ros.qos.DEEP); transient-local for
+flexjoint/run_info and flexjoint/run_state, so that the run description published before
+the recorder matched is still recorded. Offered QoS profiles of the publishers go into
+the bag metadata.
 
 Log time (docs/interfaces.md): a message with a std_msgs/Header is logged at its header
 stamp, a rosgraph_msgs/Clock at its value (both read from the first 8 bytes after the CDR
@@ -69,9 +70,9 @@ DIAGNOSTICS_TYPE = 'diagnostic_msgs/msg/DiagnosticArray'
 FLUSH_PERIOD_S = 1.0
 SPIN_TIMEOUT_S = 0.1
 # Reliable, every sample kept, and late joiners get what was published before.
-LATCHED_KEEP_ALL = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE,
+LATCHED_DEEP = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE,
                               durability=DurabilityPolicy.TRANSIENT_LOCAL,
-                              history=HistoryPolicy.KEEP_ALL)
+                              history=HistoryPolicy.KEEP_LAST)
 
 
 @dataclass
@@ -203,13 +204,13 @@ class BagRecorderNode(Node):
             self.drops = DropCounter(self)
             subscriptions = {}
             for topic in self._topics.values():
-                profile = LATCHED_KEEP_ALL if topic.name in latched else qos.KEEP_ALL
+                profile = LATCHED_DEEP if topic.name in latched else qos.DEEP
                 subscriptions[topic.name] = self.create_subscription(
                     _message_class(topic.msgtype), topic.name,
                     lambda data, t=topic: self._on_message(t, data), profile, raw=True)
             if self._state_topic not in self._topics:
                 self.create_subscription(String, self._state_topic, self._on_state_only,
-                                         LATCHED_KEEP_ALL, raw=True)
+                                         LATCHED_DEEP, raw=True)
             # ready (flexjoint/ready) once every recorded topic has a publisher
             self.readiness = Readiness(self, {}, {
                 name: sub for name, sub in subscriptions.items()

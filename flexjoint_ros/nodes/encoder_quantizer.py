@@ -36,7 +36,7 @@ class EncoderQuantizerNode(GraphNode):
             raise ParameterError(f'encoder parameters: {error}') from None
         self.last_stamp_ns = None
         self.last_output = None
-        self.pub = self.create_publisher(JointState, topics.ENCODER_JOINT_STATES, qos.KEEP_ALL)
+        self.pub = self.create_publisher(JointState, topics.ENCODER_JOINT_STATES, qos.DEEP)
         self.sub = self.create_subscription(JointState, topics.PLANT_MOTOR_STATES,
                                             self.on_motor_state, qos.STEP)
         self.start_readiness({topics.ENCODER_JOINT_STATES: self.pub},

@@ -6,7 +6,7 @@ estimate stamped t_k uses the measurement of step k and the torque of step
 k-1 (applied over [t_k-1, t_k)); it is published on observer/joint_states
 (position q_hat, velocity qd_hat, effort the joint torque K (q_m - q_hat)) and
 on estimated_wrench (force of the robot on the workpiece, tool0 axes). Off the
-lockstep's critical path, it reads with KEEP_ALL and may lag; it never drops
+lockstep's critical path, it reads with a deep queue and may lag; it never drops
 a sample.
 """
 
@@ -38,13 +38,13 @@ class ObserverNode(GraphNode):
         self.torques = {}
         self.next_stamp_ns = None
         self.est_pub = self.create_publisher(JointState, topics.OBSERVER_JOINT_STATES,
-                                             qos.KEEP_ALL)
+                                             qos.DEEP)
         self.wrench_pub = self.create_publisher(WrenchStamped, topics.ESTIMATED_WRENCH,
-                                                qos.KEEP_ALL)
+                                                qos.DEEP)
         self.meas_sub = self.create_subscription(JointState, topics.ENCODER_JOINT_STATES,
-                                                 self.on_measurement, qos.KEEP_ALL)
+                                                 self.on_measurement, qos.DEEP)
         self.torque_sub = self.create_subscription(JointState, topics.MOTOR_TORQUE,
-                                                   self.on_torque, qos.KEEP_ALL)
+                                                   self.on_torque, qos.DEEP)
         self.start_readiness({topics.OBSERVER_JOINT_STATES: self.est_pub,
                               topics.ESTIMATED_WRENCH: self.wrench_pub},
                              {topics.ENCODER_JOINT_STATES: self.meas_sub,

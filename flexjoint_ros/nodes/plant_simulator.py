@@ -94,9 +94,9 @@ class PlantSimulatorNode(GraphNode):
         self.resends = 0
         self.duplicate_replies = 0
 
-        self.js_pub = self.create_publisher(JointState, topics.PLANT_JOINT_STATES, qos.KEEP_ALL)
-        self.ms_pub = self.create_publisher(JointState, topics.PLANT_MOTOR_STATES, qos.KEEP_ALL)
-        self.clock_pub = self.create_publisher(ClockMsg, topics.CLOCK, qos.KEEP_ALL)
+        self.js_pub = self.create_publisher(JointState, topics.PLANT_JOINT_STATES, qos.DEEP)
+        self.ms_pub = self.create_publisher(JointState, topics.PLANT_MOTOR_STATES, qos.DEEP)
+        self.clock_pub = self.create_publisher(ClockMsg, topics.CLOCK, qos.DEEP)
         self.info_pub = self.create_publisher(String, topics.RUN_INFO, qos.LATCHED)
         self.state_pub = self.create_publisher(String, topics.RUN_STATE, qos.LATCHED)
         self.torque_sub = self.create_subscription(JointState, topics.MOTOR_TORQUE,

@@ -39,7 +39,7 @@ class ProcessForceNode(GraphNode):
         self.set_milling(build('milling', MillingParams,
                                declare_dataclass(self, 'milling', MillingParams())))
         RuntimeUpdates(self, {'milling': (MillingParams, self.set_milling)})
-        self.pub = self.create_publisher(WrenchStamped, topics.PROCESS_WRENCH, qos.KEEP_ALL)
+        self.pub = self.create_publisher(WrenchStamped, topics.PROCESS_WRENCH, qos.DEEP)
         self.sub = self.create_subscription(JointState, topics.PLANT_JOINT_STATES,
                                             self.on_state, qos.STEP)
         self.start_readiness({topics.PROCESS_WRENCH: self.pub},

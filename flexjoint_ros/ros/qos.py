@@ -6,9 +6,13 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 # so a short queue is enough on the critical path.
 STEP = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE,
                   durability=DurabilityPolicy.VOLATILE, history=HistoryPolicy.KEEP_LAST)
-# Off the critical path (observer, recorder): every sample must arrive.
-KEEP_ALL = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE,
-                      durability=DurabilityPolicy.VOLATILE, history=HistoryPolicy.KEEP_ALL)
+# Publishers, and the readers off the critical path (observer, recorder): every
+# sample must arrive. KEEP_LAST with a depth far beyond any lag (1 s of sim time),
+# not KEEP_ALL: a KEEP_ALL endpoint in Fast DDS is bounded by its resource limits
+# (400 samples per instance by default), and a writer whose history fills blocks
+# and then drops the sample for every reader, the lockstep's included.
+DEEP = QoSProfile(depth=10000, reliability=ReliabilityPolicy.RELIABLE,
+                  durability=DurabilityPolicy.VOLATILE, history=HistoryPolicy.KEEP_LAST)
 # Run description and status: late joiners get the last value.
 LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                      durability=DurabilityPolicy.TRANSIENT_LOCAL,

@@ -8,6 +8,7 @@ fatal message naming the parameter and exit status 2.
 """
 
 import faulthandler
+import os
 import signal
 import sys
 
@@ -19,6 +20,8 @@ from .parameters import ParameterError
 
 def make_executor(context=None):
     """EventsExecutor where it works, else SingleThreadedExecutor."""
+    if os.environ.get('FLEXJOINT_EXECUTOR', 'events') == 'single_threaded':
+        return SingleThreadedExecutor(context=context)
     try:
         from rclpy.experimental import EventsExecutor
         return EventsExecutor(context=context)

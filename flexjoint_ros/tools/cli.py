@@ -114,6 +114,15 @@ def cmd_replay(args) -> int:
     return 0
 
 
+def cmd_sweep(args) -> int:
+    """Evaluate a grid of observer tunings over a bag in one vectorised pass; write the table."""
+    from .sweep import format_summary, parse_grid, sweep
+
+    grid = [parse_grid(spec) for spec in args.grid]
+    print(format_summary(sweep(args.bag, grid, args.case, args.out)))
+    return 0
+
+
 def cmd_play(args) -> int:
     """Publish a bag's measurements and commands to a live observer, lockstep or paced."""
     from .play import play, PlayError
@@ -179,6 +188,18 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument('--out', type=Path, default=None, help='write a new bag with the estimates')
     p.add_argument('--json', action='store_true', help='print the result as JSON')
     p.set_defaults(func=cmd_replay)
+
+    p = sub.add_parser('sweep', help='metrics of a grid of observer tunings over a recorded bag')
+    p.add_argument('bag', type=Path, help='recorded bag directory')
+    p.add_argument('--grid', action='append', required=True,
+                   metavar='NAME=START:STOP:COUNT|NAME=v1,v2,...',
+                   help='one swept parameter (names as replay -p): COUNT log-spaced values '
+                   'from START to STOP inclusive, or a list; repeatable (every combination)')
+    p.add_argument('--case', default=None,
+                   help='re-derive the measurements of another case from the truth')
+    p.add_argument('--out', type=Path, default=None,
+                   help='directory for sweep.csv, sweep.json, sweep.png (default BAG/sweep)')
+    p.set_defaults(func=cmd_sweep)
 
     p = sub.add_parser('play', help='publish a bag to a live observer (lockstep or --rate)')
     p.add_argument('bag', type=Path, help='recorded bag directory')

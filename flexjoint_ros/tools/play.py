@@ -156,14 +156,14 @@ class Player:
         # Created before the ready reader: discovery announces a participant's endpoints
         # in order, so the observer has matched this reader once the ready flag comes in.
         self.estimate_sub = self.node.create_subscription(
-            JointState, ESTIMATE, self._on_estimate, qos.KEEP_ALL, raw=True)
+            JointState, ESTIMATE, self._on_estimate, qos.DEEP, raw=True)
         self.publishers = {}
         self.raw = {}
         for name, type_name in types.items():
             msg_type = message_class(type_name)
-            self.publishers[name] = self.node.create_publisher(msg_type, name, qos.KEEP_ALL)
+            self.publishers[name] = self.node.create_publisher(msg_type, name, qos.DEEP)
             self.raw[name] = True
-        self.clock_pub = self.node.create_publisher(Clock, topics.CLOCK, qos.KEEP_ALL)
+        self.clock_pub = self.node.create_publisher(Clock, topics.CLOCK, qos.DEEP)
         self.ready_sub = self.node.create_subscription(String, '/' + topics.READY,
                                                        self._on_ready, qos.READY)
 

@@ -72,10 +72,10 @@ class Probe:
         self.node = rclpy.create_node('probe_' + uuid.uuid4().hex[:8], context=context)
         executor.add_node(self.node)
 
-    def publisher(self, msg_type, topic: str, qos_profile=qos.KEEP_ALL):
+    def publisher(self, msg_type, topic: str, qos_profile=qos.DEEP):
         return self.node.create_publisher(msg_type, topic, qos_profile)
 
-    def inbox(self, msg_type, topic: str, qos_profile=qos.KEEP_ALL) -> list:
+    def inbox(self, msg_type, topic: str, qos_profile=qos.DEEP) -> list:
         """Subscribe ``topic``; return the list every received message is appended to."""
         received = []
         self.node.create_subscription(msg_type, topic, received.append, qos_profile)

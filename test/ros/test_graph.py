@@ -111,7 +111,7 @@ from rclpy.qos import QoSProfile, HistoryPolicy, ReliabilityPolicy
 rclpy.init()
 node = rclpy.create_node('cell_controller')
 stamps = []
-qos = QoSProfile(depth=1000, history=HistoryPolicy.KEEP_ALL,
+qos = QoSProfile(depth=10000, history=HistoryPolicy.KEEP_LAST,
                  reliability=ReliabilityPolicy.RELIABLE)
 node.create_subscription(WrenchStamped, '/estimated_wrench',
                          lambda m: stamps.append(m.header.stamp.sec * 10**9

@@ -93,9 +93,9 @@ class Recorder:
         self.executor.add_node(self.node)
         self.states, self.wrenches, self.arrivals = [], [], []
         self.node.create_subscription(JointState, topics.OBSERVER_JOINT_STATES,
-                                      self._on_state, qos.KEEP_ALL)
+                                      self._on_state, qos.DEEP)
         self.node.create_subscription(WrenchStamped, topics.ESTIMATED_WRENCH,
-                                      self._on_wrench, qos.KEEP_ALL)
+                                      self._on_wrench, qos.DEEP)
 
     def _on_state(self, msg) -> None:
         self.states.append((stamp_to_ns(msg.header.stamp), tuple(msg.position),

@@ -1,0 +1,598 @@
+"""
+Many tunings of the high-gain observer at once: the arithmetic of observer.py on arrays.
+
+:class:`BatchObserver` integrates T tunings of eqs. 31-32 side by side, one
+array column per tuning (state shape (T, 8), stored internally as (8, T)),
+with exactly the floating-point operations of
+:class:`~flexjoint_ros.core.observer.HighGainObserver`, in the same order:
+the same RK4 stages, the same Hermite (position) and linear (speed)
+measurement interpolation, the saturations of eq. 32 with the same
+``v1*v1 + v2*v2 <= bound*bound`` test and ``bound / hypot`` scale. Where numpy's
+``sin``/``cos`` return libm's values (checked on x86-64, numpy 2.4) a column
+is bit for bit the scalar observer's estimate, so error metrics, differences
+of nearly equal numbers, agree too.
+
+The tunings differ in the numeric fields (a, G, the bounds); the structural
+ones (form, substeps) and the assumed robot model are shared by the batch.
+
+The per-sample work is numpy calls on arrays of T numbers, so the cost of a
+step is nearly independent of T up to a few hundred tunings: tuning-samples
+per second grow almost linearly with T (bench/sweep_speed.py).
+"""
+
+import math
+
+import numpy as np
+
+from .observer import HighGainObserver, ObserverParams
+from .robot import RobotModel
+
+STRUCTURAL_FIELDS = ('form', 'substeps')
+CHUNK_STEPS = 2048
+CHUNK_VALUES = 1 << 16      # samples x tunings per chunk of estimates: stays in cache
+# Rows of one RK4 stage point: c y2 (0:2), y1 (2:4), +0.0 (4:8), (u - F_m y2) / K (8:10),
+# -0.0 (10:12), psi (12:14, written by the kernel).
+POINT_ROWS = 14
+
+
+class BatchObserver:
+    """
+    T tunings of :class:`HighGainObserver` over the same measurements and torques.
+
+    ``z`` is the (T, 8) state, columns ordered as the scalar observer's tuple.
+    """
+
+    def __init__(self, params_list: list, model: RobotModel):
+        params_list = list(params_list)
+        if not params_list:
+            raise ValueError('params_list must hold at least one ObserverParams')
+        for params in params_list:
+            if not isinstance(params, ObserverParams):
+                raise ValueError(f'params_list entries must be ObserverParams, got {params!r}')
+            params.validate()
+        for name in STRUCTURAL_FIELDS:
+            values = sorted({getattr(p, name) for p in params_list}, key=repr)
+            if len(values) > 1:
+                raise ValueError(f'{name} must be equal across a batch, got {values}; '
+                                 'group the tunings by it')
+        self.params_list = params_list
+        self.model = model
+        first = params_list[0]
+        self.literal = first.form == 'literal'
+        self.substeps = int(first.substeps)
+        self.size = n = len(params_list)
+        self._scalar = HighGainObserver(first, model)   # start state and z4 of a force
+        gains = np.array([p.gains() for p in params_list], dtype=float)   # (T, 4)
+        self._gains = np.ascontiguousarray(gains.T).reshape(4, 1, n)
+        # Saturation bounds exactly as the scalar observer holds them, one row per pair.
+        bounds = [[p.deflection_bound_rad for p in params_list],
+                  [p.speed_bound_rad_s for p in params_list]]
+        if self.literal:
+            bounds.append([p.jacobian_bound_m * p.force_bound_n for p in params_list])
+        self._bounds = bounds
+        self._bound2 = np.array([[b * b for b in row] for row in bounds], dtype=float)
+        self.c1 = model.jmn2_1 / model.k1
+        self.c2 = model.jmn2_2 / model.k2
+        self._previous = None
+        self._kernel = self._make_kernel()
+
+    # -- state -------------------------------------------------------------------------
+
+    @property
+    def z(self) -> np.ndarray:
+        """Return the state as a (T, 8) array (a copy)."""
+        if self._previous is None:
+            raise RuntimeError('observer not initialised: call reset() with the first sample')
+        return self._z.T.copy()
+
+    def reset(self, q_m, qd_m, q=None, qd=None, force=(0.0, 0.0)) -> None:
+        """
+        Initialise every tuning from the measurement at t_0, as HighGainObserver.reset.
+
+        ``q``, ``qd``, ``force``: pairs shared by the batch (default: at rest,
+        unloaded: q = q_m, qd = qd_m, no force).
+        """
+        self._scalar.reset(tuple(q_m), tuple(qd_m), q=q, qd=qd, force=tuple(force))
+        self._z[...] = np.asarray(self._scalar.z, dtype=float)[:, None]
+        self._previous = (tuple(float(v) for v in q_m), tuple(float(v) for v in qd_m))
+
+    def step(self, q_m, qd_m, gamma_m_applied, dt_s: float) -> np.ndarray:
+        """
+        Advance every tuning from t_k-1 to t_k; return the (T, 8) state.
+
+        Arguments as :meth:`HighGainObserver.step`. For whole histories use
+        :meth:`run`, which prepares the measurements of many steps at once.
+        """
+        if self._previous is None:
+            raise RuntimeError('observer not initialised: call reset() with the first sample')
+        q = np.array([self._previous[0], q_m], dtype=float)
+        qd = np.array([self._previous[1], qd_m], dtype=float)
+        gamma = np.array([gamma_m_applied], dtype=float)
+        self._kernel(self._point_data(q, qd, gamma, dt_s), dt_s, None)
+        self._previous = (tuple(float(v) for v in q_m), tuple(float(v) for v in qd_m))
+        return self.z
+
+    def estimate(self) -> tuple:
+        """Return (q_hat, qd_hat, force_hat), each (T, 2), of the current state."""
+        if self._previous is None:
+            raise RuntimeError('observer not initialised: call reset() with the first sample')
+        q, qd, f = estimates_of(self.model, self._z[None], self.literal)
+        return q[0], qd[0], f[0]
+
+    def run(self, q_meas: np.ndarray, qd_meas: np.ndarray, gamma_m: np.ndarray, dt_s: float,
+            chunk_steps: int = CHUNK_STEPS):
+        """
+        Yield the states of a whole history in chunks, starting with the reset state.
+
+        ``q_meas``, ``qd_meas``, ``gamma_m``: (n, 2) histories; sample k uses the
+        measurement of step k and the torque of step k-1, as the node does.
+        The observer must have been reset with sample 0. Yields ``(k0, states)``
+        with ``states`` of shape (m, 8, T) for samples k0 .. k0 + m - 1 (a
+        buffer reused by the next chunk: copy what you keep).
+        """
+        if self._previous is None:
+            raise RuntimeError('observer not initialised: call reset() with the first sample')
+        q_meas = np.asarray(q_meas, dtype=float)
+        qd_meas = np.asarray(qd_meas, dtype=float)
+        gamma_m = np.asarray(gamma_m, dtype=float)
+        n = len(q_meas)
+        if qd_meas.shape != (n, 2) or q_meas.shape != (n, 2) or gamma_m.shape != (n, 2):
+            raise ValueError(f'q_meas, qd_meas and gamma_m must be (n, 2) arrays, got '
+                             f'{q_meas.shape}, {qd_meas.shape}, {gamma_m.shape}')
+        if n == 0:
+            return
+        states = np.empty((min(max(1, int(chunk_steps)), n), 8, self.size))
+        states[0] = self._z
+        k0, filled, k = 0, 1, 1
+        while True:
+            if filled == len(states) or k == n:
+                yield k0, states[:filled]
+                k0, filled = k, 0
+                if k == n:
+                    break
+            m = min(len(states) - filled, n - k)
+            data = self._point_data(q_meas[k - 1:k + m], qd_meas[k - 1:k + m],
+                                    gamma_m[k - 1:k - 1 + m], dt_s)
+            self._kernel(data, dt_s, states[filled:filled + m])
+            k += m
+            filled += m
+        self._previous = (tuple(q_meas[-1].tolist()), tuple(qd_meas[-1].tolist()))
+
+    # -- measurements ------------------------------------------------------------------
+
+    def _point_data(self, q, qd, gamma, dt_s) -> np.ndarray:
+        """
+        Per-step inputs of every RK4 stage point, shape (m, 2 substeps + 1, ROWS, 1).
+
+        ``q``, ``qd``: m + 1 consecutive measurements; ``gamma``: the m torques
+        held over the periods between them. Rows per point (:data:`POINT_ROWS`):
+        c y2, y1, (u - F_m y2) / K, computed as the scalar observer computes
+        them, and the padding that lets the kernel do more per call: -0.0 and
+        +0.0 leave every value unchanged under x + (-0.0) and x - (+0.0), and
+        +0.0 - z is -z (up to the sign of a zero).
+        """
+        m = self.model
+        qa, qb, va, vb = q[:-1], q[1:], qd[:-1], qd[1:]
+        n_sub = self.substeps
+        taus = []
+        for i in range(n_sub):
+            taus.append(i / n_sub)
+            taus.append((i + 0.5) / n_sub)
+        taus.append((n_sub) / n_sub)
+        out = np.zeros((len(qa), len(taus), POINT_ROWS, 1))
+        out[:, :, 10:12] = -0.0
+        u1 = m.n1 * gamma[:, 0]
+        u2 = m.n2 * gamma[:, 1]
+        for p, tau in enumerate(taus):
+            if tau == 0.0:
+                y1, y2 = qa, va
+            elif tau == 1.0:
+                y1, y2 = qb, vb
+            else:
+                t2 = tau * tau
+                t3 = t2 * tau
+                h00 = 2.0 * t3 - 3.0 * t2 + 1.0
+                h10 = (t3 - 2.0 * t2 + tau) * dt_s
+                h01 = -2.0 * t3 + 3.0 * t2
+                h11 = (t3 - t2) * dt_s
+                y1 = h00 * qa + h10 * va + h01 * qb + h11 * vb
+                y2 = va + tau * (vb - va)
+            row = out[:, p, :, 0]
+            row[:, 0] = self.c1 * y2[:, 0]
+            row[:, 1] = self.c2 * y2[:, 1]
+            row[:, 2:4] = y1
+            row[:, 8] = (u1 - m.fmn2_1 * y2[:, 0]) / m.k1
+            row[:, 9] = (u2 - m.fmn2_2 * y2[:, 1]) / m.k2
+        return out
+
+    # -- the integration kernel --------------------------------------------------------
+
+    def _make_kernel(self):
+        """
+        Build the step loop over preallocated buffers and views (no allocation per step).
+
+        Operation for operation the scalar ``derivative`` and ``step``; the
+        comments give the scalar expression each group of calls evaluates.
+        Constants are full arrays (a Python float operand costs a conversion
+        per call) and nearly every call works on contiguous same-shape
+        operands, numpy's fastest path for short arrays. The saturation
+        tests of the four stages are evaluated together once the stages are
+        computed, before the step is committed; if a pair of any tuning is
+        out of its bound at any stage, the step is recomputed testing and
+        saturating stage by stage, as the scalar observer does.
+        """
+        n = self.size
+        literal = self.literal
+        m = self.model
+        n_points = 2 * self.substeps + 1
+        n_pairs = 3 if literal else 2
+
+        def full(value, rows=None):
+            return np.full((rows, n) if rows else n, float(value))
+
+        z = self._z = np.zeros((8, n))
+        z_in = np.zeros((8, n))                      # RK4 stage input
+        k_bufs = [np.zeros((8, n)) for _ in range(4)]
+        tmp8 = np.zeros((8, n))
+        meas = np.zeros((n_points, POINT_ROWS, n))   # the step's point data, per tuning
+        # per stage: e (2), dev (2), -zb3 (2), [-zb4 (2)]; the bound tests of all stages
+        n_v = 2 + 2 * n_pairs
+        v4 = np.zeros((4, n_v, n))
+        w4 = np.zeros((4, 2 * n_pairs, n))
+        nrm4 = np.zeros((4, n_pairs, n))
+        ok4 = np.ones((4, n_pairs, n), dtype=bool)
+        ok_size = ok4.size
+        bound2 = np.ascontiguousarray(np.broadcast_to(self._bound2, ok4.shape))
+        vs4, w4_even, w4_odd = v4[:, 2:], w4[:, 0::2], w4[:, 1::2]
+        kf = np.empty((4, n))
+        kf[0], kf[1], kf[2], kf[3] = m.k1, m.k2, m.fq1, m.fq2
+        kfv = np.zeros((4, n))
+        zb22, q, q2, f0, f1, t, t1, t2 = (np.zeros(n) for _ in range(8))
+        sc = np.zeros((2, n))                        # cos, sin of zb22
+        bu = np.zeros((3, n))                        # bc, bs, -(2 zb31)
+        x2 = np.zeros((2, n))                        # -(bs zb31), 2 zb31 zb32
+        cb2 = full(m.c_b, 2)
+        two, c_a, c_d = full(2.0), full(m.c_a), full(m.c_d)
+        r3 = np.zeros((3, n))                        # r1, r2, r1
+        a2 = np.empty((2, n))                        # d22, d11
+        a2[0] = m.c_d
+        b2 = np.zeros((2, n))                        # d12, d12
+        det2 = np.zeros((2, n))                      # det, det
+        ps = np.zeros((2, n))
+        t22 = np.zeros((2, n))
+        x6 = np.zeros((6, n))
+        gains = self._gains
+        # views, made once
+        stage_views = []
+        for i in range(4):
+            v = v4[i]
+            stage_views.append((v, v[0:2], v[4:6], v[3], v[4], v[5], v[2:6],
+                                v[6:8] if literal else None, ok4[i], w4[i], nrm4[i],
+                                bound2[i]))
+        kd1, kd2, nfz = kfv[0], kfv[1], kfv[2:4]
+        cs, sn = sc[0], sc[1]
+        bsc, bc, bs, bs_2zb31, two_zb31 = bu[0:2], bu[0], bu[1], bu[1:3], bu[2]
+        bs_zb31, two_zb31_zb32 = x2[0], x2[1]       # -(bs zb31), 2 zb31 zb32
+        r, rs, r1, r2, r1_copy = r3[0:2], r3[1:3], r3[0], r3[1], r3[2]
+        d11, d12, d12_copy, det, det_copy = a2[1], b2[0], b2[1], det2[0], det2[1]
+        points = [(meas[i, 0:n_v], meas[i, 3], meas[i, 8:14], meas[i, 12:14], meas[i, 2:8])
+                  for i in range(n_points)]
+
+        def views(s):
+            return (s[0:n_v], s[2:8])
+
+        z_views, in_views = views(z), views(z_in)
+        k_views = [(kb.reshape(4, 2, n), kb[0:6]) for kb in k_bufs]
+        k1b, k2b, k3b, k4b = k_bufs
+        k1v, k2v, k3v, k4v = k_views
+        sv1, sv2, sv3, sv4 = stage_views
+        sub, add, mul, div = np.subtract, np.add, np.multiply, np.divide
+        less_equal, count_nonzero, copyto = np.less_equal, np.count_nonzero, np.copyto
+        sin, cos = np.sin, np.cos
+        saturate = self._saturate
+        steps = {}
+
+        def step_constants(dt_s):
+            if dt_s not in steps:
+                h = dt_s / self.substeps
+                steps.clear()
+                steps[dt_s] = (full(0.5 * h, 8), full(h, 8), full(h / 6.0, 8), full(2.0, 8))
+            return steps[dt_s]
+
+        def derivative(s_views, point, out, sv, checked):
+            s0v, s28 = s_views
+            mc, y12, add6, psi, sub6 = point
+            out4, out06 = out
+            v, e, nzb3, dev2, nzb31, nzb32, kfin, nzb4, ok, w, nrm, b2_s = sv
+            # e = c y2 - z1; dev = y1 - z2; -zb3 = 0 - z3 [; -zb4 = 0 - z4] (before saturation).
+            # The negated zb3, zb4 give every product below exactly (signs are exact) and
+            # turn "- fq zb3" and "- zb4" into additions.
+            sub(mc, s0v, v)
+            if checked:
+                # saturate(..): v1 * v1 + v2 * v2 <= bound * bound, per pair
+                vs = v[2:]
+                mul(vs, vs, w)
+                add(w[0::2], w[1::2], nrm)
+                less_equal(nrm, b2_s, ok)
+                if count_nonzero(ok) != ok.size:
+                    saturate(v, ok)
+            # zb22 = y12 - dev2; bs = c_b sin(zb22); bc = c_b cos(zb22)
+            sub(y12, dev2, zb22)
+            sin(zb22, sn)
+            cos(zb22, cs)
+            mul(cb2, sc, bsc)
+            # r1 = k1 dev1 + bs (2 zb31 zb32 + zb32 zb32) - fq1 zb31
+            # r2 = k2 dev2 - bs zb31 zb31 - fq2 zb32
+            mul(kf, kfin, kfv)                     # k dev, -fq zb3
+            mul(two, nzb31, two_zb31)              # -(2 zb31)
+            mul(bs_2zb31, nzb3, x2)                # -(bs zb31), (2 zb31) zb32
+            mul(nzb32, nzb32, q2)
+            add(two_zb31_zb32, q2, q)
+            mul(bs, q, f0)
+            mul(bs_zb31, nzb31, f1)                # (bs zb31) zb31
+            add(kd1, f0, r1)
+            sub(kd2, f1, r2)
+            add(r, nfz, r)
+            if literal:
+                add(r, nzb4, r)
+            copyto(r1_copy, r1)
+            # d11 = c_a + 2 bc; d12 = c_d + bc; det = d11 d22 - d12 d12
+            mul(two, bc, t)
+            add(c_a, t, d11)
+            add(c_d, bc, d12)
+            copyto(d12_copy, d12)
+            mul(d11, c_d, t1)
+            mul(d12, d12, t2)
+            sub(t1, t2, det)
+            copyto(det_copy, det)
+            # psi1 = (d22 r1 - d12 r2) / det; psi2 = (d11 r2 - d12 r1) / det
+            mul(a2, r, ps)
+            mul(b2, rs, t22)
+            sub(ps, t22, ps)
+            div(ps, det2, psi)
+            if literal:
+                add(psi, nzb4, psi)
+            # (G L_j e) for j = 1..4, then, three pairs at once (padding: -0.0, +0.0),
+            # out1 = z2 + (u - F_m y2) / K - y1 + G L1 e;  out2 = z3 + G^2 L2 e
+            # out3 = z4 + psi + G^3 L3 e;                 out4 = G^4 L4 e
+            mul(gains, e, out4)
+            add(s28, add6, x6)
+            sub(x6, sub6, x6)
+            add(x6, out06, out06)
+
+        def kernel(data, dt_s, out_states):
+            n_sub = self.substeps
+            hh, h, h6, two8 = step_constants(dt_s)
+            with np.errstate(all='ignore'):
+                for j in range(len(data)):
+                    copyto(meas, data[j])
+                    for i in range(n_sub):
+                        pa, pm, pb = points[2 * i], points[2 * i + 1], points[2 * i + 2]
+                        checked = False
+                        while True:
+                            derivative(z_views, pa, k1v, sv1, checked)
+                            mul(hh, k1b, tmp8)            # z + 0.5 h k1
+                            add(z, tmp8, z_in)
+                            derivative(in_views, pm, k2v, sv2, checked)
+                            mul(hh, k2b, tmp8)            # z + 0.5 h k2
+                            add(z, tmp8, z_in)
+                            derivative(in_views, pm, k3v, sv3, checked)
+                            mul(h, k3b, tmp8)             # z + h k3
+                            add(z, tmp8, z_in)
+                            derivative(in_views, pb, k4v, sv4, checked)
+                            if checked:
+                                break
+                            # the bound tests of the four stages (unsaturated values)
+                            mul(vs4, vs4, w4)
+                            add(w4_even, w4_odd, nrm4)
+                            less_equal(nrm4, bound2, ok4)
+                            if count_nonzero(ok4) == ok_size:
+                                break
+                            checked = True                # a bound is hit: redo, saturating
+                        add(k2b, k3b, tmp8)               # z + h/6 (k1 + 2 (k2 + k3) + k4)
+                        mul(two8, tmp8, tmp8)
+                        add(k1b, tmp8, tmp8)
+                        add(tmp8, k4b, tmp8)
+                        mul(h6, tmp8, tmp8)
+                        add(z, tmp8, z)
+                    if out_states is not None:
+                        copyto(out_states[j], z)
+
+        return kernel
+
+    def _saturate(self, v: np.ndarray, ok: np.ndarray) -> None:
+        """
+        Scale the pairs that fail the bound test, with the scalar's math.hypot.
+
+        The zb3, zb4 pairs are held negated; the test and the scale are even in
+        the pair, and the negated product is exact, so the result is the same.
+        """
+        for pair, row in enumerate(ok):
+            if row.all():
+                continue
+            r0 = 2 + 2 * pair
+            bounds = self._bounds[pair]
+            for j in np.flatnonzero(~row).tolist():
+                v1, v2 = float(v[r0, j]), float(v[r0 + 1, j])
+                scale = bounds[j] / math.hypot(v1, v2)
+                v[r0, j] = v1 * scale
+                v[r0 + 1, j] = v2 * scale
+
+
+def estimates_of(model: RobotModel, states: np.ndarray, literal: bool) -> tuple:
+    """
+    Return (q_hat, qd_hat, force_hat), each (m, T, 2), of states (m, 8, T).
+
+    The arithmetic of :meth:`HighGainObserver.estimate`, vectorised.
+    """
+    force = _force_of(model, states, literal)
+    return (states[:, 2:4].transpose(0, 2, 1), states[:, 4:6].transpose(0, 2, 1),
+            force.transpose(0, 2, 1))
+
+
+def _force_of(model: RobotModel, states: np.ndarray, literal: bool) -> np.ndarray:
+    """Force estimate (m, 2, T) of states (m, 8, T): F = J^-T (-D w) or J^-T z4 (literal)."""
+    q1 = np.ascontiguousarray(states[:, 2])
+    q2 = np.ascontiguousarray(states[:, 3])
+    z6, z7 = states[:, 6], states[:, 7]
+    s1, c1 = np.sin(q1), np.cos(q1)
+    q12 = q1 + q2
+    s12, c12 = np.sin(q12), np.cos(q12)
+    j11 = -model.l1 * s1 - model.l2 * s12
+    j12 = -model.l2 * s12
+    j21 = model.l1 * c1 + model.l2 * c12
+    j22 = model.l2 * c12
+    if literal:
+        t1, t2 = z6, z7
+    else:
+        bc = model.c_b * np.cos(q2)
+        d11 = model.c_a + 2.0 * bc
+        d12 = model.c_d + bc
+        d22 = model.c_d
+        t1 = -(d11 * z6 + d12 * z7)
+        t2 = -(d12 * z6 + d22 * z7)
+    out = np.empty((len(states), 2, states.shape[2]))
+    with np.errstate(all='ignore'):
+        det = j11 * j22 - j21 * j12
+        np.divide(j22 * t1 - j21 * t2, det, out=out[:, 0])
+        np.divide(j11 * t2 - j12 * t1, det, out=out[:, 1])
+    return out
+
+
+def _chunk_steps(chunk_steps, size: int) -> int:
+    if chunk_steps is None:
+        return max(64, min(CHUNK_STEPS, CHUNK_VALUES // size))
+    return max(1, int(chunk_steps))
+
+
+def _start(q_meas, qd_meas, params_list, robot, initial_error) -> BatchObserver:
+    observer = BatchObserver(params_list, RobotModel(robot))
+    q0 = q_meas[0].tolist()
+    qd0 = qd_meas[0].tolist()
+    observer.reset(q0, qd0, q=(q0[0] + initial_error[0], q0[1] + initial_error[1]),
+                   force=(initial_error[2], initial_error[3]))
+    return observer
+
+
+def observe_batch(q_meas: np.ndarray, qd_meas: np.ndarray, gamma_m: np.ndarray,
+                  params_list: list, robot, dt_s: float,
+                  initial_error: tuple = (0.0, 0.0, 0.0, 0.0), chunk_steps: int = None) -> tuple:
+    """
+    Run T tunings over one measurement history, as simulation.observe_measurements.
+
+    ``robot``: the RobotParams the observer assumes (shared). Returns
+    (est_q, est_qd, est_force), arrays of shape (T, n, 2); ``[t]`` is what
+    ``observe_measurements(.., params_list[t], ..)`` returns.
+    """
+    q_meas = np.asarray(q_meas, dtype=float)
+    qd_meas = np.asarray(qd_meas, dtype=float)
+    observer = _start(q_meas, qd_meas, params_list, robot, initial_error)
+    n, size = len(q_meas), observer.size
+    out = [np.empty((size, n, 2)) for _ in range(3)]
+    for k0, states in observer.run(q_meas, qd_meas, gamma_m, dt_s,
+                                   _chunk_steps(chunk_steps, size)):
+        k1 = k0 + len(states)
+        out[0][:, k0:k1] = states[:, 2:4].transpose(2, 0, 1)
+        out[1][:, k0:k1] = states[:, 4:6].transpose(2, 0, 1)
+        out[2][:, k0:k1] = _force_of(observer.model, states, observer.literal).transpose(2, 0, 1)
+    return tuple(out)
+
+
+class _WindowAccumulator:
+    """Running max and sum of squares of the observer errors over one window, (.., T)."""
+
+    def __init__(self, mask: np.ndarray, size: int):
+        self.mask = mask
+        index = np.flatnonzero(mask)
+        # t_s is increasing, so a window is a slice; a mask that is not stays a mask
+        contiguous = index.size > 0 and index[-1] - index[0] + 1 == index.size
+        self.span = (int(index[0]), int(index[-1]) + 1) if contiguous else None
+        self.count = 0
+        self.q_max = np.full((2, size), -np.inf)
+        self.qd_max = np.full((2, size), -np.inf)
+        self.f_max = np.full(size, -np.inf)
+        self.q_sq = np.zeros((2, size))
+        self.qd_sq = np.zeros((2, size))
+        self.f_sq = np.zeros(size)
+
+    def add(self, k0, q_err, qd_err, f_err) -> None:
+        """Fold in errors (m, 2, T), (m, 2, T), (m, T) of samples k0 .. k0 + m - 1."""
+        if self.span is not None:
+            lo, hi = max(self.span[0], k0) - k0, min(self.span[1], k0 + len(q_err)) - k0
+            if hi <= lo:
+                return
+            q_err, qd_err, f_err = q_err[lo:hi], qd_err[lo:hi], f_err[lo:hi]
+        else:
+            m = self.mask[k0:k0 + len(q_err)]
+            if not m.any():
+                return
+            q_err, qd_err, f_err = q_err[m], qd_err[m], f_err[m]
+        self.count += len(q_err)
+        np.maximum(self.q_max, q_err.max(axis=0), out=self.q_max)
+        np.maximum(self.qd_max, qd_err.max(axis=0), out=self.qd_max)
+        np.maximum(self.f_max, f_err.max(axis=0), out=self.f_max)
+        self.q_sq += np.square(q_err).sum(axis=0)
+        self.qd_sq += np.square(qd_err).sum(axis=0)
+        self.f_sq += np.square(f_err).sum(axis=0)
+
+    def result(self, t: int, name: str) -> dict:
+        """Return metrics.window_metrics of tuning ``t``."""
+        if self.count == 0:
+            raise ValueError(f'window {name!r} holds no sample')
+        c = self.count
+        return {
+            'q_err_max_rad': self.q_max[:, t].tolist(),
+            'q_err_rms_rad': np.sqrt(self.q_sq[:, t] / c).tolist(),
+            'qd_err_max_rad_s': self.qd_max[:, t].tolist(),
+            'qd_err_rms_rad_s': np.sqrt(self.qd_sq[:, t] / c).tolist(),
+            'force_err_max_n': float(self.f_max[t]),
+            'force_err_rms_n': float(np.sqrt(self.f_sq[t] / c)),
+        }
+
+
+def observe_batch_metrics(q_meas: np.ndarray, qd_meas: np.ndarray, gamma_m: np.ndarray,
+                          params_list: list, robot, dt_s: float, t_s: np.ndarray,
+                          q_true: np.ndarray, qd_true: np.ndarray, f_true: np.ndarray,
+                          windows: dict, initial_error: tuple = (0.0, 0.0, 0.0, 0.0),
+                          chunk_steps: int = None) -> list:
+    """
+    Return, per tuning, ``{WINDOW: {METRIC: value}}`` as metrics.window_metrics gives it.
+
+    Same arguments as :func:`observe_batch` plus the truth (``t_s`` (n,),
+    ``q_true``, ``qd_true``, ``f_true`` (n, 2)) and ``windows`` ({name: [t0, t1]}).
+    The errors are reduced chunk by chunk (``chunk_steps`` samples, default
+    sized to stay in cache), so memory is O(chunk T), never (T, n, 2). Max
+    values are window_metrics' exactly; RMS values agree to rounding (the
+    squares are summed in another order), about 1e-15 relative.
+    """
+    q_meas = np.asarray(q_meas, dtype=float)
+    qd_meas = np.asarray(qd_meas, dtype=float)
+    t_s = np.asarray(t_s, dtype=float)
+    q_true = np.asarray(q_true, dtype=float)
+    qd_true = np.asarray(qd_true, dtype=float)
+    f_true = np.asarray(f_true, dtype=float)
+    observer = _start(q_meas, qd_meas, params_list, robot, initial_error)
+    acc = {name: _WindowAccumulator((t_s >= w[0]) & (t_s <= w[1]), observer.size)
+           for name, w in windows.items()}
+    # errors are needed only from the first to the last sample of any window
+    needed = np.flatnonzero(np.logical_or.reduce([a.mask for a in acc.values()])) if acc \
+        else np.zeros(0, dtype=int)
+    first, last = (int(needed[0]), int(needed[-1]) + 1) if needed.size else (0, 0)
+    for k0, states in observer.run(q_meas, qd_meas, gamma_m, dt_s,
+                                   _chunk_steps(chunk_steps, observer.size)):
+        k1 = min(k0 + len(states), last)
+        if k1 <= first:
+            continue
+        states = states[max(first - k0, 0):k1 - k0]
+        k0 = max(first, k0)
+        # |q_hat - q|, |qd_hat - qd|, ||F_hat - F|| (sqrt(dx dx + dy dy), as linalg.norm)
+        q_err = np.abs(states[:, 2:4] - q_true[k0:k1, :, None])
+        qd_err = np.abs(states[:, 4:6] - qd_true[k0:k1, :, None])
+        f_diff = _force_of(observer.model, states, observer.literal)
+        f_diff -= f_true[k0:k1, :, None]
+        f_diff *= f_diff
+        f_err = np.sqrt(f_diff[:, 0] + f_diff[:, 1])
+        for a in acc.values():
+            a.add(k0, q_err, qd_err, f_err)
+    return [{name: a.result(t, name) for name, a in acc.items()}
+            for t in range(observer.size)]
