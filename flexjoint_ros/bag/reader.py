@@ -104,7 +104,9 @@ def open_bag(path, *, allow_empty: bool = False) -> Bag:
                            + _RECOVER_HINT.format(src=path))
         raise BagError(f'{path} has no metadata.yaml and no .mcap file: not a rosbag2 bag')
     try:
-        metadata = yaml.safe_load(metapath.read_text('utf-8'))
+        # the C loader where PyYAML has it: metadata.yaml holds the whole run_info
+        metadata = yaml.load(metapath.read_text('utf-8'),
+                             Loader=getattr(yaml, 'CSafeLoader', yaml.SafeLoader))
         info = metadata['rosbag2_bagfile_information']
     except (yaml.YAMLError, KeyError, TypeError, UnicodeDecodeError) as err:
         raise BagError(f'bag {path}: metadata.yaml is not rosbag2 metadata '

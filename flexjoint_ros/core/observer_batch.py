@@ -580,6 +580,8 @@ def observe_batch_metrics(q_meas: np.ndarray, qd_meas: np.ndarray, gamma_m: np.n
     first, last = (int(needed[0]), int(needed[-1]) + 1) if needed.size else (0, 0)
     for k0, states in observer.run(q_meas, qd_meas, gamma_m, dt_s,
                                    _chunk_steps(chunk_steps, observer.size)):
+        if k0 >= last:
+            break   # past every window: the rest of the run is not needed
         k1 = min(k0 + len(states), last)
         if k1 <= first:
             continue

@@ -45,13 +45,14 @@ def scenario_of(path, overrides: dict = None):
 
 def history_of(path) -> History:
     """Every per-step topic of a bag as a History; BagError names a missing or short topic."""
-    js = reader.read_joint_states(path, _abs(topics.PLANT_JOINT_STATES))
-    ms = reader.read_joint_states(path, _abs(topics.PLANT_MOTOR_STATES))
-    enc = reader.read_joint_states(path, _abs(topics.ENCODER_JOINT_STATES))
-    cmd = reader.read_joint_states(path, _abs(topics.MOTOR_TORQUE))
-    est = reader.read_joint_states(path, _abs(topics.OBSERVER_JOINT_STATES))
-    force = reader.read_wrenches(path, _abs(topics.PROCESS_WRENCH))
-    est_force = reader.read_wrenches(path, _abs(topics.ESTIMATED_WRENCH))
+    bag = reader.open_bag(path)   # once: its summary serves every topic
+    js = reader.read_joint_states(bag, _abs(topics.PLANT_JOINT_STATES))
+    ms = reader.read_joint_states(bag, _abs(topics.PLANT_MOTOR_STATES))
+    enc = reader.read_joint_states(bag, _abs(topics.ENCODER_JOINT_STATES))
+    cmd = reader.read_joint_states(bag, _abs(topics.MOTOR_TORQUE))
+    est = reader.read_joint_states(bag, _abs(topics.OBSERVER_JOINT_STATES))
+    force = reader.read_wrenches(bag, _abs(topics.PROCESS_WRENCH))
+    est_force = reader.read_wrenches(bag, _abs(topics.ESTIMATED_WRENCH))
     stamp = js['stamp_ns']
     for name, part in (('plant/motor_states', ms), ('motor_encoder/joint_states', enc),
                        ('axis_controller/motor_torque', cmd), ('observer/joint_states', est),

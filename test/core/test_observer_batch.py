@@ -145,3 +145,21 @@ def test_step_before_reset_is_refused():
         batch.step((0.0, 0.0), (0.0, 0.0), (0.0, 0.0), 1e-4)
     with pytest.raises(RuntimeError, match='reset'):
         batch.estimate()
+
+
+def test_metrics_path_with_windows_that_end_before_the_run(run):
+    """Chunks after the last window are not needed (a full pass ends after its exit)."""
+    scenario, history, dt_s = run
+    params = [ObserverParams(a=1500.0)]
+    t_s, x = history.t_s, history.state
+    windows = {'early': [0.1, 0.2], 'contact': [0.53, 0.6]}
+    row, = observe_batch_metrics(*_inputs(history), params, scenario.observer_robot, dt_s,
+                                 t_s, x[:, :2], x[:, 2:4], history.force, windows,
+                                 chunk_steps=300)
+    q_hat, qd_hat, f_hat = observe_measurements(*_inputs(history), params[0],
+                                                scenario.observer_robot, dt_s)
+    for name, window in windows.items():
+        ref = metrics.window_metrics(t_s, x[:, :2], x[:, 2:4], history.force, q_hat, qd_hat,
+                                     f_hat, window)
+        for key, value in ref.items():
+            assert np.allclose(row[name][key], value, rtol=RTOL, atol=0.0), (name, key)
