@@ -45,7 +45,7 @@ class AxisControllerNode(GraphNode):
         self.estimates = {}
         self.last_stamp_ns = None
         self.last_output = None
-        self.pub = self.create_publisher(JointState, topics.MOTOR_TORQUE, qos.DEEP)
+        self.pub = self.step_publisher(JointState, topics.MOTOR_TORQUE)
         self.sub = self.create_subscription(JointState, topics.ENCODER_JOINT_STATES,
                                             self.on_measurement, qos.STEP)
         subs = {topics.ENCODER_JOINT_STATES: self.sub}
@@ -64,7 +64,7 @@ class AxisControllerNode(GraphNode):
             return
         if read[0] == self.last_stamp_ns:
             # a resent step: answer again without stepping the integrators twice
-            self.pub.publish(self.last_output)
+            self.republish(topics.MOTOR_TORQUE, self.last_output)
             return
         self.pending_measurement = read
         self._answer()
@@ -90,7 +90,7 @@ class AxisControllerNode(GraphNode):
         gamma = self.controller.step(q_ref, qd_ref, q_m, qd_m, self.dt_s)
         self.last_stamp_ns = stamp_ns
         self.last_output = joint_state(stamp_ns, self.joint_names, q_ref, qd_ref, gamma)
-        self.pub.publish(self.last_output)
+        self.publisher_of(topics.MOTOR_TORQUE).publish(self.last_output)
 
 
 def main(args=None):

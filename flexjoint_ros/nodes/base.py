@@ -5,11 +5,12 @@ No physics here or in any node: a node converts messages, calls the core and
 publishes (STYLE.md).
 """
 
+from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 
 from ..core.robot import RobotParams
 from ..core.timebase import ns_to_s, period_ns
-from ..ros import lockstep
+from ..ros import lockstep, qos
 from ..ros.convert import MessageError, read_joint_state
 from ..ros.diagnostics import DropCounter
 from ..ros.parameters import build, declare, declare_dataclass, ParameterError
@@ -51,6 +52,48 @@ class GraphNode(Node):
             self.expected = lockstep.parse_expected(entries)
         except ValueError as error:
             raise ParameterError(f"parameter 'expected_subscribers': {error}") from None
+
+    def step_publisher(self, msg_type, topic: str):
+        """Create a per-step publisher that :meth:`republish` can replace."""
+        if not hasattr(self, '_step_pubs'):
+            self._step_pubs = {}
+            self._pending = {}
+            self._pending_timer = self.create_timer(
+                0.01, self._flush_pending, clock=Clock(clock_type=ClockType.STEADY_TIME))
+        pub = self.create_publisher(msg_type, topic, qos.DEEP)
+        self._step_pubs[topic] = (msg_type, pub)
+        return pub
+
+    def publisher_of(self, topic: str):
+        return self._step_pubs[topic][1]
+
+    def republish(self, topic: str, msg) -> None:
+        """
+        Publish ``msg`` again on ``topic`` through a new publisher (a resent step).
+
+        A resent step means an answer did not arrive: a reliable link of this
+        writer may be stuck (seen under load: a reader waiting for ever on a
+        sample that is never repaired). A new writer starts every link afresh;
+        the message goes out once the new writer has matched the subscribers
+        the graph expects (or after 5 s).
+        """
+        msg_type, old = self._step_pubs[topic]
+        self.destroy_publisher(old)
+        pub = self.create_publisher(msg_type, topic, qos.DEEP)
+        self._step_pubs[topic] = (msg_type, pub)
+        self._pending[topic] = (msg, 0)
+        self.republished = getattr(self, 'republished', 0) + 1
+        self._flush_pending()
+
+    def _flush_pending(self) -> None:
+        for topic, (msg, ticks) in list(self._pending.items()):
+            pub = self._step_pubs[topic][1]
+            if pub.get_subscription_count() >= max(1, self.expected_count(topic)) \
+                    or ticks >= 500:
+                pub.publish(msg)
+                del self._pending[topic]
+            else:
+                self._pending[topic] = (msg, ticks + 1)
 
     def declare_robot(self, read_only: bool = True) -> RobotParams:
         """Declare ``robot.*`` (Table 1) and return it validated."""

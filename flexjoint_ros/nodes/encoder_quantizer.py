@@ -36,7 +36,7 @@ class EncoderQuantizerNode(GraphNode):
             raise ParameterError(f'encoder parameters: {error}') from None
         self.last_stamp_ns = None
         self.last_output = None
-        self.pub = self.create_publisher(JointState, topics.ENCODER_JOINT_STATES, qos.DEEP)
+        self.pub = self.step_publisher(JointState, topics.ENCODER_JOINT_STATES)
         self.sub = self.create_subscription(JointState, topics.PLANT_MOTOR_STATES,
                                             self.on_motor_state, qos.STEP)
         self.start_readiness({topics.ENCODER_JOINT_STATES: self.pub},
@@ -50,7 +50,7 @@ class EncoderQuantizerNode(GraphNode):
         if stamp_ns == self.last_stamp_ns:
             # the plant resent this step (an answer went missing): answer it again,
             # without measuring twice (the speed by differences keeps its state)
-            self.pub.publish(self.last_output)
+            self.republish(topics.ENCODER_JOINT_STATES, self.last_output)
             return
         if self.last_stamp_ns is not None and stamp_ns != self.last_stamp_ns + self.dt_ns:
             self.drops.drop(topics.PLANT_MOTOR_STATES,
@@ -59,7 +59,7 @@ class EncoderQuantizerNode(GraphNode):
         self.last_stamp_ns = stamp_ns
         position, speed = self.encoder.step(q_m, qd_m, self.dt_s)
         self.last_output = joint_state(stamp_ns, self.joint_names, position, speed, (0.0, 0.0))
-        self.pub.publish(self.last_output)
+        self.publisher_of(topics.ENCODER_JOINT_STATES).publish(self.last_output)
 
 
 def main(args=None):

@@ -94,8 +94,8 @@ class PlantSimulatorNode(GraphNode):
         self.resends = 0
         self.duplicate_replies = 0
 
-        self.js_pub = self.create_publisher(JointState, topics.PLANT_JOINT_STATES, qos.DEEP)
-        self.ms_pub = self.create_publisher(JointState, topics.PLANT_MOTOR_STATES, qos.DEEP)
+        self.step_publisher(JointState, topics.PLANT_JOINT_STATES)
+        self.step_publisher(JointState, topics.PLANT_MOTOR_STATES)
         self.clock_pub = self.create_publisher(ClockMsg, topics.CLOCK, qos.DEEP)
         self.info_pub = self.create_publisher(String, topics.RUN_INFO, qos.LATCHED)
         self.state_pub = self.create_publisher(String, topics.RUN_STATE, qos.LATCHED)
@@ -114,8 +114,8 @@ class PlantSimulatorNode(GraphNode):
     def missing_for_start(self) -> list:
         missing = [f'node {n} not ready' for n in self.wait_for_nodes
                    if n not in self.ready_nodes]
-        for topic, pub in ((topics.PLANT_JOINT_STATES, self.js_pub),
-                           (topics.PLANT_MOTOR_STATES, self.ms_pub)):
+        for topic in (topics.PLANT_JOINT_STATES, topics.PLANT_MOTOR_STATES):
+            pub = self.publisher_of(topic)
             have, want = pub.get_subscription_count(), self.expected_count(topic)
             if have < want:
                 missing.append(f'{topic}: {have} of {want} subscribers')
@@ -151,10 +151,10 @@ class PlantSimulatorNode(GraphNode):
         x = self.x
         if self.step_index % self.clock_every == 0:
             self.clock_pub.publish(ClockMsg(clock=ns_to_stamp(stamp_ns)))
-        self.js_pub.publish(joint_state(stamp_ns, self.joint_names, x[0:2], x[2:4],
-                                        elastic_torque(self.model, x)))
-        self.ms_pub.publish(joint_state(stamp_ns, self.joint_names, x[4:6], x[6:8],
-                                        self.gamma_applied))
+        self.publisher_of(topics.PLANT_JOINT_STATES).publish(joint_state(
+            stamp_ns, self.joint_names, x[0:2], x[2:4], elastic_torque(self.model, x)))
+        self.publisher_of(topics.PLANT_MOTOR_STATES).publish(joint_state(
+            stamp_ns, self.joint_names, x[4:6], x[6:8], self.gamma_applied))
         self.published_ns = self.steady.now().nanoseconds
         self.resent_ns = self.published_ns
         self._step_messages = (stamp_ns, x)
@@ -236,10 +236,11 @@ class PlantSimulatorNode(GraphNode):
         self.get_logger().warning(
             f'no reply for step {self.step_index} after {self.resend_after_s:g} s: '
             f'publishing it again ({self.resends} resends so far)', throttle_duration_sec=1.0)
-        self.js_pub.publish(joint_state(stamp_ns, self.joint_names, x[0:2], x[2:4],
-                                        elastic_torque(self.model, x)))
-        self.ms_pub.publish(joint_state(stamp_ns, self.joint_names, x[4:6], x[6:8],
-                                        self.gamma_applied))
+        # through new writers: a stuck reliable link does not survive its writer
+        self.republish(topics.PLANT_JOINT_STATES, joint_state(
+            stamp_ns, self.joint_names, x[0:2], x[2:4], elastic_torque(self.model, x)))
+        self.republish(topics.PLANT_MOTOR_STATES, joint_state(
+            stamp_ns, self.joint_names, x[4:6], x[6:8], self.gamma_applied))
 
     def fail(self, reason: str) -> None:
         self.get_logger().error(reason)

@@ -39,7 +39,8 @@ class ProcessForceNode(GraphNode):
         self.set_milling(build('milling', MillingParams,
                                declare_dataclass(self, 'milling', MillingParams())))
         RuntimeUpdates(self, {'milling': (MillingParams, self.set_milling)})
-        self.pub = self.create_publisher(WrenchStamped, topics.PROCESS_WRENCH, qos.DEEP)
+        self.pub = self.step_publisher(WrenchStamped, topics.PROCESS_WRENCH)
+        self.last_stamp_ns = None
         self.sub = self.create_subscription(JointState, topics.PLANT_JOINT_STATES,
                                             self.on_state, qos.STEP)
         self.start_readiness({topics.PROCESS_WRENCH: self.pub},
@@ -54,7 +55,12 @@ class ProcessForceNode(GraphNode):
             return
         stamp_ns, q, qd, _ = read
         force = self.force(*tool_point(self.model, q, qd))
-        self.pub.publish(wrench(stamp_ns, force, topics.TOOL_FRAME))
+        msg = wrench(stamp_ns, force, topics.TOOL_FRAME)
+        if stamp_ns == self.last_stamp_ns:
+            self.republish(topics.PROCESS_WRENCH, msg)   # a resent step
+            return
+        self.last_stamp_ns = stamp_ns
+        self.publisher_of(topics.PROCESS_WRENCH).publish(msg)
 
 
 def main(args=None):

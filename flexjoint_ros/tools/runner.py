@@ -179,8 +179,8 @@ def node_arguments(node: str, scenario_file, overrides_file: Path) -> list:
     args = ['--ros-args']
     for path in parameter_files(node, scenario_file, [overrides_file]):
         args += ['--params-file', str(path)]
-    if node != 'plant_simulator':
-        args += ['-p', 'use_sim_time:=true']
+    # No use_sim_time: every node takes its time from the stamps of the messages it
+    # answers, never from /clock (docs/decisions.md).
     return args
 
 
@@ -221,6 +221,19 @@ class Progress:
         print(f'  sim t {self.sim_ns * 1e-9:7.3f} s  step {done}{pct}  {rate:7.0f} steps/s  '
               f'wall {now - self.started:6.1f} s', file=sys.stderr, flush=True)
         self.last_print, self.last_sim_ns, self.last_time = now, self.sim_ns, now
+
+
+def _die_with_parent() -> None:
+    """In a child, before exec: get SIGTERM when the runner dies, however it dies."""
+    try:
+        import ctypes
+        ctypes.CDLL('libc.so.6', use_errno=True).prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG
+    except (OSError, AttributeError):
+        pass
+
+
+def _sigterm_as_interrupt(signum, frame):
+    raise KeyboardInterrupt
 
 
 def _reason(progress) -> str:
@@ -284,6 +297,8 @@ def _run_processes(scenario_file, overrides_file, env, timeout_s) -> None:
 
     before = shm_files()
     procs = {}
+    # a SIGTERM to the runner tears the graph down like Ctrl-C: no orphans
+    previous_term = signal.signal(signal.SIGTERM, _sigterm_as_interrupt)
     order = [RECORDER] + [n for n in NODE_NAMES if n != RECORDER]
     for key in ('ROS_DOMAIN_ID', 'ROS_AUTOMATIC_DISCOVERY_RANGE', 'FASTDDS_BUILTIN_TRANSPORTS'):
         os.environ[key] = env[key]
@@ -298,7 +313,8 @@ def _run_processes(scenario_file, overrides_file, env, timeout_s) -> None:
         for node in order:
             cmd = [sys.executable, '-m', f'flexjoint_ros.nodes.{node}',
                    *node_arguments(node, scenario_file, overrides_file)]
-            procs[node] = subprocess.Popen(cmd, env=env, start_new_session=True)
+            procs[node] = subprocess.Popen(cmd, env=env, start_new_session=True,
+                                           preexec_fn=_die_with_parent)
         started = time.monotonic()
         while True:
             executor.spin_once(timeout_sec=0.05)
@@ -327,6 +343,7 @@ def _run_processes(scenario_file, overrides_file, env, timeout_s) -> None:
         failure = 'interrupted'
     finally:
         killed = _terminate(procs)
+        signal.signal(signal.SIGTERM, previous_term)
         executor.shutdown()
         progress.node.destroy_node()
         rclpy.try_shutdown(context=context)
