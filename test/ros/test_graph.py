@@ -15,6 +15,7 @@ import time
 
 import numpy as np
 import pytest
+from run_helpers import env as _env, record
 
 from flexjoint_ros.bag import reader
 from flexjoint_ros.core.simulation import simulate
@@ -27,28 +28,15 @@ DURATION_S = 0.62
 N_STEPS = int(round(DURATION_S / 1e-4)) + 1
 
 
-def _env():
-    env = dict(os.environ)
-    env['PYTHONPATH'] = str(REPO) + os.pathsep + env.get('PYTHONPATH', '')
-    env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
-    return env
-
-
-def run_cli(bag: Path, *extra, timeout=240, check=True):
-    cmd = [sys.executable, '-m', 'flexjoint_ros.tools.cli', 'run', '--bag', str(bag),
-           '--duration', str(DURATION_S), '--no-report', '--timeout', '200', *extra]
-    result = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout, env=_env(),
-                            cwd=REPO)
-    if check:
-        assert result.returncode == 0, result.stderr[-4000:]
-    return result
+def run_cli(bag: Path, *extra, timeout=240, check=True, environment=None):
+    """Run the graph into ``bag`` (see run_helpers.record); return (bag, result)."""
+    return record(bag, DURATION_S, *extra, timeout_s=timeout, check=check,
+                  environment=environment)
 
 
 @pytest.fixture(scope='module')
 def multi_bag(tmp_path_factory):
-    bag = tmp_path_factory.mktemp('graph') / 'multi'
-    result = run_cli(bag)
-    return bag, result
+    return run_cli(tmp_path_factory.mktemp('graph') / 'multi')
 
 
 def test_graph_equals_core_loop_bit_for_bit(multi_bag):
@@ -83,8 +71,7 @@ def test_every_topic_is_complete(multi_bag):
 
 def test_single_process_bag_equals_multi_process_bag(multi_bag, tmp_path):
     bag, _ = multi_bag
-    single = tmp_path / 'single'
-    run_cli(single, '--single-process')
+    single, _ = run_cli(tmp_path / 'single', '--single-process')
     a, b = history_of(bag), history_of(single)
     for field in ('stamp_ns', 'state', 'gamma_m', 'force', 'est_q', 'est_qd', 'est_force'):
         assert np.array_equal(getattr(a, field), getattr(b, field)), field
@@ -93,8 +80,7 @@ def test_single_process_bag_equals_multi_process_bag(multi_bag, tmp_path):
 def test_lossless_with_a_cpu_hog_beside_the_graph(tmp_path):
     hog = subprocess.Popen([sys.executable, '-c', 'while True: pass'])
     try:
-        bag = tmp_path / 'hog'
-        run_cli(bag)
+        bag, _ = run_cli(tmp_path / 'hog')
     finally:
         hog.kill()
         hog.wait()
@@ -132,7 +118,8 @@ def test_external_subscriber_receives_every_estimate_in_order(tmp_path):
                            stdout=subprocess.PIPE, text=True, start_new_session=True)
     try:
         time.sleep(0.5)   # not needed for correctness: the run waits for the match
-        run_cli(tmp_path / 'ext', '--domain-id', domain, '--wait-subscribers', '1')
+        run_cli(tmp_path / 'ext', '--domain-id', domain, '--wait-subscribers', '1',
+                environment=env)
         out, _ = sub.communicate(timeout=60)
     finally:
         if sub.poll() is None:
@@ -144,19 +131,13 @@ def test_external_subscriber_receives_every_estimate_in_order(tmp_path):
 
 
 def test_two_runs_at_once_do_not_cross_talk(tmp_path):
-    procs = []
-    for name in ('one', 'two'):
-        cmd = [sys.executable, '-m', 'flexjoint_ros.tools.cli', 'run', '--bag',
-               str(tmp_path / name), '--duration', '0.3', '--no-report', '--timeout', '200']
-        procs.append(subprocess.Popen(cmd, env=_env(), cwd=REPO, stdout=subprocess.PIPE,
-                                      stderr=subprocess.PIPE, text=True))
-    for proc in procs:
-        _, err = proc.communicate(timeout=240)
-        assert proc.returncode == 0, err[-3000:]
+    from concurrent.futures import ThreadPoolExecutor
+    with ThreadPoolExecutor(2) as pool:
+        runs = list(pool.map(lambda name: record(tmp_path / name, 0.3), ('one', 'two')))
     n = int(round(0.3 / 1e-4)) + 1
-    for name in ('one', 'two'):
-        counts = reader.topic_counts(tmp_path / name)
+    for bag, _ in runs:
+        counts = reader.topic_counts(bag)
         for topic in topics.PER_STEP:
-            assert counts['/' + topic] == n, (name, topic)
-    a, b = history_of(tmp_path / 'one'), history_of(tmp_path / 'two')
+            assert counts['/' + topic] == n, (bag, topic)
+    a, b = history_of(runs[0][0]), history_of(runs[1][0])
     assert np.array_equal(a.state, b.state)

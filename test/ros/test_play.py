@@ -46,14 +46,8 @@ def _env(domain: int, tmp_path: Path, repo_on_path: bool = True) -> dict:
 
 @pytest.fixture(scope='module')
 def bag(tmp_path_factory):
-    path = tmp_path_factory.mktemp('play') / 'recorded'
-    env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST',
-               PYTHONPATH=str(REPO) + os.pathsep + os.environ.get('PYTHONPATH', ''))
-    result = subprocess.run(
-        [sys.executable, '-m', 'flexjoint_ros.tools.cli', 'run', '--bag', str(path),
-         '--duration', str(DURATION_S), '--no-report', '--timeout', '120'],
-        capture_output=True, text=True, timeout=180, env=env, cwd=REPO)
-    assert result.returncode == 0, result.stderr[-3000:]
+    from run_helpers import record
+    path, _ = record(tmp_path_factory.mktemp('play') / 'recorded', DURATION_S)
     return path
 
 

@@ -27,14 +27,8 @@ RTOL = 1e-12
 @pytest.fixture(scope='module')
 def recorded_bag(tmp_path_factory):
     """Record 0.7 s of the paper scenario through the graph (the real runner)."""
-    bag = tmp_path_factory.mktemp('sweep_bag') / 'paper_0p7'
-    env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST',
-               PYTHONPATH=str(REPO) + os.pathsep + os.environ.get('PYTHONPATH', ''))
-    result = subprocess.run(
-        [sys.executable, '-m', 'flexjoint_ros.tools.cli', 'run', '--bag', str(bag),
-         '--duration', '0.7', '--no-report', '--timeout', '200'],
-        capture_output=True, text=True, timeout=260, env=env, cwd=REPO)
-    assert result.returncode == 0, result.stderr[-3000:]
+    from run_helpers import record
+    bag, _ = record(tmp_path_factory.mktemp('sweep_bag') / 'paper_0p7', 0.7)
     return bag
 
 
