@@ -89,6 +89,20 @@ def recorded_tuning(bag) -> dict:
     return {k: v for k, v in params.items() if k.split('.', 1)[0] in ('observer', 'robot')}
 
 
+def case_measurements(history, scenario, case: str = None) -> tuple:
+    """
+    Return (case, q_m, qd_m): the recorded measurements, or another case's.
+
+    ``case`` None means the case the bag was recorded with (its recorded
+    encoder topic); another case is re-derived from the recorded truth.
+    """
+    if case is None:
+        return scenario.encoder_case, history.measured_q_m, history.measured_qd_m
+    if case not in ENCODER_CASES:
+        raise ReplayError(f'--case must be one of {list(ENCODER_CASES)}, got {case!r}')
+    return (case, *measure(history, scenario, case))
+
+
 def replay(bag, changes: dict = None, case: str = None) -> dict:
     """
     Re-estimate a bag with a new tuning; return the result dict (and the arrays).
@@ -99,13 +113,7 @@ def replay(bag, changes: dict = None, case: str = None) -> dict:
     scenario = scenario_of(bag)
     history = history_of(bag)
     params, robot, tuning = resolve_tuning(recorded_tuning(bag), changes or {})
-    if case is None:
-        case = scenario.encoder_case
-        q_meas, qd_meas = history.measured_q_m, history.measured_qd_m
-    elif case not in ENCODER_CASES:
-        raise ReplayError(f'--case must be one of {list(ENCODER_CASES)}, got {case!r}')
-    else:
-        q_meas, qd_meas = measure(history, scenario, case)
+    case, q_meas, qd_meas = case_measurements(history, scenario, case)
     dt_s = ns_to_s(period_ns(scenario.control_period_s))
     q_hat, qd_hat, f_hat = observe_measurements(q_meas, qd_meas, history.gamma_m, params,
                                                 robot, dt_s)

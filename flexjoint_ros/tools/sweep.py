@@ -28,12 +28,10 @@ import numpy as np
 import yaml
 
 from ..core.observer_batch import observe_batch_metrics
-from ..core.scenario import ENCODER_CASES
-from ..core.simulation import measure
 from ..core.timebase import ns_to_s, period_ns
 from .analysis import windows_of
 from .bagdata import history_of, scenario_of
-from .replay import canonical_name, recorded_tuning, ReplayError, resolve_tuning
+from .replay import canonical_name, case_measurements, recorded_tuning, ReplayError, resolve_tuning
 
 SUMMARY_METRICS = ('force_err_rms_n', 'force_err_max_n', 'q_err_max_rad', 'qd_err_max_rad_s')
 GRID_FORMS = 'NAME=START:STOP:COUNT (log-spaced, inclusive) or NAME=v1,v2,...'
@@ -159,13 +157,7 @@ def sweep(bag, grid: list, case: str = None, out_dir=None, write: bool = True) -
             raise ReplayError(f'grid point {_label(point)}: {error}') from None
     scenario = scenario_of(bag)
     history = history_of(bag)
-    if case is None:
-        case = scenario.encoder_case
-        q_meas, qd_meas = history.measured_q_m, history.measured_qd_m
-    elif case not in ENCODER_CASES:
-        raise ReplayError(f'--case must be one of {list(ENCODER_CASES)}, got {case!r}')
-    else:
-        q_meas, qd_meas = measure(history, scenario, case)
+    case, q_meas, qd_meas = case_measurements(history, scenario, case)
     dt_s = ns_to_s(period_ns(scenario.control_period_s))
     t_s, x = history.t_s, history.state
     windows = windows_of(scenario, t_s)
