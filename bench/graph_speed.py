@@ -1,0 +1,730 @@
+"""
+Benchmark: speed of the multi-process node graph against a bare ring of the same traffic.
+
+In one run (the machine is shared and noisy: only ratios measured together mean much):
+
+1. ring: six processes (bench/_graph_speed/ring_node.py) with the graph's topology,
+   topics, message types, QoS, executor, transport settings and lockstep rule (resend
+   included) and no work (every answer a copy); steps/s from the ring's plant (steady
+   clock, step 0 to the last replies);
+2. graph: ``flexjoint run --duration (STEPS - 1) * 1e-4 --no-report``, one process per
+   node; steps/s from the plant's log lines 'all nodes ready' and 'finished' (their ROS
+   timestamps: the plant runs on the system clock);
+3. single process: the same with ``--single-process``;
+4. with ``--full``: the whole default scenario (``flexjoint run --no-report``), wall time
+   of the command.
+
+A ring whose plant resends one step STALL_RESENDS times has stalled for good (seen with
+Fast DDS shared memory under load): the stall is counted and reported, and the ring's rate
+up to it (the plant reports every 1000th step) is used if it got a quarter of the steps,
+else the ring is run again (at most RING_TRIES times). A graph run that fails is reported
+and run again once.
+
+``--profile`` adds runs with bench/_graph_speed/profile_hook (a sitecustomize.py put on
+PYTHONPATH) in every process: CPU, context switches, callback and publish time per step
+for each process, and the DDS transports it runs; ``--cprofile TAGS`` also writes and
+prints cProfile tables (tags such as ``plant_simulator``, ``single_process``,
+``ring_plant``, or ``all``). ``--micro`` times each node's per-step work in-process.
+``--ring-env KEY=VALUE`` sets a variable for the ring only (experiments, e.g.
+``ROS_AUTOMATIC_DISCOVERY_RANGE=SUBNET`` with ``FASTDDS_BUILTIN_TRANSPORTS=UDPv4``).
+
+Targets (the issue): graph >= 0.7 x ring; full pass <= 90 s; single process >= 3000
+steps/s. The figure is on the last line: ``graph_ring_ratio: X`` (``full_pass_wall: X s``
+with ``--full``).
+"""
+
+import argparse
+import json
+import math
+import os
+from pathlib import Path
+import re
+import shutil
+import signal
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+
+HERE = Path(__file__).resolve().parent
+HELPERS = HERE / '_graph_speed'
+RING_NODE = HELPERS / 'ring_node.py'
+HOOK_DIR = HELPERS / 'profile_hook'
+REPO = HERE.parent
+try:
+    import flexjoint_ros
+except ImportError:  # run from the work tree without PYTHONPATH
+    sys.path.insert(0, str(REPO))
+    import flexjoint_ros
+
+from flexjoint_ros.tools import runner  # noqa: E402
+from flexjoint_ros.tools.runner import free_domain_id, remove_stale_shm, shm_files  # noqa: E402
+
+RING_ORDER = ('recorder', 'plant', 'encoder', 'controller', 'force', 'observer')
+GRACE_S = 5.0
+STALL_RESENDS = 10   # 5 s on one step (a resend every 0.5 s): stalled for good
+PROGRESS_MIN = 2000  # a stalled ring's rate up to the stall counts from this many steps
+RING_TRIES = 3
+PERIOD_S = 1e-4
+TARGET_RATIO = 0.7
+TARGET_FULL_S = 90.0
+TARGET_SINGLE = 3000.0
+READY_RE = re.compile(r'\[(\d+\.\d+)\] \[plant_simulator\]: all nodes ready: running (\d+) steps')
+FINISHED_RE = re.compile(r'\[(\d+\.\d+)\] \[plant_simulator\]: finished (\d+) steps')
+RESEND_RE = re.compile(r'\[plant_simulator\]: no reply for step .*\((\d+) resends so far\)')
+
+
+class BenchError(RuntimeError):
+    pass
+
+
+class StalledError(BenchError):
+    pass
+
+
+def log(text: str = '') -> None:
+    print(text, file=sys.stderr, flush=True)
+
+
+def base_env(hook_out: Path = None, cprofile: str = '', extra: dict = None,
+             raw: bool = False) -> dict:
+    """Environment of every child: the runner's DDS settings, this package, the hook."""
+    env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
+    transport = getattr(runner, 'TRANSPORT', None)
+    if transport:
+        # the runner's choice for the graph's processes (kept if the environment has one)
+        env.setdefault('FASTDDS_BUILTIN_TRANSPORTS', transport)
+    paths = [p for p in env.get('PYTHONPATH', '').split(os.pathsep) if p]
+    package_root = str(Path(flexjoint_ros.__file__).resolve().parents[1])
+    if package_root not in paths and 'site-packages' not in package_root:
+        paths.insert(0, package_root)
+    for key in ('FJB_HOOK_OUT', 'FJB_HOOK_CPROFILE', 'FJB_HOOK_RAW'):
+        env.pop(key, None)
+    if hook_out is not None or raw:
+        paths.insert(0, str(HOOK_DIR))
+    if raw:
+        env['FJB_HOOK_RAW'] = '1'
+    if hook_out is not None:
+        env['FJB_HOOK_OUT'] = str(hook_out)
+        if cprofile:
+            env['FJB_HOOK_CPROFILE'] = cprofile
+    env['PYTHONPATH'] = os.pathsep.join(paths)
+    env.update(extra or {})
+    return env
+
+
+def terminate(procs: dict) -> list:
+    """SIGINT every live child's group, SIGKILL what is left after the grace; return killed."""
+    for proc in procs.values():
+        if proc.poll() is None:
+            try:
+                os.killpg(proc.pid, signal.SIGINT)
+            except ProcessLookupError:
+                pass
+    deadline = time.monotonic() + GRACE_S
+    killed = []
+    for name, proc in procs.items():
+        try:
+            proc.wait(timeout=max(0.0, deadline - time.monotonic()))
+        except subprocess.TimeoutExpired:
+            try:
+                os.killpg(proc.pid, signal.SIGKILL)
+            except ProcessLookupError:
+                pass
+            proc.wait()
+            killed.append(name)
+    return killed
+
+
+def json_lines(path: Path) -> list:
+    out = []
+    try:
+        text = path.read_text(encoding='utf-8', errors='replace')
+    except OSError:
+        return out
+    for line in text.splitlines():
+        line = line.strip()
+        if line.startswith('{'):
+            try:
+                out.append(json.loads(line))
+            except ValueError:
+                pass
+    return out
+
+
+def native_stacks(procs: dict, work: Path) -> None:
+    """Write every thread's native stack of each live ring process (gdb, if installed)."""
+    gdb = shutil.which('gdb')
+    if not gdb:
+        return
+    for role, proc in procs.items():
+        if proc.poll() is None:
+            with open(work / f'ring_{role}.gdb', 'w') as out:
+                subprocess.run([gdb, '-p', str(proc.pid), '-batch', '-ex',
+                                'thread apply all bt'], stdout=out, stderr=subprocess.STDOUT,
+                               timeout=120, check=False)
+
+
+def ring_resends(work: Path) -> int:
+    try:
+        return (work / 'ring_plant.err').read_text(errors='replace').count('publishing it again')
+    except OSError:
+        return 0
+
+
+def run_ring(steps: int, work: Path, hook_out: Path = None, extra_env: dict = None,
+             stacks: bool = False) -> dict:
+    """Run the bare ring for ``steps`` steps; return {'rate', 'elapsed_s', 'wall_s', ...}."""
+    for old in work.glob('ring_*'):
+        old.unlink()
+    lease = free_domain_id()
+    env = base_env(hook_out, extra=extra_env)
+    env['ROS_DOMAIN_ID'] = str(lease.domain)
+    before = shm_files()
+    procs, outs = {}, {}
+    started = time.monotonic()
+    timeout_s = 60.0 + steps / 50.0
+    plant = recorder = None
+    failure = None
+    stalled = False
+    try:
+        for role in RING_ORDER:
+            outs[role] = work / f'ring_{role}.out'
+            with open(outs[role], 'w') as out, open(work / f'ring_{role}.err', 'w') as err:
+                procs[role] = subprocess.Popen(
+                    [sys.executable, str(RING_NODE), role, str(steps)], env=env, stdout=out,
+                    stderr=err, start_new_session=True)
+        while True:
+            time.sleep(0.05)
+            plant = plant or next((r for r in json_lines(outs['plant']) if 'steps' in r), None)
+            recorder = recorder or next(iter(json_lines(outs['recorder'])), None)
+            if plant and recorder:
+                break
+            dead = [r for r, p in procs.items() if p.poll() is not None]
+            if dead:
+                failure = f'ring node {dead[0]} exited with {procs[dead[0]].returncode}'
+                break
+            if time.monotonic() - started > timeout_s:
+                failure = (f'ring did not finish {steps} steps within {timeout_s:g} s'
+                           if not plant else 'ring recorder did not receive every message')
+                break
+            if not plant and ring_resends(work) >= STALL_RESENDS:
+                stalled = True
+                failure = (f'ring stalled: the plant resent one step {STALL_RESENDS} times '
+                           f'(Python stacks in ring_*.err'
+                           + (', native ones in ring_*.gdb' if stacks else '') + ')')
+                if stacks:
+                    native_stacks(procs, work)
+                for proc in procs.values():
+                    if proc.poll() is None:
+                        os.kill(proc.pid, signal.SIGUSR1)
+                time.sleep(0.5)
+                break
+    finally:
+        killed = terminate(procs)
+        lease.release()
+        remove_stale_shm(before)
+    if stalled:
+        progress = [r for r in json_lines(outs['plant']) if 'progress' in r]
+        if progress and progress[-1]['progress'] >= max(PROGRESS_MIN, steps // 4):
+            # the steady rate up to the stall is still a measurement of the ring
+            last = progress[-1]
+            return {'steps': last['progress'], 'elapsed_s': last['elapsed_s'],
+                    'rate': last['progress'] / last['elapsed_s'], 'counts': None,
+                    'resends': ring_resends(work), 'killed': killed, 'stalled': True,
+                    'wall_s': time.monotonic() - started}
+    if failure:
+        tails = '\n'.join(f'  {role}: ' + (work / f'ring_{role}.err').read_text()
+                          .replace('publishing it again\n', '')[-600:].strip()
+                          for role in RING_ORDER)
+        error = StalledError if stalled else BenchError
+        raise error(f'{failure}; domain {lease.domain}; stderr tails:\n{tails}')
+    return {'steps': plant['steps'], 'elapsed_s': plant['elapsed_s'],
+            'rate': plant['steps'] / plant['elapsed_s'], 'counts': recorder['counts'],
+            'resends': plant.get('resends', 0), 'killed': killed, 'stalled': False,
+            'wall_s': time.monotonic() - started}
+
+
+def ring_until_done(steps: int, work: Path, stalls: list, **kwargs) -> dict:
+    """``run_ring``, again after a stall (at most RING_TRIES runs); stalls are appended."""
+    for attempt in range(RING_TRIES):
+        try:
+            result = run_ring(steps, work, **kwargs)
+            if result['stalled']:
+                stalls.append(f'stalled after {result["steps"]} steps')
+                log(f'  ring stalled after {result["steps"]} of {steps} steps; its rate up '
+                    'to the stall is used')
+            return result
+        except StalledError as error:
+            stalls.append(str(error))
+            log(f'  ring stalled (try {attempt + 1} of {RING_TRIES}): '
+                + str(error).split(';')[0])
+            if attempt == RING_TRIES - 1:
+                raise
+            keep = work / f'stall_{len(stalls)}'
+            keep.mkdir(exist_ok=True)
+            for path in work.glob('ring_*'):
+                shutil.copy(path, keep / path.name)
+    raise AssertionError('unreachable')
+
+
+def parse_plant_log(text: str):
+    ready = READY_RE.findall(text)
+    finished = FINISHED_RE.findall(text)
+    if not ready or not finished:
+        return None
+    t0 = float(ready[-1][0])
+    t1, n1 = float(finished[-1][0]), int(finished[-1][1])
+    return n1, t1 - t0
+
+
+def run_graph(steps, work: Path, single: bool = False, tag: str = 'graph',
+              hook_out: Path = None, cprofile: str = '', raw: bool = False,
+              keep_bag: bool = False) -> dict:
+    """``flexjoint run`` for ``steps`` steps (all of the scenario if None); steps/s and wall."""
+    bag = work / f'{tag}_bag'
+    shutil.rmtree(bag, ignore_errors=True)
+    cmd = [sys.executable, '-m', 'flexjoint_ros.tools.cli', 'run', '--bag', str(bag),
+           '--no-report']
+    if steps:
+        cmd += ['--duration', f'{(steps - 1) * PERIOD_S:.6f}']
+    if single:
+        cmd.append('--single-process')
+    err_path = work / f'{tag}.err'
+    started = time.monotonic()
+    with open(work / f'{tag}.out', 'w') as out, open(err_path, 'w') as err:
+        proc = subprocess.run(cmd, env=base_env(hook_out, cprofile, raw=raw), stdout=out,
+                              stderr=err, cwd=str(REPO), timeout=3600, check=False)
+    wall = time.monotonic() - started
+    text = err_path.read_text(encoding='utf-8', errors='replace')
+    if proc.returncode != 0:
+        raise BenchError(f'{" ".join(cmd[3:])} exited with {proc.returncode}:\n'
+                         f'{text[-2500:]}')
+    parsed = parse_plant_log(text)
+    if parsed is None:
+        raise BenchError(f'no plant ready/finished log lines in the output of {tag}')
+    n, elapsed = parsed
+    if steps and n != steps:
+        raise BenchError(f'{tag}: the plant ran {n} steps, expected {steps}')
+    if not keep_bag:
+        shutil.rmtree(bag, ignore_errors=True)
+    resends = [int(m) for m in RESEND_RE.findall(text)]
+    return {'steps': n, 'elapsed_s': elapsed, 'rate': n / elapsed, 'wall_s': wall,
+            'resends': max(resends, default=0), 'bag': bag}
+
+
+def same_history(bag_a: Path, bag_b: Path) -> str:
+    """Compare two recorded runs field by field; return '' if equal, else what differs."""
+    import numpy as np
+
+    from flexjoint_ros.tools.bagdata import history_of
+
+    a, b = history_of(bag_a), history_of(bag_b)
+    if len(a) != len(b):
+        return f'{len(a)} against {len(b)} steps'
+    differ = [name for name in vars(a) if not np.array_equal(getattr(a, name),
+                                                               getattr(b, name))]
+    return ', '.join(differ)
+
+
+def graph_until_done(steps, work: Path, failures: list, **kwargs) -> dict:
+    """``run_graph``, once more after a failed run (the failure is appended and shown)."""
+    try:
+        return run_graph(steps, work, **kwargs)
+    except BenchError as error:
+        failures.append(str(error))
+        log(f'  {kwargs.get("tag", "graph")} failed, running it again: '
+            + str(error).splitlines()[0])
+        log('    ' + '\n    '.join(str(error).splitlines()[-6:]))
+        return run_graph(steps, work, **kwargs)
+
+
+# -- profile report ----------------------------------------------------------------------
+
+def load_hook(out_dir: Path) -> dict:
+    records = {}
+    for path in sorted(out_dir.glob('*.json')):
+        try:
+            record = json.loads(path.read_text())
+        except ValueError:
+            continue
+        records[record['tag']] = record
+    return records
+
+
+def report_hook(title: str, records: dict, steps: int, rate: float) -> list:
+    """Print per-process costs per step (us) of one hooked run; return the rows."""
+    log(f'\n{title}: {steps} steps at {rate:.0f} steps/s = {1e6 / rate:.0f} us/step')
+    log('  per step, us: cpu = process CPU (all threads), main = main-thread CPU, cb = in '
+        'subscription callbacks (publish included), pub = in publish(), exec = main - cb '
+        '(executor: take, deserialize, dispatch), dds = cpu - main (DDS threads); csw = '
+        'context switches per step')
+    log(f'  {"process":24s} {"cpu%":>5s} {"main%":>5s} {"cpu":>6s} {"main":>6s} '
+        f'{"cb":>6s} {"pub":>6s} {"exec":>6s} {"dds":>6s} {"csw":>5s}  transports')
+    rows = []
+    for tag, rec in sorted(records.items()):
+        window = rec.get('window')
+        if not window or window['wall'] <= 0:
+            continue
+        win_steps = window['wall'] * rate
+        cb = sum(v[1] for v in rec['callbacks'].values()) / steps
+        pub = sum(v[1] for v in rec['publishes'].values()) / steps
+        cpu = window['process_cpu'] / win_steps
+        main = window['thread_cpu'] / win_steps
+        row = {'tag': tag, 'cpu_frac': window['process_cpu'] / window['wall'],
+               'main_frac': window['thread_cpu'] / window['wall'],
+               'cpu_us': 1e6 * cpu, 'main_us': 1e6 * main, 'callback_us': 1e6 * cb,
+               'publish_us': 1e6 * pub, 'executor_us': 1e6 * (main - cb),
+               'dds_threads_us': 1e6 * (cpu - main),
+               'csw': (window['vcsw'] + window['ivcsw']) / win_steps}
+        rows.append(row)
+        transports = ','.join(t for t in rec.get('dds_threads', []) if t in ('udp', 'shm'))
+        log(f'  {tag:24s} {100 * row["cpu_frac"]:5.0f} {100 * row["main_frac"]:5.0f} '
+            f'{row["cpu_us"]:6.0f} {row["main_us"]:6.0f} {row["callback_us"]:6.0f} '
+            f'{row["publish_us"]:6.0f} {row["executor_us"]:6.0f} '
+            f'{row["dds_threads_us"]:6.0f} {row["csw"]:5.1f}  {transports}')
+        for key, (count, seconds, inner) in sorted(rec['callbacks'].items()):
+            if count >= steps // 2:
+                log(f'      cb  {key:50s} {count:7d} x {1e6 * seconds / count:6.1f} us '
+                    f'(publish inside {1e6 * inner / count:5.1f})')
+        for topic, (count, seconds) in sorted(rec['publishes'].items()):
+            if count >= steps // 20:
+                log(f'      pub {topic:50s} {count:7d} x {1e6 * seconds / count:6.1f} us')
+    total_cpu = sum(r['cpu_us'] for r in rows)
+    log(f'  all processes: {total_cpu:.0f} us CPU per step = {total_cpu * rate / 1e6:.2f} '
+        f'cores busy of {os.cpu_count()}')
+    return rows
+
+
+def report_cprofile(out_dir: Path, lines: int = 30) -> None:
+    import pstats
+    for path in sorted(out_dir.glob('*.prof')):
+        log(f'\ncProfile {path.stem} (main thread, sorted by tottime):')
+        stats = pstats.Stats(str(path), stream=sys.stderr)
+        stats.sort_stats('tottime').print_stats(lines)
+
+
+# -- in-process timing of each node's per-step work ----------------------------------------
+
+def ns_of(stamp) -> int:
+    return stamp.sec * 1_000_000_000 + stamp.nanosec
+
+
+class RawJointState:
+    """
+    A 2-joint JointState encoded straight to CDR bytes (what rclpy's publish(bytes) takes).
+
+    The layout is fixed once the names are: a serialized template, with the stamp and the
+    six float64 written in place. Only to measure what that would cost.
+    """
+
+    def __init__(self, names):
+        import struct
+
+        from rclpy.serialization import serialize_message
+        from sensor_msgs.msg import JointState
+
+        probe = JointState()
+        probe.name = list(names)
+        markers = [1.0 + 1e-9 * i for i in range(6)]
+        probe.position, probe.velocity, probe.effort = markers[0:2], markers[2:4], markers[4:6]
+        template = serialize_message(probe)
+        self.template = template
+        offsets = [template.index(struct.pack('<d', m)) for m in markers]
+        assert all(offsets[i + 1] == offsets[i] + 8 for i in (0, 2, 4))
+        self.pairs = offsets[0::2]   # position, velocity, effort: two float64 each
+        self.stamp = struct.Struct('<iI')
+        self.pair = struct.Struct('<2d')
+
+        self.names_end = self.pairs[0] - 8   # header, names, position count (+ padding)
+        self.size = len(template)
+
+    def decode(self, data) -> tuple:
+        """(stamp_ns, position, velocity, effort) of bytes laid out like the template."""
+        if len(data) != self.size or data[12:self.names_end] != self.template[12:self.names_end]:
+            raise ValueError('another layout: decode the message the generic way')
+        sec, nanosec = self.stamp.unpack_from(data, 4)
+        pair, (p, v, e) = self.pair, self.pairs
+        out = (sec * 1_000_000_000 + nanosec, pair.unpack_from(data, p),
+               pair.unpack_from(data, v), pair.unpack_from(data, e))
+        if not all(map(math.isfinite, out[1] + out[2] + out[3])):
+            raise ValueError('a non-finite value')
+        return out
+
+    def encode(self, stamp_ns: int, position, velocity, effort) -> bytes:
+        out = bytearray(self.template)
+        self.stamp.pack_into(out, 4, stamp_ns // 1_000_000_000, stamp_ns % 1_000_000_000)
+        pair, (p, v, e) = self.pair, self.pairs
+        pair.pack_into(out, p, position[0], position[1])
+        pair.pack_into(out, v, velocity[0], velocity[1])
+        pair.pack_into(out, e, effort[0], effort[1])
+        return bytes(out)
+
+
+def micro() -> dict:
+    """Time per call (us) of each node's per-step work, in this process (no DDS)."""
+    import timeit
+
+    from geometry_msgs.msg import WrenchStamped
+    from rclpy.serialization import deserialize_message, serialize_message
+    from sensor_msgs.msg import JointState
+
+    from flexjoint_ros.bag.cdr import decode_joint_state, decode_wrench_stamped, stamp_ns
+    from flexjoint_ros.core.controller import CascadeController, gains_from_bandwidths
+    from flexjoint_ros.core.observer import HighGainObserver
+    from flexjoint_ros.core.plant import elastic_torque, step as plant_step
+    from flexjoint_ros.core.robot import RobotModel
+    from flexjoint_ros.core.scenario import load_scenario
+    from flexjoint_ros.core.simulation import (
+        initial_state_of_path,
+        make_encoder,
+        make_process_force,
+        tool_point,
+    )
+    from flexjoint_ros.core.trajectory import joint_reference
+    from flexjoint_ros.ros.convert import joint_state, read_joint_state, read_wrench, wrench
+
+    sc = load_scenario()
+    model = RobotModel(sc.robot)
+    x = initial_state_of_path(model, sc.path)
+    names = ('joint1', 'joint2')
+    encoder = make_encoder(sc)
+    controller = CascadeController(gains_from_bandwidths(sc.controller, sc.robot),
+                                   sc.robot.gear_ratios, sc.robot.torque_constants_nm_per_v)
+    force = make_process_force(sc.process_model, sc.milling, sc.workpiece)
+    observer = HighGainObserver(sc.observer, RobotModel(sc.observer_robot))
+    observer.reset((x[4], x[5]), (x[6], x[7]))
+    t_cut = 0.5 * sc.path.duration_s
+    stamp = 12_345 * 100_000
+    js = joint_state(stamp, names, x[0:2], x[2:4], (0.1, 0.2))
+    ws = wrench(stamp, (1.0, 2.0), 'tool0')
+    js_bytes = serialize_message(js)
+    ws_bytes = serialize_message(ws)
+    gamma = (0.01, 0.02)
+    cases = {
+        'convert.joint_state (build a JointState)':
+            lambda: joint_state(stamp, names, x[0:2], x[2:4], (0.1, 0.2)),
+        'convert.read_joint_state (validate)': lambda: read_joint_state(js, names),
+        'convert.wrench (build)': lambda: wrench(stamp, (1.0, 2.0), 'tool0'),
+        'convert.read_wrench': lambda: read_wrench(ws, 'tool0'),
+        'serialize JointState': lambda: serialize_message(js),
+        'deserialize JointState': lambda: deserialize_message(js_bytes, JointState),
+        'serialize WrenchStamped': lambda: serialize_message(ws),
+        'deserialize WrenchStamped': lambda: deserialize_message(ws_bytes, WrenchStamped),
+        'recorder: cdr.stamp_ns of raw bytes': lambda: stamp_ns(js_bytes),
+        'plant: core.plant.step (RK4)':
+            lambda: plant_step(model, x, gamma, (1.0, 2.0), 1e-4, sc.plant_substeps),
+        'plant: elastic_torque': lambda: elastic_torque(model, x),
+        'encoder: core encoder.step': lambda: encoder.step((x[4], x[5]), (x[6], x[7]), 1e-4),
+        'controller: joint_reference (IK)': lambda: joint_reference(model, sc.path, t_cut),
+        'controller: cascade step':
+            lambda: controller.step((x[0], x[1]), (0.0, 0.0), (x[4], x[5]), (x[6], x[7]), 1e-4),
+        'force: tool_point + milling force':
+            lambda: force(*tool_point(model, (x[0], x[1]), (x[2], x[3]))),
+        'observer: core step + estimate':
+            lambda: (observer.step((x[4], x[5]), (x[6], x[7]), gamma, 1e-4),
+                     observer.estimate()),
+    }
+    packer = RawJointState(names)
+    raw = packer.encode(stamp, x[0:2], x[2:4], (0.1, 0.2))
+    same = deserialize_message(raw, JointState)
+    assert (ns_of(same.header.stamp), list(same.name), list(same.position),
+            list(same.velocity), list(same.effort)) == (
+        stamp, list(names), list(x[0:2]), list(x[2:4]), [0.1, 0.2]), 'raw encoder is wrong'
+    assert serialize_message(same) == raw
+    assert packer.decode(raw) == (stamp, tuple(x[0:2]), tuple(x[2:4]), (0.1, 0.2))
+    cases.update({
+        'alternative: raw CDR JointState encode (struct)':
+            lambda: packer.encode(stamp, x[0:2], x[2:4], (0.1, 0.2)),
+        'alternative: raw CDR JointState decode + check': lambda: packer.decode(raw),
+        'alternative: cdr.decode_joint_state (bag reader)': lambda: decode_joint_state(raw),
+        'alternative: cdr.decode_wrench_stamped': lambda: decode_wrench_stamped(ws_bytes),
+    })
+    out = {}
+    log('\nin-process time per call of the per-step work (best of 5 x 2000, us):')
+    for name, fn in cases.items():
+        best = min(timeit.repeat(fn, number=2000, repeat=5)) / 2000
+        out[name] = 1e6 * best
+        log(f'  {name:44s} {out[name]:7.2f}')
+    return out
+
+
+# -- main ----------------------------------------------------------------------------------
+
+def parse_env(entries) -> dict:
+    out = {}
+    for entry in entries or ():
+        key, sep, value = entry.partition('=')
+        if not sep or not key:
+            raise SystemExit(f'--ring-env {entry!r}: expected KEY=VALUE')
+        out[key] = value
+    return out
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
+    parser.add_argument('--steps', type=int, default=20000,
+                        help='control steps of each run (default 20000)')
+    parser.add_argument('--rounds', type=int, default=1,
+                        help='repeat ring, graph, single process this often; medians reported')
+    parser.add_argument('--full', action='store_true',
+                        help='also run the whole default scenario and report its wall time')
+    parser.add_argument('--profile', action='store_true',
+                        help='hooked runs of ring, graph and single process: costs per step')
+    parser.add_argument('--cprofile', default='',
+                        help='with --profile: cProfile these process tags (comma list, or all)')
+    parser.add_argument('--micro', action='store_true',
+                        help="time each node's per-step work in-process")
+    parser.add_argument('--ring-env', action='append', metavar='KEY=VALUE',
+                        help='an environment variable for the ring only (experiments)')
+    parser.add_argument('--variant', action='append', metavar='KEY=VALUE',
+                        help='each round also runs the ring with these variables and '
+                        'reports its rate against the plain ring (e.g. transports, executor)')
+    parser.add_argument('--raw-prototype', action='store_true',
+                        help='each round also runs the graph (both modes) with the per-step '
+                        'messages as CDR bytes (profile_hook/fjb_raw.py) and checks that it '
+                        'records the same run')
+    parser.add_argument('--ring-only', action='store_true', help='measure the ring only')
+    parser.add_argument('--stall-stacks', action='store_true',
+                        help='on a ring stall also save native stacks (gdb)')
+    parser.add_argument('--keep', action='store_true', help='keep the work directory')
+    args = parser.parse_args(argv)
+    if args.steps < 10:
+        parser.error('--steps must be >= 10')
+    ring_env = parse_env(args.ring_env)
+    variant_env = dict(ring_env, **parse_env(args.variant)) if args.variant else None
+
+    work = Path(tempfile.mkdtemp(prefix='graph_speed_'))
+    log(f'graph_speed: {args.steps} steps per run, {args.rounds} round(s), work directory '
+        f'{work}, {os.cpu_count()} CPUs, load average {os.getloadavg()[0]:.2f}'
+        + (f', ring env {ring_env}' if ring_env else ''))
+    rings, graphs, singles, ratios, variants = [], [], [], [], []
+    raw_multi, raw_single, raw_checks = [], [], []
+    ring_resends, graph_resends = [], []
+    stalls, failures = [], []
+    full = None
+    try:
+        for i in range(args.rounds):
+            ring = ring_until_done(args.steps, work, stalls, extra_env=ring_env,
+                                   stacks=args.stall_stacks)
+            rings.append(ring['rate'])
+            ring_resends.append(ring['resends'])
+            log(f'  round {i + 1}: ring          {ring["rate"]:7.0f} steps/s '
+                f'({ring["steps"]} steps in {ring["elapsed_s"]:.2f} s, {ring["resends"]} '
+                f'resends, wall {ring["wall_s"]:.1f} s)')
+            if variant_env:
+                var = ring_until_done(args.steps, work, stalls, extra_env=variant_env,
+                                      stacks=args.stall_stacks)
+                variants.append(var['rate'] / ring['rate'])
+                log(f'  round {i + 1}: ring variant  {var["rate"]:7.0f} steps/s '
+                    f'({var["steps"]} steps in {var["elapsed_s"]:.2f} s, {var["resends"]} '
+                    f'resends): {variants[-1]:.3f} of the ring')
+            if args.ring_only:
+                continue
+            graph = graph_until_done(args.steps, work, failures, tag=f'graph{i}',
+                                     keep_bag=args.raw_prototype)
+            graphs.append(graph['rate'])
+            graph_resends.append(graph['resends'])
+            ratios.append(graph['rate'] / ring['rate'])
+            log(f'  round {i + 1}: graph         {graph["rate"]:7.0f} steps/s '
+                f'({graph["elapsed_s"]:.2f} s, {graph["resends"]} resends, command '
+                f'{graph["wall_s"]:.1f} s): {ratios[-1]:.3f} of the ring')
+            single = graph_until_done(args.steps, work, failures, single=True,
+                                      tag=f'single{i}')
+            singles.append(single['rate'])
+            log(f'  round {i + 1}: single proc.  {single["rate"]:7.0f} steps/s '
+                f'({single["elapsed_s"]:.2f} s, command {single["wall_s"]:.1f} s)')
+            if args.raw_prototype:
+                raw = graph_until_done(args.steps, work, failures, tag=f'raw_graph{i}',
+                                       raw=True, keep_bag=True)
+                raw_multi.append(raw['rate'] / graph['rate'])
+                differ = same_history(graph['bag'], raw['bag'])
+                raw_checks.append(differ)
+                for bag in (graph['bag'], raw['bag']):
+                    shutil.rmtree(bag, ignore_errors=True)
+                log(f'  round {i + 1}: raw graph     {raw["rate"]:7.0f} steps/s: '
+                    f'{raw_multi[-1]:.3f} of the graph; recorded run '
+                    + (f'DIFFERS in {differ}' if differ else 'identical'))
+                raw1 = graph_until_done(args.steps, work, failures, single=True, raw=True,
+                                        tag=f'raw_single{i}')
+                raw_single.append(raw1['rate'] / single['rate'])
+                log(f'  round {i + 1}: raw single    {raw1["rate"]:7.0f} steps/s: '
+                    f'{raw_single[-1]:.3f} of the single process')
+        if args.full:
+            full = graph_until_done(None, work, failures, tag='full')
+            log(f'  full scenario: {full["steps"]} steps at {full["rate"]:.0f} steps/s '
+                f'({full["elapsed_s"]:.1f} s stepping, {full["resends"]} resends), command '
+                f'{full["wall_s"]:.1f} s')
+        if args.profile:
+            for name in ('ring', 'graph', 'single'):
+                out = work / f'hook_{name}'
+                shutil.rmtree(out, ignore_errors=True)
+                out.mkdir()
+                if name == 'ring':
+                    res = ring_until_done(args.steps, work, stalls, hook_out=out,
+                                          extra_env=ring_env)
+                else:
+                    res = graph_until_done(args.steps, work, failures,
+                                           single=name == 'single', tag=f'hooked_{name}',
+                                           hook_out=out, cprofile=args.cprofile)
+                what = f'cProfile {args.cprofile}' if args.cprofile else 'timing only'
+                report_hook(f'hooked {name} ({what})', load_hook(out), args.steps,
+                            res['rate'])
+                if args.cprofile:
+                    report_cprofile(out)
+        if args.micro:
+            micro()
+    except BenchError as error:
+        log(f'graph_speed: {error}')
+        log(f'work directory kept: {work}')
+        return 1
+
+    ring_rate = statistics.median(rings)
+    if variants:
+        print(f'ring_variant_ratio: {statistics.median(variants):.3f} '
+              f'({" ".join(f"{r:.3f}" for r in variants)}; variant {variant_env})')
+    if args.ring_only:
+        print(f'ring_stalls: {len(stalls)} runs; resends {sum(ring_resends)}')
+        print(f'ring_steps_per_s: {ring_rate:.0f} steps/s')
+        if not args.keep:
+            shutil.rmtree(work, ignore_errors=True)
+        return 0
+    print(f'ring_steps_per_s: {ring_rate:.0f} steps/s')
+    graph_rate = statistics.median(graphs)
+    single_rate = statistics.median(singles)
+    ratio = statistics.median(ratios)
+    print(f'graph_steps_per_s: {graph_rate:.0f} steps/s')
+    print(f'single_process_steps_per_s: {single_rate:.0f} steps/s')
+    print(f'stalls and resends: ring stalled {len(stalls)} runs, resent {sum(ring_resends)} '
+          f'steps; graph resent {sum(graph_resends)} steps, failed {len(failures)} runs')
+    if args.rounds > 1:
+        print(f'graph_ring_ratios: {" ".join(f"{r:.3f}" for r in ratios)}')
+    if raw_multi:
+        same = 'identical' if not any(raw_checks) else 'DIFFERENT: ' + '; '.join(raw_checks)
+        print(f'raw_prototype_speedup: graph {statistics.median(raw_multi):.3f} '
+              f'({" ".join(f"{r:.3f}" for r in raw_multi)}), single process '
+              f'{statistics.median(raw_single):.3f} '
+              f'({" ".join(f"{r:.3f}" for r in raw_single)}); recorded runs {same}')
+    met = {True: 'met', False: 'NOT met'}
+    targets = [f'graph/ring {ratio:.3f} >= {TARGET_RATIO:g} {met[ratio >= TARGET_RATIO]}',
+               f'single process {single_rate:.0f} >= {TARGET_SINGLE:g} steps/s '
+               f'{met[single_rate >= TARGET_SINGLE]}']
+    if full is not None:
+        targets.append(f'full pass {full["wall_s"]:.1f} s <= {TARGET_FULL_S:g} s '
+                       f'{met[full["wall_s"] <= TARGET_FULL_S]}')
+    print('targets: ' + '; '.join(targets))
+    if full is not None:
+        print(f'full_pass_steps_per_s: {full["rate"]:.0f} steps/s')
+        print(f'full_pass_stepping: {full["elapsed_s"]:.1f} s')
+        print(f'graph_ring_ratio: {ratio:.3f}')
+        print(f'full_pass_wall: {full["wall_s"]:.1f} s')
+    else:
+        print(f'graph_ring_ratio: {ratio:.3f}')
+    if not args.keep:
+        shutil.rmtree(work, ignore_errors=True)
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())
