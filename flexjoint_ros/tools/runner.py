@@ -326,14 +326,9 @@ def _run_processes(scenario_file, overrides_file, env, timeout_s) -> None:
                 failure = f'node {name} exited with status {codes[name]}' + _reason(progress)
                 break
             if codes[RECORDER] == 0:
-                # the recorder only ends by itself after run_state finished (or failed)
-                deadline = time.monotonic() + 2.0
-                while progress.state.get('state') not in ('finished', 'failed') \
-                        and time.monotonic() < deadline:
-                    executor.spin_once(timeout_sec=0.05)
-                if progress.state.get('state') != 'finished':
-                    failure = ('bag_recorder stopped before the plant finished'
-                               + _reason(progress))
+                # The recorder ends by itself with status 0 only once run_state said
+                # finished and every topic drained (failed: status 1). That is the
+                # verdict; the runner's own view of run_state is only for progress.
                 break
             if timeout_s and time.monotonic() - started > timeout_s:
                 failure = f'run did not finish within {timeout_s:g} s'
