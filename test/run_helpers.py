@@ -5,7 +5,8 @@ Known issue (docs/results.md): on a heavily loaded 2-core machine a multi-proces
 run occasionally stalls (a node stops receiving; the plant names the silent
 topic after reply_timeout_s). A run that ends that way (or whose recorder timed out draining a
 topic that lost samples), and only that way, is
-recorded once more into a fresh directory, with a warning in the test report:
+recorded again (at most three attempts) into a fresh directory, with a warning
+in the test report:
 what the tests check is the content of a completed run.
 """
 
@@ -19,6 +20,7 @@ REPO = Path(__file__).resolve().parents[1]
 # the signatures of a middleware delivery failure: a lockstep reply that never
 # came, or a slow reader that lost samples (the recorder's drain timed out)
 STALL = ('no reply on', 'drain timeout')
+ATTEMPTS = 3
 
 
 def env(**extra) -> dict:
@@ -32,14 +34,14 @@ def env(**extra) -> dict:
 def record(bag: Path, duration_s: float, *extra, timeout_s: float = 260, check=True,
            environment: dict = None):
     """Run ``flexjoint run`` into ``bag``; return (bag actually written, CompletedProcess)."""
-    for attempt in range(2):
-        target = bag if attempt == 0 else bag.with_name(bag.name + '_retry')
+    for attempt in range(ATTEMPTS):
+        target = bag if attempt == 0 else bag.with_name(f'{bag.name}_retry{attempt}')
         cmd = [sys.executable, '-m', 'flexjoint_ros.tools.cli', 'run', '--bag', str(target),
                '--duration', str(duration_s), '--no-report', '--timeout', '200', *extra]
         result = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout_s,
                                 env=environment or env(), cwd=REPO)
         stalled = any(sign in result.stderr for sign in STALL)
-        if result.returncode == 0 or not stalled or attempt == 1:
+        if result.returncode == 0 or not stalled or attempt == ATTEMPTS - 1:
             break
         warnings.warn(f'graph run into {target} stalled (known issue, docs/results.md); '
                       'recording it once more', stacklevel=2)
