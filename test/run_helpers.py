@@ -32,16 +32,17 @@ def env(**extra) -> dict:
 
 
 def record(bag: Path, duration_s: float, *extra, timeout_s: float = 260, check=True,
-           environment: dict = None):
+           environment: dict = None, attempts: int = None):
     """Run ``flexjoint run`` into ``bag``; return (bag actually written, CompletedProcess)."""
-    for attempt in range(ATTEMPTS):
+    attempts = attempts or ATTEMPTS
+    for attempt in range(attempts):
         target = bag if attempt == 0 else bag.with_name(f'{bag.name}_retry{attempt}')
         cmd = [sys.executable, '-m', 'flexjoint_ros.tools.cli', 'run', '--bag', str(target),
                '--duration', str(duration_s), '--no-report', '--timeout', '200', *extra]
         result = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout_s,
                                 env=environment or env(), cwd=REPO)
         stalled = any(sign in result.stderr for sign in STALL)
-        if result.returncode == 0 or not stalled or attempt == ATTEMPTS - 1:
+        if result.returncode == 0 or not stalled or attempt == attempts - 1:
             break
         warnings.warn(f'graph run into {target} stalled (known issue, docs/results.md); '
                       'recording it once more', stacklevel=2)
