@@ -25,8 +25,17 @@ PYTHONPATH) in every process: CPU, context switches, callback and publish time p
 for each process, and the DDS transports it runs; ``--cprofile TAGS`` also writes and
 prints cProfile tables (tags such as ``plant_simulator``, ``single_process``,
 ``ring_plant``, or ``all``). ``--micro`` times each node's per-step work in-process.
-``--ring-env KEY=VALUE`` sets a variable for the ring only (experiments, e.g.
-``ROS_AUTOMATIC_DISCOVERY_RANGE=SUBNET`` with ``FASTDDS_BUILTIN_TRANSPORTS=UDPv4``).
+
+Experiments, each measured against the plain run of the same round:
+``--variant KEY=VALUE`` (repeatable) also runs the ring with these variables, e.g.
+``FJB_RING_RAW=1`` (CDR bytes in and out, no message objects),
+``FLEXJOINT_EXECUTOR=single_threaded``, or ``ROS_AUTOMATIC_DISCOVERY_RANGE=SUBNET`` with
+``FASTDDS_BUILTIN_TRANSPORTS=UDPv4`` (UDP only: with LOCALHOST, rmw_fastrtps sets its own
+transports, shared memory included, whatever FASTDDS_BUILTIN_TRANSPORTS says);
+``--raw-prototype`` also runs the graph, both modes, with its per-step messages as CDR
+bytes (profile_hook/fjb_raw.py, installed at start-up, nothing in the package edited) and
+checks that the recorded run is identical; ``--ring-env KEY=VALUE`` sets a variable for
+every ring of the run.
 
 Targets (the issue): graph >= 0.7 x ring; full pass <= 90 s; single process >= 3000
 steps/s. The figure is on the last line: ``graph_ring_ratio: X`` (``full_pass_wall: X s``
@@ -67,11 +76,13 @@ STALL_RESENDS = 10   # 5 s on one step (a resend every 0.5 s): stalled for good
 PROGRESS_MIN = 2000  # a stalled ring's rate up to the stall counts from this many steps
 RING_TRIES = 3
 PERIOD_S = 1e-4
+FULL_STEPS = 90201   # the default scenario (for the timeout of a --full run)
 TARGET_RATIO = 0.7
 TARGET_FULL_S = 90.0
 TARGET_SINGLE = 3000.0
 READY_RE = re.compile(r'\[(\d+\.\d+)\] \[plant_simulator\]: all nodes ready: running (\d+) steps')
 FINISHED_RE = re.compile(r'\[(\d+\.\d+)\] \[plant_simulator\]: finished (\d+) steps')
+PROGRESS_RE = re.compile(r'^  sim t +[\d.]+ s  step (\d+) .* wall +([\d.]+) s$', re.M)
 RESEND_RE = re.compile(r'\[plant_simulator\]: no reply for step .*\((\d+) resends so far\)')
 
 
@@ -83,12 +94,20 @@ class StalledError(BenchError):
     pass
 
 
+class GraphFailedError(BenchError):
+    """A failed ``flexjoint run``; ``partial`` is its rate up to the failure, if measurable."""
+
+    def __init__(self, message: str, partial: dict = None):
+        super().__init__(message)
+        self.partial = partial
+
+
 def log(text: str = '') -> None:
     print(text, file=sys.stderr, flush=True)
 
 
 def base_env(hook_out: Path = None, cprofile: str = '', extra: dict = None,
-             raw: bool = False) -> dict:
+             raw: bool = False, init_env: dict = None) -> dict:
     """Environment of every child: the runner's DDS settings, this package, the hook."""
     env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
     transport = getattr(runner, 'TRANSPORT', None)
@@ -99,10 +118,12 @@ def base_env(hook_out: Path = None, cprofile: str = '', extra: dict = None,
     package_root = str(Path(flexjoint_ros.__file__).resolve().parents[1])
     if package_root not in paths and 'site-packages' not in package_root:
         paths.insert(0, package_root)
-    for key in ('FJB_HOOK_OUT', 'FJB_HOOK_CPROFILE', 'FJB_HOOK_RAW'):
+    for key in ('FJB_HOOK_OUT', 'FJB_HOOK_CPROFILE', 'FJB_HOOK_RAW', 'FJB_HOOK_ENV'):
         env.pop(key, None)
-    if hook_out is not None or raw:
+    if hook_out is not None or raw or init_env:
         paths.insert(0, str(HOOK_DIR))
+    if init_env:
+        env['FJB_HOOK_ENV'] = ';'.join(f'{k}={v}' for k, v in init_env.items())
     if raw:
         env['FJB_HOOK_RAW'] = '1'
     if hook_out is not None:
@@ -281,7 +302,7 @@ def parse_plant_log(text: str):
 
 def run_graph(steps, work: Path, single: bool = False, tag: str = 'graph',
               hook_out: Path = None, cprofile: str = '', raw: bool = False,
-              keep_bag: bool = False) -> dict:
+              keep_bag: bool = False, init_env: dict = None) -> dict:
     """``flexjoint run`` for ``steps`` steps (all of the scenario if None); steps/s and wall."""
     bag = work / f'{tag}_bag'
     shutil.rmtree(bag, ignore_errors=True)
@@ -289,18 +310,21 @@ def run_graph(steps, work: Path, single: bool = False, tag: str = 'graph',
            '--no-report']
     if steps:
         cmd += ['--duration', f'{(steps - 1) * PERIOD_S:.6f}']
+    # a run whose recorder never hears 'finished' would wait for ever (seen once)
+    cmd += ['--timeout', f'{120 + (steps or FULL_STEPS) / 100:.0f}']
     if single:
         cmd.append('--single-process')
     err_path = work / f'{tag}.err'
     started = time.monotonic()
     with open(work / f'{tag}.out', 'w') as out, open(err_path, 'w') as err:
-        proc = subprocess.run(cmd, env=base_env(hook_out, cprofile, raw=raw), stdout=out,
-                              stderr=err, cwd=str(REPO), timeout=3600, check=False)
+        proc = subprocess.run(cmd, env=base_env(hook_out, cprofile, raw=raw, init_env=init_env),
+                              stdout=out, stderr=err, cwd=str(REPO), timeout=3600,
+                              check=False)
     wall = time.monotonic() - started
     text = err_path.read_text(encoding='utf-8', errors='replace')
     if proc.returncode != 0:
-        raise BenchError(f'{" ".join(cmd[3:])} exited with {proc.returncode}:\n'
-                         f'{text[-2500:]}')
+        raise GraphFailedError(f'{" ".join(cmd[3:])} exited with {proc.returncode}:\n'
+                               f'{text[-2500:]}', progress_rate(text, wall))
     parsed = parse_plant_log(text)
     if parsed is None:
         raise BenchError(f'no plant ready/finished log lines in the output of {tag}')
@@ -311,7 +335,23 @@ def run_graph(steps, work: Path, single: bool = False, tag: str = 'graph',
         shutil.rmtree(bag, ignore_errors=True)
     resends = [int(m) for m in RESEND_RE.findall(text)]
     return {'steps': n, 'elapsed_s': elapsed, 'rate': n / elapsed, 'wall_s': wall,
-            'resends': max(resends, default=0), 'bag': bag}
+            'resends': max(resends, default=0), 'bag': bag, 'stalled': False}
+
+
+def progress_rate(text: str, wall: float):
+    """Return the steady rate of a failed run from the runner's progress lines, or None."""
+    points = [(int(step), float(at)) for step, at in PROGRESS_RE.findall(text)]
+    moving = [p for p in points if p[0] > 0]
+    if len(moving) < 2:
+        return None
+    first = moving[0]
+    last = next(p for p in moving if p[0] == moving[-1][0])   # when the steps stopped
+    if last[0] - first[0] < PROGRESS_MIN:
+        return None
+    rate = (last[0] - first[0]) / (last[1] - first[1])
+    return {'steps': last[0], 'elapsed_s': last[0] / rate, 'rate': rate, 'wall_s': wall,
+            'resends': max((int(m) for m in RESEND_RE.findall(text)), default=0),
+            'bag': None, 'stalled': True}
 
 
 def same_history(bag_a: Path, bag_b: Path) -> str:
@@ -329,15 +369,46 @@ def same_history(bag_a: Path, bag_b: Path) -> str:
 
 
 def graph_until_done(steps, work: Path, failures: list, **kwargs) -> dict:
-    """``run_graph``, once more after a failed run (the failure is appended and shown)."""
+    """
+    ``run_graph``; a failed run is appended to ``failures`` and shown.
+
+    A run that failed after PROGRESS_MIN steps counts with its rate up to the failure (the
+    runner's progress lines); an earlier failure is run once more.
+    """
+    tag = kwargs.get('tag', 'graph')
+    for attempt in range(2):
+        try:
+            return run_graph(steps, work, **kwargs)
+        except GraphFailedError as error:
+            failures.append(f'{tag}: ' + str(error).splitlines()[-2][:300])
+            lines = [line for line in str(error).splitlines() if 'ERROR' in line
+                     or 'exited' in line]
+            log(f'  {tag} failed: ' + ' | '.join(lines[-2:])[:300])
+            if error.partial is not None:
+                part = error.partial
+                log(f'  {tag}: {part["rate"]:.0f} steps/s up to step {part["steps"]} (runner '
+                    'progress lines) is used')
+                return part
+            if attempt == 1:
+                raise
+    raise AssertionError('unreachable')
+
+
+def series(values) -> str:
+    """'median (each value)' of ratios, or 'none'."""
+    if not values:
+        return 'none'
+    return f'{statistics.median(values):.3f} (' + ' '.join(f'{r:.3f}' for r in values) + ')'
+
+
+def experiment(failures: list, steps, work: Path, **kwargs):
+    """``graph_until_done`` for an experiment: None (reported, counted) if it fails twice."""
     try:
-        return run_graph(steps, work, **kwargs)
+        return graph_until_done(steps, work, failures, **kwargs)
     except BenchError as error:
         failures.append(str(error))
-        log(f'  {kwargs.get("tag", "graph")} failed, running it again: '
-            + str(error).splitlines()[0])
-        log('    ' + '\n    '.join(str(error).splitlines()[-6:]))
-        return run_graph(steps, work, **kwargs)
+        log(f'  {kwargs.get("tag")} failed twice: ' + str(error).splitlines()[-1][:200])
+        return None
 
 
 # -- profile report ----------------------------------------------------------------------
@@ -388,9 +459,11 @@ def report_hook(title: str, records: dict, steps: int, rate: float) -> list:
             if count >= steps // 2:
                 log(f'      cb  {key:50s} {count:7d} x {1e6 * seconds / count:6.1f} us '
                     f'(publish inside {1e6 * inner / count:5.1f})')
-        for topic, (count, seconds) in sorted(rec['publishes'].items()):
+        for topic, (count, seconds, *cpu) in sorted(rec['publishes'].items()):
             if count >= steps // 20:
-                log(f'      pub {topic:50s} {count:7d} x {1e6 * seconds / count:6.1f} us')
+                cpu_us = f' ({1e6 * cpu[0] / count:5.1f} us CPU)' if cpu else ''
+                log(f'      pub {topic:50s} {count:7d} x {1e6 * seconds / count:6.1f} us'
+                    + cpu_us)
     total_cpu = sum(r['cpu_us'] for r in rows)
     log(f'  all processes: {total_cpu:.0f} us CPU per step = {total_cpu * rate / 1e6:.2f} '
         f'cores busy of {os.cpu_count()}')
@@ -581,6 +654,11 @@ def main(argv=None) -> int:
     parser.add_argument('--variant', action='append', metavar='KEY=VALUE',
                         help='each round also runs the ring with these variables and '
                         'reports its rate against the plain ring (e.g. transports, executor)')
+    parser.add_argument('--graph-variant', action='append', metavar='KEY=VALUE',
+                        help='each round also runs the graph (both modes) with these '
+                        'variables set at every rclpy.init (the hook), e.g. UDP only, and '
+                        'checks that it records the same run; with --raw-prototype, the '
+                        'prototype runs get them too')
     parser.add_argument('--raw-prototype', action='store_true',
                         help='each round also runs the graph (both modes) with the per-step '
                         'messages as CDR bytes (profile_hook/fjb_raw.py) and checks that it '
@@ -600,7 +678,15 @@ def main(argv=None) -> int:
         f'{work}, {os.cpu_count()} CPUs, load average {os.getloadavg()[0]:.2f}'
         + (f', ring env {ring_env}' if ring_env else ''))
     rings, graphs, singles, ratios, variants = [], [], [], [], []
-    raw_multi, raw_single, raw_checks = [], [], []
+    graph_env = parse_env(args.graph_variant)
+    trials = []   # (name, run_graph arguments): the graph experiments of every round
+    if graph_env:
+        trials.append((f'variant {graph_env}', {'init_env': graph_env}))
+    if args.raw_prototype:
+        trials.append(('raw prototype' + (f' + {graph_env}' if graph_env else ''),
+                       {'raw': True, 'init_env': graph_env or None}))
+    trial_results = {name: {'multi': [], 'single': [], 'checks': [], 'failed': 0,
+                            'stalled': 0} for name, _ in trials}
     ring_resends, graph_resends = [], []
     stalls, failures = [], []
     full = None
@@ -623,7 +709,7 @@ def main(argv=None) -> int:
             if args.ring_only:
                 continue
             graph = graph_until_done(args.steps, work, failures, tag=f'graph{i}',
-                                     keep_bag=args.raw_prototype)
+                                     keep_bag=bool(trials))
             graphs.append(graph['rate'])
             graph_resends.append(graph['resends'])
             ratios.append(graph['rate'] / ring['rate'])
@@ -635,22 +721,35 @@ def main(argv=None) -> int:
             singles.append(single['rate'])
             log(f'  round {i + 1}: single proc.  {single["rate"]:7.0f} steps/s '
                 f'({single["elapsed_s"]:.2f} s, command {single["wall_s"]:.1f} s)')
-            if args.raw_prototype:
-                raw = graph_until_done(args.steps, work, failures, tag=f'raw_graph{i}',
-                                       raw=True, keep_bag=True)
-                raw_multi.append(raw['rate'] / graph['rate'])
-                differ = same_history(graph['bag'], raw['bag'])
-                raw_checks.append(differ)
-                for bag in (graph['bag'], raw['bag']):
-                    shutil.rmtree(bag, ignore_errors=True)
-                log(f'  round {i + 1}: raw graph     {raw["rate"]:7.0f} steps/s: '
-                    f'{raw_multi[-1]:.3f} of the graph; recorded run '
-                    + (f'DIFFERS in {differ}' if differ else 'identical'))
-                raw1 = graph_until_done(args.steps, work, failures, single=True, raw=True,
-                                        tag=f'raw_single{i}')
-                raw_single.append(raw1['rate'] / single['rate'])
-                log(f'  round {i + 1}: raw single    {raw1["rate"]:7.0f} steps/s: '
-                    f'{raw_single[-1]:.3f} of the single process')
+            for t, (name, kwargs) in enumerate(trials):
+                res = trial_results[name]
+                multi = experiment(failures, args.steps, work, tag=f'trial{t}_graph{i}',
+                                   keep_bag=True, **kwargs)
+                if multi is None:
+                    res['failed'] += 1
+                else:
+                    res['multi'].append(multi['rate'] / graph['rate'])
+                    if multi['bag'] and graph['bag']:
+                        differ = same_history(graph['bag'], multi['bag'])
+                        res['checks'].append(differ)
+                        shutil.rmtree(multi['bag'], ignore_errors=True)
+                        check = f'DIFFERS in {differ}' if differ else 'identical'
+                    else:
+                        res['stalled'] += 1
+                        check = 'not compared (a run stalled)'
+                    log(f'  round {i + 1}: {name}: graph {multi["rate"]:7.0f} steps/s, '
+                        f'{res["multi"][-1]:.3f} of the graph ({multi["resends"]} resends); '
+                        'recorded run ' + check)
+                one = experiment(failures, args.steps, work, single=True,
+                                 tag=f'trial{t}_single{i}', **kwargs)
+                if one is None:
+                    res['failed'] += 1
+                else:
+                    res['single'].append(one['rate'] / single['rate'])
+                    log(f'  round {i + 1}: {name}: single process {one["rate"]:7.0f} '
+                        f'steps/s, {res["single"][-1]:.3f} of the single process')
+            if trials and graph['bag']:
+                shutil.rmtree(graph['bag'], ignore_errors=True)
         if args.full:
             full = graph_until_done(None, work, failures, tag='full')
             log(f'  full scenario: {full["steps"]} steps at {full["rate"]:.0f} steps/s '
@@ -697,15 +796,16 @@ def main(argv=None) -> int:
     print(f'graph_steps_per_s: {graph_rate:.0f} steps/s')
     print(f'single_process_steps_per_s: {single_rate:.0f} steps/s')
     print(f'stalls and resends: ring stalled {len(stalls)} runs, resent {sum(ring_resends)} '
-          f'steps; graph resent {sum(graph_resends)} steps, failed {len(failures)} runs')
+          f'steps; graph resent {sum(graph_resends)} steps; {len(failures)} graph runs failed'
+          + (': ' + '; '.join(f.split(':')[0] for f in failures) if failures else ''))
     if args.rounds > 1:
         print(f'graph_ring_ratios: {" ".join(f"{r:.3f}" for r in ratios)}')
-    if raw_multi:
-        same = 'identical' if not any(raw_checks) else 'DIFFERENT: ' + '; '.join(raw_checks)
-        print(f'raw_prototype_speedup: graph {statistics.median(raw_multi):.3f} '
-              f'({" ".join(f"{r:.3f}" for r in raw_multi)}), single process '
-              f'{statistics.median(raw_single):.3f} '
-              f'({" ".join(f"{r:.3f}" for r in raw_single)}); recorded runs {same}')
+    for name, res in trial_results.items():
+        same = 'identical' if not any(res['checks']) else 'DIFFERENT: ' + '; '.join(
+            c for c in res['checks'] if c)
+        print(f'trial {name}: graph x{series(res["multi"])}, single process '
+              f'x{series(res["single"])}; recorded runs {same} ({len(res["checks"])} '
+              f'compared); stalled {res["stalled"]}, failed {res["failed"]} runs')
     met = {True: 'met', False: 'NOT met'}
     targets = [f'graph/ring {ratio:.3f} >= {TARGET_RATIO:g} {met[ratio >= TARGET_RATIO]}',
                f'single process {single_rate:.0f} >= {TARGET_SINGLE:g} steps/s '

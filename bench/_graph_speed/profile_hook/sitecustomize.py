@@ -1,8 +1,10 @@
 """
 Measurement hook of bench/graph_speed.py, loaded by Python at start-up from PYTHONPATH.
 
-With ``FJB_HOOK_RAW=1`` it installs the prototype of fjb_raw.py (per-step messages as CDR
-bytes). It measures nothing unless ``FJB_HOOK_OUT`` names a directory. Then, in every
+With ``FJB_HOOK_ENV='K=V;K=V'`` it sets those variables at every ``rclpy.init`` (an
+experiment with DDS settings the runner would overwrite). With ``FJB_HOOK_RAW=1`` it
+installs the prototype of fjb_raw.py (per-step messages as CDR bytes). It measures nothing
+unless ``FJB_HOOK_OUT`` names a directory. Then, in every
 process that imports rclpy (graph nodes, the single-process runner, ring nodes), it:
 
 - times every subscription callback and every ``Publisher.publish`` (perf_counter), per
@@ -104,18 +106,23 @@ class _Stats:
                                    stats.wrap_callback(node.get_name(), name, callback),
                                    *args, **kwargs)
 
+        thread_time = time.thread_time
+
         def publish(pub, msg):
+            cpu = thread_time()
             start = time.perf_counter()
             try:
                 return original_publish(pub, msg)
             finally:
                 elapsed = time.perf_counter() - start
+                cpu = thread_time() - cpu
                 stats.inner_publish += elapsed
                 entry = stats.publishes.get(id(pub))
                 if entry is None:
-                    entry = stats.publishes[id(pub)] = [pub.topic_name, 0, 0.0]
+                    entry = stats.publishes[id(pub)] = [pub.topic_name, 0, 0.0, 0.0]
                 entry[1] += 1
                 entry[2] += elapsed
+                entry[3] += cpu
 
         Node.create_subscription = create_subscription
         Publisher.publish = publish
@@ -128,9 +135,9 @@ class _Stats:
         if self.first is not None and self.last is not None:
             window = {k: self.last[k] - self.first[k] for k in self.first}
         publishes = {}
-        for topic, count, seconds in self.publishes.values():
-            old = publishes.get(topic, [0, 0.0])
-            publishes[topic] = [old[0] + count, old[1] + seconds]
+        for topic, count, seconds, cpu in self.publishes.values():
+            old = publishes.get(topic, [0, 0.0, 0.0])
+            publishes[topic] = [old[0] + count, old[1] + seconds, old[2] + cpu]
         threads = set()
         try:
             for task in os.listdir('/proc/self/task'):
@@ -150,7 +157,24 @@ class _Stats:
             json.dump(record, stream)
 
 
+def _env_at_init(spec: str) -> None:
+    """Set ``K=V;K=V`` in the environment at every ``rclpy.init`` (the runner resets some)."""
+    import rclpy
+
+    values = dict(item.split('=', 1) for item in spec.split(';') if '=' in item)
+    original = rclpy.init
+
+    def init(*args, **kwargs):
+        os.environ.update(values)
+        return original(*args, **kwargs)
+
+    os.environ.update(values)
+    rclpy.init = init
+
+
 def _start() -> None:
+    if os.environ.get('FJB_HOOK_ENV'):
+        _env_at_init(os.environ['FJB_HOOK_ENV'])
     if os.environ.get('FJB_HOOK_RAW') == '1':
         sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
         import fjb_raw
