@@ -71,7 +71,6 @@ from flexjoint_ros.tools import runner  # noqa: E402
 from flexjoint_ros.tools.runner import free_domain_id, remove_stale_shm, shm_files  # noqa: E402
 
 RING_ORDER = ('recorder', 'plant', 'encoder', 'controller', 'force', 'observer')
-GRACE_S = 5.0
 STALL_RESENDS = 10   # 5 s on one step (a resend every 0.5 s): stalled for good
 PROGRESS_MIN = 2000  # a stalled ring's rate up to the stall counts from this many steps
 RING_TRIES = 3
@@ -135,27 +134,7 @@ def base_env(hook_out: Path = None, cprofile: str = '', extra: dict = None,
     return env
 
 
-def terminate(procs: dict) -> list:
-    """SIGINT every live child's group, SIGKILL what is left after the grace; return killed."""
-    for proc in procs.values():
-        if proc.poll() is None:
-            try:
-                os.killpg(proc.pid, signal.SIGINT)
-            except ProcessLookupError:
-                pass
-    deadline = time.monotonic() + GRACE_S
-    killed = []
-    for name, proc in procs.items():
-        try:
-            proc.wait(timeout=max(0.0, deadline - time.monotonic()))
-        except subprocess.TimeoutExpired:
-            try:
-                os.killpg(proc.pid, signal.SIGKILL)
-            except ProcessLookupError:
-                pass
-            proc.wait()
-            killed.append(name)
-    return killed
+terminate = runner.terminate_children
 
 
 def json_lines(path: Path) -> list:

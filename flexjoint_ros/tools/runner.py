@@ -241,7 +241,7 @@ def _reason(progress) -> str:
     return f' ({reason})' if reason else ''
 
 
-def _terminate(procs: dict) -> list:
+def terminate_children(procs: dict) -> list:
     """SIGINT every live child, SIGKILL what is left after the grace period; return killed."""
     for proc in procs.values():
         if proc.poll() is None:
@@ -276,10 +276,12 @@ def run_graph(scenario_file=None, bag_path: Path = None, duration_s=None,
         lease = DomainLease.try_acquire(domain_id) or DomainLease(domain_id, None)
     env = dict(os.environ, ROS_DOMAIN_ID=str(lease.domain),
                ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
-    # Fast DDS's shared-memory transport stalled whole runs under load (every node
-    # idle in spin, no delivery, resends unanswered; in about one run in three on a
-    # loaded 2-core machine); loopback UDP did not, at the same throughput.
+    # Meant to keep Fast DDS off shared memory; under LOCALHOST discovery rmw_fastrtps
+    # sets its own transports and ignores it (docs/decisions.md, the known stall).
     env.setdefault('FASTDDS_BUILTIN_TRANSPORTS', TRANSPORT)
+    # this process's own rclpy node (progress) joins the same domain
+    for key in ('ROS_DOMAIN_ID', 'ROS_AUTOMATIC_DISCOVERY_RANGE', 'FASTDDS_BUILTIN_TRANSPORTS'):
+        os.environ[key] = env[key]
     print(f'flexjoint run: ROS_DOMAIN_ID={lease.domain}, bag {bag_path}', file=sys.stderr)
     try:
         if single_process:
@@ -291,6 +293,34 @@ def run_graph(scenario_file=None, bag_path: Path = None, duration_s=None,
     return bag_path
 
 
+def _watch(executor, progress, timeout_s, exit_codes) -> str:
+    """
+    Spin the runner's node until the run ends; return the failure, or None.
+
+    ``exit_codes()`` maps each node to its exit status (None while it runs).
+    The recorder ends by itself with status 0 only once run_state said
+    finished and every topic drained (after failed: status 1), so its exit is
+    the verdict; the runner's own view of run_state serves progress and reasons.
+    """
+    started = time.monotonic()
+    failure = None
+    while executor.context.ok():
+        executor.spin_once(timeout_sec=0.05)
+        progress.report()
+        codes = exit_codes()
+        dead = [n for n, c in codes.items() if c not in (None, 0)]
+        if dead:
+            failure = f'node {dead[0]} exited with status {codes[dead[0]]}' + _reason(progress)
+            break
+        if codes[RECORDER] == 0:
+            break
+        if timeout_s and time.monotonic() - started > timeout_s:
+            failure = f'run did not finish within {timeout_s:g} s'
+            break
+    progress.report(force=True)
+    return failure
+
+
 def _run_processes(scenario_file, overrides_file, env, timeout_s) -> None:
     import rclpy
     from rclpy.context import Context
@@ -300,8 +330,6 @@ def _run_processes(scenario_file, overrides_file, env, timeout_s) -> None:
     # a SIGTERM to the runner tears the graph down like Ctrl-C: no orphans
     previous_term = signal.signal(signal.SIGTERM, _sigterm_as_interrupt)
     order = [RECORDER] + [n for n in NODE_NAMES if n != RECORDER]
-    for key in ('ROS_DOMAIN_ID', 'ROS_AUTOMATIC_DISCOVERY_RANGE', 'FASTDDS_BUILTIN_TRANSPORTS'):
-        os.environ[key] = env[key]
     context = Context()
     rclpy.init(context=context)
     progress = Progress(context)
@@ -315,29 +343,12 @@ def _run_processes(scenario_file, overrides_file, env, timeout_s) -> None:
                    *node_arguments(node, scenario_file, overrides_file)]
             procs[node] = subprocess.Popen(cmd, env=env, start_new_session=True,
                                            preexec_fn=_die_with_parent)
-        started = time.monotonic()
-        while True:
-            executor.spin_once(timeout_sec=0.05)
-            progress.report()
-            codes = {n: p.poll() for n, p in procs.items()}
-            dead = [n for n, c in codes.items() if c not in (None, 0)]
-            if dead:
-                name = dead[0]
-                failure = f'node {name} exited with status {codes[name]}' + _reason(progress)
-                break
-            if codes[RECORDER] == 0:
-                # The recorder ends by itself with status 0 only once run_state said
-                # finished and every topic drained (failed: status 1). That is the
-                # verdict; the runner's own view of run_state is only for progress.
-                break
-            if timeout_s and time.monotonic() - started > timeout_s:
-                failure = f'run did not finish within {timeout_s:g} s'
-                break
-        progress.report(force=True)
+        failure = _watch(executor, progress, timeout_s,
+                         lambda: {n: p.poll() for n, p in procs.items()})
     except KeyboardInterrupt:
         failure = 'interrupted'
     finally:
-        killed = _terminate(procs)
+        killed = terminate_children(procs)
         signal.signal(signal.SIGTERM, previous_term)
         executor.shutdown()
         progress.node.destroy_node()
@@ -360,8 +371,6 @@ def _run_single_process(scenario_file, overrides_file, env, timeout_s) -> None:
     from ..ros.parameters import ParameterError
     from ..ros.spin import make_executor
 
-    for key in ('ROS_DOMAIN_ID', 'ROS_AUTOMATIC_DISCOVERY_RANGE', 'FASTDDS_BUILTIN_TRANSPORTS'):
-        os.environ[key] = env[key]
     context = Context()
     rclpy.init(context=context)
     nodes = {}
@@ -377,21 +386,9 @@ def _run_single_process(scenario_file, overrides_file, env, timeout_s) -> None:
             nodes[name] = cls(context=context, use_global_arguments=False,
                               cli_args=node_arguments(name, scenario_file, overrides_file))
             executor.add_node(nodes[name])
-        started = time.monotonic()
-        while context.ok():
-            executor.spin_once(timeout_sec=0.05)
-            progress.report()
-            codes = {n: getattr(node, 'exit_code', None) for n, node in nodes.items()}
-            bad = [n for n, c in codes.items() if c not in (None, 0)]
-            if bad:
-                failure = f'node {bad[0]} failed' + _reason(progress)
-                break
-            if codes[RECORDER] == 0:
-                break
-            if timeout_s and time.monotonic() - started > timeout_s:
-                failure = f'run did not finish within {timeout_s:g} s'
-                break
-        progress.report(force=True)
+        failure = _watch(executor, progress, timeout_s,
+                         lambda: {n: getattr(node, 'exit_code', None)
+                                  for n, node in nodes.items()})
     except ParameterError as error:
         failure = str(error)
     except KeyboardInterrupt:
