@@ -45,28 +45,37 @@ def joint_state(stamp_ns: int, names, position, velocity, effort) -> JointState:
 
 def read_joint_state(msg, names) -> tuple:
     """
-    Return (stamp_ns, position, velocity, effort) as tuples in ``names`` order.
+    Return (stamp_ns, position, velocity, effort) of a JointState as tuples in ``names`` order.
+
+    Raises MessageError as :func:`check_joint_state` does.
+    """
+    return check_joint_state(stamp_to_ns(msg.header.stamp), msg.name, msg.position,
+                             msg.velocity, msg.effort, names)
+
+
+def check_joint_state(stamp_ns, name, position, velocity, effort, names) -> tuple:
+    """
+    Return (stamp_ns, position, velocity, effort) of JointState fields in ``names`` order.
 
     Raises MessageError for unknown or missing joint names, wrong array lengths
     and non-finite values.
     """
     expected = len(names)
-    if list(msg.name) != list(names):
-        if sorted(msg.name) != sorted(names):
-            raise MessageError(f'joint names {list(msg.name)} are not {list(names)}')
-        order = [list(msg.name).index(n) for n in names]
+    if list(name) != list(names):
+        if sorted(name) != sorted(names):
+            raise MessageError(f'joint names {list(name)} are not {list(names)}')
+        order = [list(name).index(n) for n in names]
     else:
         order = range(expected)
     arrays = []
-    for field in ('position', 'velocity', 'effort'):
-        values = getattr(msg, field)
+    for field, values in (('position', position), ('velocity', velocity), ('effort', effort)):
         if len(values) != expected:
             raise MessageError(f'{field} has {len(values)} entries, expected {expected}')
         picked = tuple(float(values[i]) for i in order)
         if not all(math.isfinite(v) for v in picked):
             raise MessageError(f'{field} has a non-finite value')
         arrays.append(picked)
-    return (stamp_to_ns(msg.header.stamp), *arrays)
+    return (stamp_ns, *arrays)
 
 
 def wrench(stamp_ns: int, force_xy, frame_id: str) -> WrenchStamped:
@@ -80,11 +89,16 @@ def wrench(stamp_ns: int, force_xy, frame_id: str) -> WrenchStamped:
 
 
 def read_wrench(msg, frame_id: str) -> tuple:
-    """Return (stamp_ns, (F_x, F_y)); MessageError for another frame or non-finite values."""
-    if msg.header.frame_id != frame_id:
-        raise MessageError(f'frame {msg.header.frame_id!r} is not {frame_id!r}')
+    """Return (stamp_ns, (F_x, F_y)) of a WrenchStamped; MessageError as check_wrench."""
     f = msg.wrench.force
-    values = (f.x, f.y)
-    if not all(math.isfinite(v) for v in values + (f.z,)):
+    return check_wrench(stamp_to_ns(msg.header.stamp), msg.header.frame_id, (f.x, f.y, f.z),
+                        frame_id)
+
+
+def check_wrench(stamp_ns, frame_id: str, force, expected_frame: str) -> tuple:
+    """Return (stamp_ns, (F_x, F_y)); MessageError for another frame or non-finite force."""
+    if frame_id != expected_frame:
+        raise MessageError(f'frame {frame_id!r} is not {expected_frame!r}')
+    if not all(math.isfinite(v) for v in force):
         raise MessageError('force has a non-finite value')
-    return stamp_to_ns(msg.header.stamp), values
+    return stamp_ns, (force[0], force[1])
