@@ -19,8 +19,6 @@ PKG_SOURCES := $(shell find flexjoint_ros -name '*.py') \
 export AMENT_PREFIX_PATH := $(abspath $(VENV))$(if $(AMENT_PREFIX_PATH),:$(AMENT_PREFIX_PATH))
 # Keep DDS discovery on this machine and ROS logs inside the work tree (log/ is ignored).
 export ROS_AUTOMATIC_DISCOVERY_RANGE ?= LOCALHOST
-# Loopback UDP, not Fast DDS shared memory: SHM stalled runs under load (docs/decisions.md).
-export FASTDDS_BUILTIN_TRANSPORTS ?= UDPv4
 export ROS_LOG_DIR ?= $(CURDIR)/log
 
 .PHONY: all bootstrap run test lint bench clean

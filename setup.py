@@ -30,8 +30,9 @@ def main():
         data_files=[
             ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
             ('share/' + package_name, ['package.xml']),
-            # An empty list when config/ has no YAML yet; setuptools accepts that.
-            ('share/' + package_name + '/config', sorted(glob('config/*.yaml'))),
+            # the parameter files and the Fast DDS profile of a graph run
+            ('share/' + package_name + '/config',
+             sorted(glob('config/*.yaml') + glob('config/*.xml'))),
         ],
         install_requires=['setuptools'],
         zip_safe=True,

@@ -33,7 +33,6 @@ TARGET = 50_000
 
 def record(bag: Path) -> None:
     env = dict(os.environ, PYTHONPATH=str(REPO) + os.pathsep + os.environ.get('PYTHONPATH', ''))
-    env.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
     print(f'recording {bag} (flexjoint run --duration 0.8) ...', file=sys.stderr, flush=True)
     result = subprocess.run([sys.executable, '-m', 'flexjoint_ros.tools.cli', 'run', '--bag',
                              str(bag), '--duration', '0.8', '--no-report'], env=env, cwd=REPO,

@@ -22,12 +22,14 @@ import yaml
 
 from .. import __version__
 from ..core.scenario import NODE_NAMES, node_parameters, parameter_files
-from ..ros import topics
+from ..ros import topics, transport
 
 GRACE_S = 5.0
-TRANSPORT = 'UDPv4'    # docs/decisions.md: why not shared memory
 PROGRESS_PERIOD_S = 2.0
 RECORDER = 'bag_recorder'
+PLANT = 'plant_simulator'
+# the recorder's drain timeout (10 s) and a margin for closing a large bag
+RECORDER_AFTER_PLANT_S = 30.0
 
 
 class RunError(RuntimeError):
@@ -274,14 +276,10 @@ def run_graph(scenario_file=None, bag_path: Path = None, duration_s=None,
     else:
         # a fixed id is the user's choice; hold its lock if we can, so runners avoid it
         lease = DomainLease.try_acquire(domain_id) or DomainLease(domain_id, None)
-    env = dict(os.environ, ROS_DOMAIN_ID=str(lease.domain),
-               ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
-    # Meant to keep Fast DDS off shared memory; under LOCALHOST discovery rmw_fastrtps
-    # sets its own transports and ignores it (docs/decisions.md, the known stall).
-    env.setdefault('FASTDDS_BUILTIN_TRANSPORTS', TRANSPORT)
+    # loopback UDP only, discovery on this machine (ros/transport.py says why)
+    env = transport.graph_environment(domain_id=lease.domain)
     # this process's own rclpy node (progress) joins the same domain
-    for key in ('ROS_DOMAIN_ID', 'ROS_AUTOMATIC_DISCOVERY_RANGE', 'FASTDDS_BUILTIN_TRANSPORTS'):
-        os.environ[key] = env[key]
+    transport.apply_to_this_process(env)
     print(f'flexjoint run: ROS_DOMAIN_ID={lease.domain}, bag {bag_path}', file=sys.stderr)
     try:
         if single_process:
@@ -304,6 +302,7 @@ def _watch(executor, progress, timeout_s, exit_codes) -> str:
     """
     started = time.monotonic()
     failure = None
+    plant_left = None
     while executor.context.ok():
         executor.spin_once(timeout_sec=0.05)
         progress.report()
@@ -313,6 +312,14 @@ def _watch(executor, progress, timeout_s, exit_codes) -> str:
             failure = f'node {dead[0]} exited with status {codes[dead[0]]}' + _reason(progress)
             break
         if codes[RECORDER] == 0:
+            break
+        # The plant leaves once its readers hold every sample; a recorder that then
+        # still waits would wait for ever (it never heard the end of the run).
+        if codes[PLANT] == 0 and plant_left is None:
+            plant_left = time.monotonic()
+        if plant_left is not None and time.monotonic() - plant_left > RECORDER_AFTER_PLANT_S:
+            failure = (f'{RECORDER} did not finish within {RECORDER_AFTER_PLANT_S:g} s of '
+                       f'{PLANT} exiting' + _reason(progress))
             break
         if timeout_s and time.monotonic() - started > timeout_s:
             failure = f'run did not finish within {timeout_s:g} s'

@@ -37,6 +37,7 @@ from flexjoint_ros.bag import (
     recover,
     topic_counts,
 )
+from flexjoint_ros.ros import transport
 
 REPO = Path(__file__).resolve().parents[2]
 PERIOD_NS = 100_000
@@ -124,8 +125,8 @@ class Recorder:
         values.update(params)
         params_file.write_text(yaml.safe_dump({'bag_recorder': {'ros__parameters': values}}))
         topics = '[' + ','.join(f"'{t}'" for t in TOPICS) + ']'
-        env = dict(os.environ, ROS_DOMAIN_ID=str(domain_id), PYTHONUNBUFFERED='1',
-                   ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
+        env = transport.graph_environment(domain_id=domain_id)
+        env['PYTHONUNBUFFERED'] = '1'
         env.setdefault('AMENT_PREFIX_PATH', sys.prefix)
         env.setdefault('ROS_LOG_DIR', str(tmp_path / 'ros_log'))
         self.shm_before = shm_before
@@ -356,8 +357,7 @@ def test_sigkill_leaves_chunks_that_recover_salvages(graph, tmp_path):
 ])
 def test_bad_parameters_exit_2_naming_them(tmp_path, args, words):
     args = [a.format(bag=tmp_path / 'bag', tmp=tmp_path) for a in args]
-    env = dict(os.environ, ROS_DOMAIN_ID=str(unique_domain_id()),
-               ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
+    env = transport.graph_environment(domain_id=unique_domain_id())
     env.setdefault('AMENT_PREFIX_PATH', sys.prefix)
     env.setdefault('ROS_LOG_DIR', str(tmp_path / 'ros_log'))
     before = _shm_files()

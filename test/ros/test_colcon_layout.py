@@ -29,6 +29,8 @@ import rclpy
 from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 
+from flexjoint_ros.ros import transport
+
 REPO = Path(__file__).resolve().parents[2]
 PACKAGE = 'flexjoint_ros'
 EXECUTABLES = [
@@ -216,7 +218,7 @@ def node_env(workspace, prefix, site_packages):
     env['PYTHONPATH'] = os.pathsep.join(
         p for p in [str(site_packages), env['PYTHONPATH']] if p)
     env['ROS_DOMAIN_ID'] = str(random.randint(1, 101))
-    env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+    env = transport.graph_environment(env)
     env['ROS_LOG_DIR'] = str(workspace.parent / 'ros_log')
     return env
 
@@ -267,8 +269,12 @@ def test_observer_from_the_install_serves_its_parameter_file(workspace, prefix, 
         process = subprocess.Popen(command, env=node_env, cwd=workspace.parent,
                                    stdout=output, stderr=subprocess.STDOUT,
                                    start_new_session=True)
-    # rcl reads this at init: this side stays on the machine too.
-    monkeypatch.setenv('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+    # rcl reads these at init: this side uses the graph's transport too.
+    for key, value in transport.graph_environment(domain_id=0).items():
+        if key != 'ROS_DOMAIN_ID' and os.environ.get(key) != value:
+            monkeypatch.setenv(key, value)
+    for key in transport.CLEARED:
+        monkeypatch.delenv(key, raising=False)
     context = Context()
     try:
         rclpy.init(context=context, domain_id=int(node_env['ROS_DOMAIN_ID']))

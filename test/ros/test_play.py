@@ -22,7 +22,7 @@ import rclpy
 from rclpy.context import Context
 import yaml
 
-from flexjoint_ros.ros import qos, topics
+from flexjoint_ros.ros import qos, topics, transport
 from flexjoint_ros.ros.convert import stamp_to_ns
 from flexjoint_ros.ros.spin import make_executor
 from flexjoint_ros.tools.replay import replay
@@ -37,8 +37,8 @@ GRACE_S = 5.0
 
 
 def _env(domain: int, tmp_path: Path, repo_on_path: bool = True) -> dict:
-    env = dict(os.environ, ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST',
-               ROS_LOG_DIR=str(tmp_path / 'ros_log'))
+    env = transport.graph_environment(domain_id=domain)
+    env['ROS_LOG_DIR'] = str(tmp_path / 'ros_log')
     if repo_on_path:
         env['PYTHONPATH'] = str(REPO) + os.pathsep + env.get('PYTHONPATH', '')
     return env

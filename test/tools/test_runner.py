@@ -42,3 +42,33 @@ def test_overrides_carry_the_run_description(tmp_path):
     assert parsed['node_parameters']['observer']['observer.a'] == 2000.0
     custom = yaml.safe_load(recorder['custom_data_yaml'])
     assert custom['flexjoint_ros.run_info'] == info
+
+
+class _IdleExecutor:
+    class context:   # noqa: N801 - stands for rclpy's Context
+        @staticmethod
+        def ok():
+            return True
+
+    def spin_once(self, timeout_sec):
+        pass
+
+
+class _Progress:
+    state = {}
+
+    def report(self, force=False):
+        pass
+
+
+def test_a_recorder_left_waiting_after_the_plant_exits_fails_the_run(monkeypatch):
+    monkeypatch.setattr(runner, 'RECORDER_AFTER_PLANT_S', 0.2)
+    codes = {name: None for name in runner.NODE_NAMES}
+    codes[runner.PLANT] = 0
+    failure = runner._watch(_IdleExecutor(), _Progress(), 5.0, lambda: codes)
+    assert failure == 'bag_recorder did not finish within 0.2 s of plant_simulator exiting'
+
+
+def test_a_run_ends_when_the_recorder_has_finished():
+    codes = {name: 0 for name in runner.NODE_NAMES}
+    assert runner._watch(_IdleExecutor(), _Progress(), 5.0, lambda: codes) is None

@@ -1,0 +1,59 @@
+"""
+The middleware environment of a graph run: loopback UDP only, discovery on this machine.
+
+``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`` would confine discovery, but
+rmw_fastrtps then installs its own transports, shared memory among them, and
+ignores ``FASTDDS_BUILTIN_TRANSPORTS``; shared memory stalled loaded runs
+(docs/decisions.md). So a run uses the Fast DDS profile
+``config/fastdds_loopback.xml`` instead: one UDPv4 transport bound to 127.0.0.1,
+unicast discovery to the local participant ports, no multicast. rmw_fastrtps
+leaves a profile's transports alone under ``SUBNET``, the range set here; the
+profile, not the range, keeps every packet on this machine.
+"""
+
+import os
+from pathlib import Path
+
+from ..core.scenario import config_dir
+
+PROFILE_NAME = 'fastdds_loopback.xml'
+# Variables that would add peers or profiles beside ours (rmw adds the multicast
+# group as a peer whenever static peers are set under SUBNET).
+CLEARED = ('ROS_STATIC_PEERS', 'FASTDDS_BUILTIN_TRANSPORTS', 'RMW_FASTRTPS_USE_QOS_FROM_XML',
+           'FASTDDS_DEFAULT_PROFILES_FILE', 'ROS_LOCALHOST_ONLY')
+
+
+def profile_path() -> Path:
+    """Return the installed (or source-tree) Fast DDS loopback profile."""
+    path = config_dir() / PROFILE_NAME
+    if not path.is_file():
+        raise FileNotFoundError(f'Fast DDS profile {path} is missing: reinstall flexjoint_ros')
+    return path
+
+
+def graph_environment(base: dict = None, domain_id: int = None) -> dict:
+    """
+    Return ``base`` (default: this process's environment) set up for a graph run.
+
+    A user's own Fast DDS profile or transport choice is replaced, on purpose:
+    the run's determinism tests were made on this transport.
+    """
+    env = dict(os.environ if base is None else base)
+    for key in CLEARED:
+        env.pop(key, None)
+    env['RMW_IMPLEMENTATION'] = 'rmw_fastrtps_cpp'
+    env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'SUBNET'
+    env['FASTRTPS_DEFAULT_PROFILES_FILE'] = str(profile_path())
+    if domain_id is not None:
+        env['ROS_DOMAIN_ID'] = str(int(domain_id))
+    return env
+
+
+def apply_to_this_process(env: dict) -> None:
+    """Copy the graph's middleware settings into ``os.environ`` (before ``rclpy.init``)."""
+    for key in CLEARED:
+        os.environ.pop(key, None)
+    for key in ('RMW_IMPLEMENTATION', 'ROS_AUTOMATIC_DISCOVERY_RANGE',
+                'FASTRTPS_DEFAULT_PROFILES_FILE', 'ROS_DOMAIN_ID'):
+        if key in env:
+            os.environ[key] = env[key]
