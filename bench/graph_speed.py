@@ -28,14 +28,12 @@ prints cProfile tables (tags such as ``plant_simulator``, ``single_process``,
 
 Experiments, each measured against the plain run of the same round:
 ``--variant KEY=VALUE`` (repeatable) also runs the ring with these variables, e.g.
-``FJB_RING_RAW=1`` (CDR bytes in and out, no message objects),
+``FJB_RING_RAW=0`` (rclpy message objects in and out instead of the CDR bytes the graph
+sends),
 ``FLEXJOINT_EXECUTOR=single_threaded``, or ``ROS_AUTOMATIC_DISCOVERY_RANGE=SUBNET`` with
 ``FASTDDS_BUILTIN_TRANSPORTS=UDPv4`` (UDP only: with LOCALHOST, rmw_fastrtps sets its own
 transports, shared memory included, whatever FASTDDS_BUILTIN_TRANSPORTS says);
-``--raw-prototype`` also runs the graph, both modes, with its per-step messages as CDR
-bytes (profile_hook/fjb_raw.py, installed at start-up, nothing in the package edited) and
-checks that the recorded run is identical; ``--ring-env KEY=VALUE`` sets a variable for
-every ring of the run.
+``--ring-env KEY=VALUE`` sets a variable for every ring of the run.
 
 Targets (the issue): graph >= 0.7 x ring; full pass <= 90 s; single process >= 3000
 steps/s. The figure is on the last line: ``graph_ring_ratio: X`` (``full_pass_wall: X s``
@@ -44,7 +42,6 @@ with ``--full``).
 
 import argparse
 import json
-import math
 import os
 from pathlib import Path
 import re
@@ -67,6 +64,7 @@ except ImportError:  # run from the work tree without PYTHONPATH
     sys.path.insert(0, str(REPO))
     import flexjoint_ros
 
+from flexjoint_ros.ros import transport  # noqa: E402
 from flexjoint_ros.tools import runner  # noqa: E402
 from flexjoint_ros.tools.runner import free_domain_id, remove_stale_shm, shm_files  # noqa: E402
 
@@ -106,25 +104,20 @@ def log(text: str = '') -> None:
 
 
 def base_env(hook_out: Path = None, cprofile: str = '', extra: dict = None,
-             raw: bool = False, init_env: dict = None) -> dict:
+             init_env: dict = None) -> dict:
     """Environment of every child: the runner's DDS settings, this package, the hook."""
-    env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
-    transport = getattr(runner, 'TRANSPORT', None)
-    if transport:
-        # the runner's choice for the graph's processes (kept if the environment has one)
-        env.setdefault('FASTDDS_BUILTIN_TRANSPORTS', transport)
+    # the runner's middleware settings (loopback UDP only)
+    env = transport.graph_environment()
     paths = [p for p in env.get('PYTHONPATH', '').split(os.pathsep) if p]
     package_root = str(Path(flexjoint_ros.__file__).resolve().parents[1])
     if package_root not in paths and 'site-packages' not in package_root:
         paths.insert(0, package_root)
-    for key in ('FJB_HOOK_OUT', 'FJB_HOOK_CPROFILE', 'FJB_HOOK_RAW', 'FJB_HOOK_ENV'):
+    for key in ('FJB_HOOK_OUT', 'FJB_HOOK_CPROFILE', 'FJB_HOOK_ENV'):
         env.pop(key, None)
-    if hook_out is not None or raw or init_env:
+    if hook_out is not None or init_env:
         paths.insert(0, str(HOOK_DIR))
     if init_env:
         env['FJB_HOOK_ENV'] = ';'.join(f'{k}={v}' for k, v in init_env.items())
-    if raw:
-        env['FJB_HOOK_RAW'] = '1'
     if hook_out is not None:
         env['FJB_HOOK_OUT'] = str(hook_out)
         if cprofile:
@@ -280,7 +273,7 @@ def parse_plant_log(text: str):
 
 
 def run_graph(steps, work: Path, single: bool = False, tag: str = 'graph',
-              hook_out: Path = None, cprofile: str = '', raw: bool = False,
+              hook_out: Path = None, cprofile: str = '',
               keep_bag: bool = False, init_env: dict = None) -> dict:
     """``flexjoint run`` for ``steps`` steps (all of the scenario if None); steps/s and wall."""
     bag = work / f'{tag}_bag'
@@ -296,7 +289,7 @@ def run_graph(steps, work: Path, single: bool = False, tag: str = 'graph',
     err_path = work / f'{tag}.err'
     started = time.monotonic()
     with open(work / f'{tag}.out', 'w') as out, open(err_path, 'w') as err:
-        proc = subprocess.run(cmd, env=base_env(hook_out, cprofile, raw=raw, init_env=init_env),
+        proc = subprocess.run(cmd, env=base_env(hook_out, cprofile, init_env=init_env),
                               stdout=out, stderr=err, cwd=str(REPO), timeout=3600,
                               check=False)
     wall = time.monotonic() - started
@@ -459,61 +452,6 @@ def report_cprofile(out_dir: Path, lines: int = 30) -> None:
 
 # -- in-process timing of each node's per-step work ----------------------------------------
 
-def ns_of(stamp) -> int:
-    return stamp.sec * 1_000_000_000 + stamp.nanosec
-
-
-class RawJointState:
-    """
-    A 2-joint JointState encoded straight to CDR bytes (what rclpy's publish(bytes) takes).
-
-    The layout is fixed once the names are: a serialized template, with the stamp and the
-    six float64 written in place. Only to measure what that would cost.
-    """
-
-    def __init__(self, names):
-        import struct
-
-        from rclpy.serialization import serialize_message
-        from sensor_msgs.msg import JointState
-
-        probe = JointState()
-        probe.name = list(names)
-        markers = [1.0 + 1e-9 * i for i in range(6)]
-        probe.position, probe.velocity, probe.effort = markers[0:2], markers[2:4], markers[4:6]
-        template = serialize_message(probe)
-        self.template = template
-        offsets = [template.index(struct.pack('<d', m)) for m in markers]
-        assert all(offsets[i + 1] == offsets[i] + 8 for i in (0, 2, 4))
-        self.pairs = offsets[0::2]   # position, velocity, effort: two float64 each
-        self.stamp = struct.Struct('<iI')
-        self.pair = struct.Struct('<2d')
-
-        self.names_end = self.pairs[0] - 8   # header, names, position count (+ padding)
-        self.size = len(template)
-
-    def decode(self, data) -> tuple:
-        """(stamp_ns, position, velocity, effort) of bytes laid out like the template."""
-        if len(data) != self.size or data[12:self.names_end] != self.template[12:self.names_end]:
-            raise ValueError('another layout: decode the message the generic way')
-        sec, nanosec = self.stamp.unpack_from(data, 4)
-        pair, (p, v, e) = self.pair, self.pairs
-        out = (sec * 1_000_000_000 + nanosec, pair.unpack_from(data, p),
-               pair.unpack_from(data, v), pair.unpack_from(data, e))
-        if not all(map(math.isfinite, out[1] + out[2] + out[3])):
-            raise ValueError('a non-finite value')
-        return out
-
-    def encode(self, stamp_ns: int, position, velocity, effort) -> bytes:
-        out = bytearray(self.template)
-        self.stamp.pack_into(out, 4, stamp_ns // 1_000_000_000, stamp_ns % 1_000_000_000)
-        pair, (p, v, e) = self.pair, self.pairs
-        pair.pack_into(out, p, position[0], position[1])
-        pair.pack_into(out, v, velocity[0], velocity[1])
-        pair.pack_into(out, e, effort[0], effort[1])
-        return bytes(out)
-
-
 def micro() -> dict:
     """Time per call (us) of each node's per-step work, in this process (no DDS)."""
     import timeit
@@ -536,6 +474,7 @@ def micro() -> dict:
     )
     from flexjoint_ros.core.trajectory import joint_reference
     from flexjoint_ros.ros.convert import joint_state, read_joint_state, read_wrench, wrench
+    from flexjoint_ros.ros.wire import JointStateCodec, WrenchCodec
 
     sc = load_scenario()
     model = RobotModel(sc.robot)
@@ -578,20 +517,14 @@ def micro() -> dict:
             lambda: (observer.step((x[4], x[5]), (x[6], x[7]), gamma, 1e-4),
                      observer.estimate()),
     }
-    packer = RawJointState(names)
-    raw = packer.encode(stamp, x[0:2], x[2:4], (0.1, 0.2))
-    same = deserialize_message(raw, JointState)
-    assert (ns_of(same.header.stamp), list(same.name), list(same.position),
-            list(same.velocity), list(same.effort)) == (
-        stamp, list(names), list(x[0:2]), list(x[2:4]), [0.1, 0.2]), 'raw encoder is wrong'
-    assert serialize_message(same) == raw
-    assert packer.decode(raw) == (stamp, tuple(x[0:2]), tuple(x[2:4]), (0.1, 0.2))
+    joints, wrenches = JointStateCodec(names), WrenchCodec('tool0')
     cases.update({
-        'alternative: raw CDR JointState encode (struct)':
-            lambda: packer.encode(stamp, x[0:2], x[2:4], (0.1, 0.2)),
-        'alternative: raw CDR JointState decode + check': lambda: packer.decode(raw),
-        'alternative: cdr.decode_joint_state (bag reader)': lambda: decode_joint_state(raw),
-        'alternative: cdr.decode_wrench_stamped': lambda: decode_wrench_stamped(ws_bytes),
+        'graph: wire JointState encode': lambda: joints.encode(stamp, x[0:2], x[2:4], (0.1, 0.2)),
+        'graph: wire JointState decode + check': lambda: joints.decode(js_bytes),
+        'graph: wire WrenchStamped encode': lambda: wrenches.encode(stamp, (1.0, 2.0)),
+        'graph: wire WrenchStamped decode + check': lambda: wrenches.decode(ws_bytes),
+        'fallback: cdr.decode_joint_state (bag reader)': lambda: decode_joint_state(js_bytes),
+        'fallback: cdr.decode_wrench_stamped': lambda: decode_wrench_stamped(ws_bytes),
     })
     out = {}
     log('\nin-process time per call of the per-step work (best of 5 x 2000, us):')
@@ -636,12 +569,7 @@ def main(argv=None) -> int:
     parser.add_argument('--graph-variant', action='append', metavar='KEY=VALUE',
                         help='each round also runs the graph (both modes) with these '
                         'variables set at every rclpy.init (the hook), e.g. UDP only, and '
-                        'checks that it records the same run; with --raw-prototype, the '
-                        'prototype runs get them too')
-    parser.add_argument('--raw-prototype', action='store_true',
-                        help='each round also runs the graph (both modes) with the per-step '
-                        'messages as CDR bytes (profile_hook/fjb_raw.py) and checks that it '
-                        'records the same run')
+                        'checks that it records the same run')
     parser.add_argument('--ring-only', action='store_true', help='measure the ring only')
     parser.add_argument('--stall-stacks', action='store_true',
                         help='on a ring stall also save native stacks (gdb)')
@@ -661,9 +589,6 @@ def main(argv=None) -> int:
     trials = []   # (name, run_graph arguments): the graph experiments of every round
     if graph_env:
         trials.append((f'variant {graph_env}', {'init_env': graph_env}))
-    if args.raw_prototype:
-        trials.append(('raw prototype' + (f' + {graph_env}' if graph_env else ''),
-                       {'raw': True, 'init_env': graph_env or None}))
     trial_results = {name: {'multi': [], 'single': [], 'checks': [], 'failed': 0,
                             'stalled': 0} for name, _ in trials}
     ring_resends, graph_resends = [], []

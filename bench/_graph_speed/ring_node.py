@@ -66,9 +66,9 @@ PROGRESS_EVERY = 1000
 # readers the deep profile (qos.DEEP; qos.KEEP_ALL in versions before it).
 STEP = qos.STEP
 DEEP = getattr(qos, 'DEEP', None) or getattr(qos, 'KEEP_ALL')
-# An experiment of the bench, not the graph's way: FJB_RING_RAW=1 makes every per-step
-# message CDR bytes in and out (raw subscriptions, publish(bytes)), no message objects.
-RAW = os.environ.get('FJB_RING_RAW') == '1'
+# Like the graph (flexjoint_ros/ros/wire.py), every per-step message is CDR bytes in and
+# out (raw subscriptions, publish(bytes)); FJB_RING_RAW=0 uses rclpy message objects.
+RAW = os.environ.get('FJB_RING_RAW', '1') == '1'
 _STAMP = struct.Struct('<iI')
 _PAIR = struct.Struct('<2d')
 

@@ -16,7 +16,6 @@ from ..core.robot import RobotModel
 from ..core.timebase import ns_to_s
 from ..core.trajectory import joint_reference, LinePath
 from ..ros import qos, topics
-from ..ros.convert import joint_state
 from ..ros.parameters import build, declare, declare_dataclass, RuntimeUpdates
 from ..ros.spin import exit_with
 from .base import GraphNode
@@ -46,12 +45,12 @@ class AxisControllerNode(GraphNode):
         self.last_stamp_ns = None
         self.last_output = None
         self.pub = self.step_publisher(JointState, topics.MOTOR_TORQUE)
-        self.sub = self.create_subscription(JointState, topics.ENCODER_JOINT_STATES,
-                                            self.on_measurement, qos.STEP)
+        self.sub = self.step_subscription(JointState, topics.ENCODER_JOINT_STATES,
+                                          self.on_measurement, qos.STEP)
         subs = {topics.ENCODER_JOINT_STATES: self.sub}
         if self.wait_for_estimate:
-            self.est_sub = self.create_subscription(JointState, topics.OBSERVER_JOINT_STATES,
-                                                    self.on_estimate, qos.DEEP)
+            self.est_sub = self.step_subscription(JointState, topics.OBSERVER_JOINT_STATES,
+                                                  self.on_estimate, qos.DEEP)
             subs[topics.OBSERVER_JOINT_STATES] = self.est_sub
         self.start_readiness({topics.MOTOR_TORQUE: self.pub}, subs)
 
@@ -89,7 +88,7 @@ class AxisControllerNode(GraphNode):
         q_ref, qd_ref = joint_reference(self.model, self.path, ns_to_s(stamp_ns))
         gamma = self.controller.step(q_ref, qd_ref, q_m, qd_m, self.dt_s)
         self.last_stamp_ns = stamp_ns
-        self.last_output = joint_state(stamp_ns, self.joint_names, q_ref, qd_ref, gamma)
+        self.last_output = self.joint_state_bytes(stamp_ns, q_ref, qd_ref, gamma)
         self.publisher_of(topics.MOTOR_TORQUE).publish(self.last_output)
 
 

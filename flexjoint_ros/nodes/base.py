@@ -6,14 +6,16 @@ publishes (STYLE.md).
 """
 
 from rclpy.clock import Clock, ClockType
+from rclpy.duration import Duration
 from rclpy.node import Node
 
 from ..core.robot import RobotParams
 from ..core.timebase import ns_to_s, period_ns
-from ..ros import lockstep, qos
-from ..ros.convert import MessageError, read_joint_state
+from ..ros import lockstep, qos, topics
+from ..ros.convert import MessageError
 from ..ros.diagnostics import DropCounter
 from ..ros.parameters import build, declare, declare_dataclass, ParameterError
+from ..ros.wire import JointStateCodec, WrenchCodec
 
 
 class GraphNode(Node):
@@ -37,6 +39,9 @@ class GraphNode(Node):
         if len(names) != 2 or len(set(names)) != 2:
             raise ParameterError(f"parameter 'joint_names': need 2 distinct names, got {names}")
         self.joint_names = tuple(names)
+        # per-step messages travel as CDR bytes (ros/wire.py says why)
+        self.joint_codec = JointStateCodec(self.joint_names)
+        self.wrench_codec = WrenchCodec(topics.TOOL_FRAME)
         period_s = declare(self, 'control_period_s', 1e-4,
                            'control period, s: every stamp is a multiple of it', read_only=True)
         try:
@@ -58,11 +63,24 @@ class GraphNode(Node):
         if not hasattr(self, '_step_pubs'):
             self._step_pubs = {}
             self._pending = {}
+            self._retired = []
             self._pending_timer = self.create_timer(
                 0.01, self._flush_pending, clock=Clock(clock_type=ClockType.STEADY_TIME))
         pub = self.create_publisher(msg_type, topic, qos.DEEP)
         self._step_pubs[topic] = (msg_type, pub)
         return pub
+
+    def step_subscription(self, msg_type, topic: str, callback, qos_profile):
+        """Subscribe to a per-step topic; ``callback`` gets the message's CDR bytes."""
+        return self.create_subscription(msg_type, topic, callback, qos_profile, raw=True)
+
+    def joint_state_bytes(self, stamp_ns: int, position, velocity, effort) -> bytes:
+        """Return a JointState of the node's joints as CDR bytes, ready to publish."""
+        return self.joint_codec.encode(stamp_ns, position, velocity, effort)
+
+    def wrench_bytes(self, stamp_ns: int, force_xy) -> bytes:
+        """Return an in-plane force in the tool frame as WrenchStamped CDR bytes."""
+        return self.wrench_codec.encode(stamp_ns, force_xy)
 
     def publisher_of(self, topic: str):
         return self._step_pubs[topic][1]
@@ -78,14 +96,25 @@ class GraphNode(Node):
         the graph expects (or after 5 s).
         """
         msg_type, old = self._step_pubs[topic]
-        self.destroy_publisher(old)
+        # the old writer stays until its readers have acknowledged what it sent: a slow
+        # reader (the recorder) may still be repairing samples only it holds
+        self._retired.append(old)
         pub = self.create_publisher(msg_type, topic, qos.DEEP)
         self._step_pubs[topic] = (msg_type, pub)
         self._pending[topic] = (msg, 0)
         self.republished = getattr(self, 'republished', 0) + 1
         self._flush_pending()
 
+    def step_publishers(self) -> list:
+        """Every per-step writer of this node: the current ones and retired ones alive."""
+        if not hasattr(self, '_step_pubs'):
+            return []
+        return [pub for _, pub in self._step_pubs.values()] + list(self._retired)
+
     def _flush_pending(self) -> None:
+        for pub in [p for p in self._retired if p.wait_for_all_acked(Duration(seconds=0))]:
+            self._retired.remove(pub)
+            self.destroy_publisher(pub)
         for topic, (msg, ticks) in list(self._pending.items()):
             pub = self._step_pubs[topic][1]
             if pub.get_subscription_count() >= max(1, self.expected_count(topic)) \
@@ -109,16 +138,23 @@ class GraphNode(Node):
         self.readiness = lockstep.Readiness(self, pubs, subscriptions, on_ready)
         return self.readiness
 
-    def read_step_joint_state(self, msg, topic: str):
+    def read_step_joint_state(self, data: bytes, topic: str):
         """Read a per-step JointState; None (dropped and counted) if it must not be used."""
+        return self._read_step(self.joint_codec, data, topic)
+
+    def read_step_wrench(self, data: bytes, topic: str):
+        """Read a per-step WrenchStamped: (stamp_ns, force); None if dropped and counted."""
+        return self._read_step(self.wrench_codec, data, topic)
+
+    def _read_step(self, codec, data: bytes, topic: str):
         try:
-            stamp_ns, position, velocity, effort = read_joint_state(msg, self.joint_names)
-            if stamp_ns % self.dt_ns:
-                raise MessageError(f'stamp {stamp_ns} ns is not a multiple of the period')
+            read = codec.decode(data)
+            if read[0] % self.dt_ns:
+                raise MessageError(f'stamp {read[0]} ns is not a multiple of the period')
         except MessageError as error:
             self.drops.drop(topic, error.reason)
             return None
-        return stamp_ns, position, velocity, effort
+        return read
 
     def finish(self, code: int) -> None:
         """End the node's spin with ``code`` (the runner reads the process status)."""

@@ -9,7 +9,6 @@ from sensor_msgs.msg import JointState
 
 from ..core.encoder import EncoderQuantizer, SPEED_SOURCES
 from ..ros import qos, topics
-from ..ros.convert import joint_state
 from ..ros.parameters import declare, ParameterError
 from ..ros.spin import exit_with
 from .base import GraphNode
@@ -37,8 +36,8 @@ class EncoderQuantizerNode(GraphNode):
         self.last_stamp_ns = None
         self.last_output = None
         self.pub = self.step_publisher(JointState, topics.ENCODER_JOINT_STATES)
-        self.sub = self.create_subscription(JointState, topics.PLANT_MOTOR_STATES,
-                                            self.on_motor_state, qos.STEP)
+        self.sub = self.step_subscription(JointState, topics.PLANT_MOTOR_STATES,
+                                          self.on_motor_state, qos.STEP)
         self.start_readiness({topics.ENCODER_JOINT_STATES: self.pub},
                              {topics.PLANT_MOTOR_STATES: self.sub})
 
@@ -58,7 +57,7 @@ class EncoderQuantizerNode(GraphNode):
             return
         self.last_stamp_ns = stamp_ns
         position, speed = self.encoder.step(q_m, qd_m, self.dt_s)
-        self.last_output = joint_state(stamp_ns, self.joint_names, position, speed, (0.0, 0.0))
+        self.last_output = self.joint_state_bytes(stamp_ns, position, speed, (0.0, 0.0))
         self.publisher_of(topics.ENCODER_JOINT_STATES).publish(self.last_output)
 
 

@@ -16,7 +16,6 @@ from sensor_msgs.msg import JointState
 from ..core.observer import HighGainObserver, ObserverParams
 from ..core.robot import RobotModel
 from ..ros import qos, topics
-from ..ros.convert import joint_state, wrench
 from ..ros.parameters import build, declare_dataclass, RuntimeUpdates
 from ..ros.spin import exit_with
 from .base import GraphNode
@@ -41,10 +40,10 @@ class ObserverNode(GraphNode):
                                              qos.DEEP)
         self.wrench_pub = self.create_publisher(WrenchStamped, topics.ESTIMATED_WRENCH,
                                                 qos.DEEP)
-        self.meas_sub = self.create_subscription(JointState, topics.ENCODER_JOINT_STATES,
-                                                 self.on_measurement, qos.DEEP)
-        self.torque_sub = self.create_subscription(JointState, topics.MOTOR_TORQUE,
-                                                   self.on_torque, qos.DEEP)
+        self.meas_sub = self.step_subscription(JointState, topics.ENCODER_JOINT_STATES,
+                                               self.on_measurement, qos.DEEP)
+        self.torque_sub = self.step_subscription(JointState, topics.MOTOR_TORQUE,
+                                                 self.on_torque, qos.DEEP)
         self.start_readiness({topics.OBSERVER_JOINT_STATES: self.est_pub,
                               topics.ESTIMATED_WRENCH: self.wrench_pub},
                              {topics.ENCODER_JOINT_STATES: self.meas_sub,
@@ -100,8 +99,8 @@ class ObserverNode(GraphNode):
     def _publish(self, stamp_ns: int, q_m) -> None:
         q_hat, qd_hat, f_hat = self.core.estimate()
         torque = (self.model.k1 * (q_m[0] - q_hat[0]), self.model.k2 * (q_m[1] - q_hat[1]))
-        self.est_pub.publish(joint_state(stamp_ns, self.joint_names, q_hat, qd_hat, torque))
-        self.wrench_pub.publish(wrench(stamp_ns, f_hat, topics.TOOL_FRAME))
+        self.est_pub.publish(self.joint_state_bytes(stamp_ns, q_hat, qd_hat, torque))
+        self.wrench_pub.publish(self.wrench_bytes(stamp_ns, f_hat))
 
 
 def main(args=None):

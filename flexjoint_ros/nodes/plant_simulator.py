@@ -13,6 +13,7 @@ matched. After the last step it publishes run_state ``finished``.
 
 from geometry_msgs.msg import WrenchStamped
 from rclpy.clock import Clock, ClockType
+from rclpy.duration import Duration
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
@@ -25,7 +26,7 @@ from ..core.simulation import initial_state_of_path
 from ..core.timebase import ns_to_s
 from ..core.trajectory import LinePath
 from ..ros import qos, topics
-from ..ros.convert import joint_state, MessageError, ns_to_stamp, read_wrench
+from ..ros.convert import ns_to_stamp
 from ..ros.parameters import build, declare, declare_dataclass, ParameterError
 from ..ros.spin import exit_with
 from .base import GraphNode
@@ -62,8 +63,10 @@ class PlantSimulatorNode(GraphNode):
         self.run_info_yaml = declare(self, 'run_info_yaml', '',
                                      'run description (YAML) published on run_info; '
                                      'empty: this node composes one', read_only=True)
-        self.linger_s = declare(self, 'linger_s', 1.0,
-                                'steady-clock time to stay up after the last step, s')
+        self.linger_s = declare(
+            self, 'linger_s', 30.0,
+            'after the last step, longest steady-clock wait for every reader to '
+            "acknowledge all of the plant's samples before the node exits, s")
         self.resend_after_s = declare(
             self, 'resend_after_s', 0.5,
             'steady-clock wait before the current step is published again, s: '
@@ -99,10 +102,10 @@ class PlantSimulatorNode(GraphNode):
         self.clock_pub = self.create_publisher(ClockMsg, topics.CLOCK, qos.DEEP)
         self.info_pub = self.create_publisher(String, topics.RUN_INFO, qos.LATCHED)
         self.state_pub = self.create_publisher(String, topics.RUN_STATE, qos.LATCHED)
-        self.torque_sub = self.create_subscription(JointState, topics.MOTOR_TORQUE,
-                                                   self.on_torque, qos.STEP)
-        self.wrench_sub = self.create_subscription(WrenchStamped, topics.PROCESS_WRENCH,
-                                                   self.on_wrench, qos.STEP)
+        self.torque_sub = self.step_subscription(JointState, topics.MOTOR_TORQUE,
+                                                 self.on_torque, qos.STEP)
+        self.wrench_sub = self.step_subscription(WrenchStamped, topics.PROCESS_WRENCH,
+                                                 self.on_wrench, qos.STEP)
         self.ready_sub = self.create_subscription(String, topics.READY, self.on_ready,
                                                   qos.READY)
         self.watchdog = self.create_timer(0.02, self.on_watchdog, clock=self.steady)
@@ -151,10 +154,10 @@ class PlantSimulatorNode(GraphNode):
         x = self.x
         if self.step_index % self.clock_every == 0:
             self.clock_pub.publish(ClockMsg(clock=ns_to_stamp(stamp_ns)))
-        self.publisher_of(topics.PLANT_JOINT_STATES).publish(joint_state(
-            stamp_ns, self.joint_names, x[0:2], x[2:4], elastic_torque(self.model, x)))
-        self.publisher_of(topics.PLANT_MOTOR_STATES).publish(joint_state(
-            stamp_ns, self.joint_names, x[4:6], x[6:8], self.gamma_applied))
+        self.publisher_of(topics.PLANT_JOINT_STATES).publish(self.joint_state_bytes(
+            stamp_ns, x[0:2], x[2:4], elastic_torque(self.model, x)))
+        self.publisher_of(topics.PLANT_MOTOR_STATES).publish(self.joint_state_bytes(
+            stamp_ns, x[4:6], x[6:8], self.gamma_applied))
         self.published_ns = self.steady.now().nanoseconds
         self.resent_ns = self.published_ns
         self._step_messages = (stamp_ns, x)
@@ -169,11 +172,10 @@ class PlantSimulatorNode(GraphNode):
         self._advance()
 
     def on_wrench(self, msg) -> None:
-        try:
-            stamp_ns, force = read_wrench(msg, topics.TOOL_FRAME)
-        except MessageError as error:
-            self.drops.drop(topics.PROCESS_WRENCH, error.reason)
+        read = self.read_step_wrench(msg, topics.PROCESS_WRENCH)
+        if read is None:
             return
+        stamp_ns, force = read
         if not self._is_current(stamp_ns, topics.PROCESS_WRENCH):
             return
         self.force = force
@@ -209,7 +211,16 @@ class PlantSimulatorNode(GraphNode):
     def on_watchdog(self) -> None:
         now = self.steady.now().nanoseconds
         if self.finished:
-            if now - self.finished_ns > self.linger_s * 1e9:
+            # A slow reader (the recorder) may still be repairing lost samples: they
+            # exist only in this process's writer histories, so leave when every
+            # reader has acknowledged them, not after a fixed time.
+            unacked = self.unacknowledged_topics()
+            if not unacked:
+                self.finish(0)
+            elif now - self.finished_ns > self.linger_s * 1e9:
+                self.get_logger().warning(
+                    f'leaving after {self.linger_s:g} s with samples not acknowledged on '
+                    + ', '.join(unacked))
                 self.finish(0)
             return
         if not self.started:
@@ -228,6 +239,12 @@ class PlantSimulatorNode(GraphNode):
             self.fail(f'no reply on {", ".join(silent)} for step {self.step_index} within '
                       f'{self.reply_timeout_s:g} s')
 
+    def unacknowledged_topics(self) -> list:
+        """Topics whose published samples some matched reader has not acknowledged."""
+        publishers = [self.clock_pub, self.info_pub, self.state_pub] + self.step_publishers()
+        return sorted({pub.topic_name for pub in publishers
+                       if not pub.wait_for_all_acked(Duration(seconds=0))})
+
     def resend_step(self) -> None:
         """Publish the current step's state again (same stamp, same values)."""
         stamp_ns, x = self._step_messages
@@ -237,10 +254,10 @@ class PlantSimulatorNode(GraphNode):
             f'no reply for step {self.step_index} after {self.resend_after_s:g} s: '
             f'publishing it again ({self.resends} resends so far)', throttle_duration_sec=1.0)
         # through new writers: a stuck reliable link does not survive its writer
-        self.republish(topics.PLANT_JOINT_STATES, joint_state(
-            stamp_ns, self.joint_names, x[0:2], x[2:4], elastic_torque(self.model, x)))
-        self.republish(topics.PLANT_MOTOR_STATES, joint_state(
-            stamp_ns, self.joint_names, x[4:6], x[6:8], self.gamma_applied))
+        self.republish(topics.PLANT_JOINT_STATES, self.joint_state_bytes(
+            stamp_ns, x[0:2], x[2:4], elastic_torque(self.model, x)))
+        self.republish(topics.PLANT_MOTOR_STATES, self.joint_state_bytes(
+            stamp_ns, x[4:6], x[6:8], self.gamma_applied))
 
     def fail(self, reason: str) -> None:
         self.get_logger().error(reason)

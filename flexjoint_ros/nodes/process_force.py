@@ -15,7 +15,6 @@ from ..core.robot import RobotModel
 from ..core.scenario import PROCESS_MODELS
 from ..core.simulation import make_process_force, tool_point
 from ..ros import qos, topics
-from ..ros.convert import wrench
 from ..ros.parameters import build, declare, declare_dataclass, ParameterError, RuntimeUpdates
 from ..ros.spin import exit_with
 from .base import GraphNode
@@ -41,8 +40,8 @@ class ProcessForceNode(GraphNode):
         RuntimeUpdates(self, {'milling': (MillingParams, self.set_milling)})
         self.pub = self.step_publisher(WrenchStamped, topics.PROCESS_WRENCH)
         self.last_stamp_ns = None
-        self.sub = self.create_subscription(JointState, topics.PLANT_JOINT_STATES,
-                                            self.on_state, qos.STEP)
+        self.sub = self.step_subscription(JointState, topics.PLANT_JOINT_STATES,
+                                          self.on_state, qos.STEP)
         self.start_readiness({topics.PROCESS_WRENCH: self.pub},
                              {topics.PLANT_JOINT_STATES: self.sub})
 
@@ -55,7 +54,7 @@ class ProcessForceNode(GraphNode):
             return
         stamp_ns, q, qd, _ = read
         force = self.force(*tool_point(self.model, q, qd))
-        msg = wrench(stamp_ns, force, topics.TOOL_FRAME)
+        msg = self.wrench_bytes(stamp_ns, force)
         if stamp_ns == self.last_stamp_ns:
             self.republish(topics.PROCESS_WRENCH, msg)   # a resent step
             return

@@ -28,10 +28,10 @@ DURATION_S = 0.62
 N_STEPS = int(round(DURATION_S / 1e-4)) + 1
 
 
-def run_cli(bag: Path, *extra, timeout=240, check=True, environment=None, attempts=None):
+def run_cli(bag: Path, *extra, timeout=240, check=True, environment=None):
     """Run the graph into ``bag`` (see run_helpers.record); return (bag, result)."""
     return record(bag, DURATION_S, *extra, timeout_s=timeout, check=check,
-                  environment=environment, attempts=attempts)
+                  environment=environment)
 
 
 @pytest.fixture(scope='module')
@@ -112,28 +112,23 @@ print(len(stamps), stamps[0], stamps[-1],
 
 def test_external_subscriber_receives_every_estimate_in_order(tmp_path):
     """--wait-subscribers 1 holds step 0 until a cell controller has matched."""
-    from run_helpers import ATTEMPTS, STALL
     domain = str(110 + os.getpid() % 60)
     env = dict(_env(), ROS_DOMAIN_ID=domain)
-    for attempt in range(ATTEMPTS):
-        # a fresh subscriber for each attempt: a stalled run has fed the last one
-        sub = subprocess.Popen([sys.executable, '-c', SUBSCRIBER, str(N_STEPS)], env=env,
-                               stdout=subprocess.PIPE, text=True, start_new_session=True)
-        try:
-            time.sleep(0.5)   # not needed for correctness: the run waits for the match
-            _, result = run_cli(tmp_path / f'ext{attempt}', '--domain-id', domain,
-                                '--wait-subscribers', '1', environment=env, check=False,
-                                attempts=1)
-            stalled = any(sign in result.stderr for sign in STALL)
-            if result.returncode != 0 and stalled and attempt < ATTEMPTS - 1:
-                continue
-            assert result.returncode == 0, result.stderr[-4000:]
-            out, _ = sub.communicate(timeout=60)
-            break
-        finally:
-            if sub.poll() is None:
-                os.killpg(sub.pid, signal.SIGKILL)
-                sub.wait()
+    # the cell controller keeps the middleware defaults of a ROS install (shared memory
+    # and UDP, default discovery): it must find the graph without our profile
+    sub_env = dict(env, ROS_AUTOMATIC_DISCOVERY_RANGE='SUBNET')
+    sub_env.pop('FASTRTPS_DEFAULT_PROFILES_FILE')
+    sub = subprocess.Popen([sys.executable, '-c', SUBSCRIBER, str(N_STEPS)], env=sub_env,
+                           stdout=subprocess.PIPE, text=True, start_new_session=True)
+    try:
+        time.sleep(0.5)   # not needed for correctness: the run waits for the match
+        run_cli(tmp_path / 'ext', '--domain-id', domain, '--wait-subscribers', '1',
+                environment=env)
+        out, _ = sub.communicate(timeout=60)
+    finally:
+        if sub.poll() is None:
+            os.killpg(sub.pid, signal.SIGKILL)
+            sub.wait()
     count, first, last, ordered = out.split()
     assert int(count) == N_STEPS
     assert int(first) == 0 and int(last) == (N_STEPS - 1) * 100000

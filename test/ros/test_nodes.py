@@ -44,13 +44,13 @@ from flexjoint_ros.nodes.encoder_quantizer import EncoderQuantizerNode
 from flexjoint_ros.nodes.observer import ObserverNode
 from flexjoint_ros.nodes.plant_simulator import PlantSimulatorNode
 from flexjoint_ros.nodes.process_force import ProcessForceNode
-from flexjoint_ros.ros import qos, topics
+from flexjoint_ros.ros import qos, topics, transport
 from flexjoint_ros.ros.convert import joint_state, stamp_to_ns, wrench
 
 # One DDS domain per test module (read by rclpy.init), so parallel runs do not cross-talk.
 DOMAIN_ID = str(150 + os.getpid() % 80)
 os.environ['ROS_DOMAIN_ID'] = DOMAIN_ID
-os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+transport.apply_to_this_process(transport.graph_environment())
 
 SCENARIO = load_scenario()
 MODEL = RobotModel(SCENARIO.robot)
@@ -475,6 +475,50 @@ def test_plant_simulator_steps_in_lockstep_with_the_core(make_node, probe, execu
     # every step published (a step waiting over resend_after_s is published again)
     assert {stamp_to_ns(m.header.stamp) for m in io['motor_states']} == {
         k * DT_NS for k in range(4)}
+
+
+SLOW_READER = """
+import sys, rclpy
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+from sensor_msgs.msg import JointState
+rclpy.init()
+node = rclpy.create_node('slow_reader')
+node.create_subscription(JointState, 'plant/joint_states', lambda m: None,
+                         QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE),
+                         raw=True)
+print('ready', flush=True)
+while rclpy.ok():
+    rclpy.spin_once(node, timeout_sec=0.1)
+"""
+
+
+def test_plant_stays_until_a_stopped_reader_has_every_sample(make_node, probe, executor):
+    """The plant's samples live only in its writers: it leaves when all are acknowledged."""
+    reader = subprocess.Popen([sys.executable, '-c', SLOW_READER], stdout=subprocess.PIPE,
+                              text=True, start_new_session=True)
+    try:
+        assert reader.stdout.readline().strip() == 'ready'
+        io = plant_probe(probe)
+        node = make_node(PlantSimulatorNode, 'wait_for_nodes:=[]',
+                         'expected_subscribers:=[plant/joint_states=2, plant/motor_states=1]',
+                         'scenario.duration_s:=0.0003', 'linger_s:=20.0')
+        assert spin_until(executor, lambda: len(io['motor_states']) == 1)
+        os.kill(reader.pid, signal.SIGSTOP)     # its DDS threads stop: no acknowledgements
+        x = initial_state_of_path(MODEL, SCENARIO.path)
+        for k in range(4):
+            assert spin_until(executor, lambda: len(io['motor_states']) == k + 1)
+            io['torque'].publish(joint_state(k * DT_NS, NAMES, x[0:2], x[2:4], (0.0, 0.0)))
+            io['wrench'].publish(wrench(k * DT_NS, (0.0, 0.0), 'tool0'))
+        assert spin_until(executor, lambda: node.finished)
+        spin_for(executor, 1.5)
+        assert node.exit_code is None
+        assert node.unacknowledged_topics() == ['/plant/joint_states']
+        os.kill(reader.pid, signal.SIGCONT)
+        assert spin_until(executor, lambda: node.exit_code is not None, timeout_s=10.0)
+        assert node.exit_code == 0 and node.unacknowledged_topics() == []
+    finally:
+        os.killpg(reader.pid, signal.SIGKILL)
+        reader.wait()
 
 
 def test_plant_simulator_names_the_silent_topics(make_node, probe, executor):

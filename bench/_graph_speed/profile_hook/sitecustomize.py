@@ -2,10 +2,9 @@
 Measurement hook of bench/graph_speed.py, loaded by Python at start-up from PYTHONPATH.
 
 With ``FJB_HOOK_ENV='K=V;K=V'`` it sets those variables at every ``rclpy.init`` (an
-experiment with DDS settings the runner would overwrite). With ``FJB_HOOK_RAW=1`` it
-installs the prototype of fjb_raw.py (per-step messages as CDR bytes). It measures nothing
-unless ``FJB_HOOK_OUT`` names a directory. Then, in every
-process that imports rclpy (graph nodes, the single-process runner, ring nodes), it:
+experiment with DDS settings the runner would overwrite). It measures nothing unless
+``FJB_HOOK_OUT`` names a directory. Then, in every process that imports rclpy (graph
+nodes, the single-process runner, ring nodes), it:
 
 - times every subscription callback and every ``Publisher.publish`` (perf_counter), per
   node and topic;
@@ -175,10 +174,6 @@ def _env_at_init(spec: str) -> None:
 def _start() -> None:
     if os.environ.get('FJB_HOOK_ENV'):
         _env_at_init(os.environ['FJB_HOOK_ENV'])
-    if os.environ.get('FJB_HOOK_RAW') == '1':
-        sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-        import fjb_raw
-        fjb_raw.install()
     out_dir = os.environ.get('FJB_HOOK_OUT')
     if not out_dir:
         return
