@@ -60,7 +60,7 @@ from ..ros import qos, topics
 from ..ros.diagnostics import DropCounter
 from ..ros.lockstep import Readiness
 from ..ros.parameters import ParameterError
-from ..ros.spin import make_executor
+from ..ros.spin import make_executor, spin_for
 
 NODE_NAME = 'bag_recorder'
 CLOCK_TYPE = 'rosgraph_msgs/msg/Clock'
@@ -415,7 +415,7 @@ def main(args=None) -> int:
         executor.add_node(node)
         # EventsExecutor.spin() hangs in this build; spin_once in a loop does not.
         while node.exit_code is None and stop.signum is None and rclpy.ok():
-            executor.spin_once(timeout_sec=SPIN_TIMEOUT_S)
+            spin_for(executor)
         if node.exit_code is None and stop.signum is not None:
             node.get_logger().info(f'{signal.Signals(stop.signum).name}: closing the bag')
         code = node.exit_code or 0

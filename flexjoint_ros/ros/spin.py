@@ -11,6 +11,7 @@ import faulthandler
 import os
 import signal
 import sys
+import time
 
 import rclpy
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
@@ -29,13 +30,32 @@ def make_executor(context=None):
         return SingleThreadedExecutor(context=context)
 
 
+# How long spin_for() keeps taking callbacks before its caller looks at the run again.
+# One spin_once runs one callback; checking exit codes and the context after each cost
+# a fifth of a single-process run's time (bench/graph_speed.py --profile).
+BATCH_S = 0.02
+
+
+def spin_for(executor, duration_s: float = BATCH_S, timeout_s: float = BATCH_S) -> None:
+    """
+    Run callbacks for about ``duration_s`` of wall time (at least one wait).
+
+    ``spin_once(timeout_sec=...)`` in a loop: EventsExecutor.spin() hangs in this build.
+    """
+    deadline = time.monotonic() + duration_s
+    spin_once = executor.spin_once
+    spin_once(timeout_sec=timeout_s)
+    while time.monotonic() < deadline:
+        spin_once(timeout_sec=timeout_s)
+
+
 def spin_nodes(nodes, executor, timeout_s: float = 0.1) -> int:
     """Spin until a node sets ``exit_code`` or the context shuts down; return the code."""
     for node in nodes:
         executor.add_node(node)
     context = executor.context
     while context.ok():
-        executor.spin_once(timeout_sec=timeout_s)
+        spin_for(executor, BATCH_S, min(timeout_s, BATCH_S))
         codes = [n.exit_code for n in nodes if getattr(n, 'exit_code', None) is not None]
         if codes:
             return max(codes)

@@ -300,11 +300,13 @@ def _watch(executor, progress, timeout_s, exit_codes) -> str:
     finished and every topic drained (after failed: status 1), so its exit is
     the verdict; the runner's own view of run_state serves progress and reasons.
     """
+    from ..ros.spin import spin_for
+
     started = time.monotonic()
     failure = None
     plant_left = None
     while executor.context.ok():
-        executor.spin_once(timeout_sec=0.05)
+        spin_for(executor)
         progress.report()
         codes = exit_codes()
         dead = [n for n, c in codes.items() if c not in (None, 0)]
