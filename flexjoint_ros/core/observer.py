@@ -103,6 +103,13 @@ class HighGainObserver:
         self.c2 = model.jmn2_2 / model.k2
         self.z = None
         self._previous = None
+        m = model
+        # one unpack instead of ~25 attribute reads in derivative() (4 calls a step)
+        self._constants = (
+            self.c1, self.c2, self.deflection_bound, self.deflection_bound ** 2,
+            self.speed_bound, self.speed_bound ** 2, m.k1, m.k2, m.c_a, m.c_b, m.c_d,
+            m.fq1, m.fq2, m.fmn2_1, m.fmn2_2, self.gain1, self.gain2, self.gain3, self.gain4,
+            self.literal, self.force_saturation)
 
     def reset(self, q_m: tuple, qd_m: tuple, q: tuple = None, qd: tuple = None,
               force: tuple = (0.0, 0.0)) -> None:
@@ -133,40 +140,46 @@ class HighGainObserver:
 
     def derivative(self, z: tuple, y1: tuple, y2: tuple, u: tuple) -> tuple:
         """Right-hand side of eq. 31 with the saturations of eq. 32."""
-        m = self.model
+        (c1, c2, dbound, dbound2, sbound, sbound2, k1, k2, c_a, c_b, c_d, fq1, fq2, fmn2_1,
+         fmn2_2, gain1, gain2, gain3, gain4, literal, fsat) = self._constants
         z11, z12, z21, z22, z31, z32, z41, z42 = z
         y11, y12 = y1
         y21, y22 = y2
-        e1 = self.c1 * y21 - z11
-        e2 = self.c2 * y22 - z12
-        dev1, dev2 = saturate(y11 - z21, y12 - z22, self.deflection_bound)
+        e1 = c1 * y21 - z11
+        e2 = c2 * y22 - z12
+        # saturate() of eq. 32, its test inlined: inside the bounds it returns v itself
+        dev1, dev2 = y11 - z21, y12 - z22
+        if dev1 * dev1 + dev2 * dev2 > dbound2:
+            dev1, dev2 = saturate(dev1, dev2, dbound)
         zb22 = y12 - dev2
-        zb31, zb32 = saturate(z31, z32, self.speed_bound)
-        bs = m.c_b * math.sin(zb22)
-        bc = m.c_b * math.cos(zb22)
-        r1 = m.k1 * dev1 + bs * (2.0 * zb31 * zb32 + zb32 * zb32) - m.fq1 * zb31
-        r2 = m.k2 * dev2 - bs * zb31 * zb31 - m.fq2 * zb32
-        d11 = m.c_a + 2.0 * bc
-        d12 = m.c_d + bc
-        d22 = m.c_d
-        if self.literal:
-            zb41, zb42 = saturate(z41, z42, self.force_saturation)
+        zb31, zb32 = z31, z32
+        if zb31 * zb31 + zb32 * zb32 > sbound2:
+            zb31, zb32 = saturate(zb31, zb32, sbound)
+        bs = c_b * math.sin(zb22)
+        bc = c_b * math.cos(zb22)
+        r1 = k1 * dev1 + bs * (2.0 * zb31 * zb32 + zb32 * zb32) - fq1 * zb31
+        r2 = k2 * dev2 - bs * zb31 * zb31 - fq2 * zb32
+        d11 = c_a + 2.0 * bc
+        d12 = c_d + bc
+        d22 = c_d
+        if literal:
+            zb41, zb42 = saturate(z41, z42, fsat)
             r1 -= zb41
             r2 -= zb42
         det = d11 * d22 - d12 * d12
         psi1 = (d22 * r1 - d12 * r2) / det
         psi2 = (d11 * r2 - d12 * r1) / det
-        if self.literal:
+        if literal:
             psi1 -= zb41
             psi2 -= zb42
-        return (z21 + (u[0] - m.fmn2_1 * y21) / m.k1 - y11 + self.gain1 * e1,
-                z22 + (u[1] - m.fmn2_2 * y22) / m.k2 - y12 + self.gain1 * e2,
-                z31 + self.gain2 * e1,
-                z32 + self.gain2 * e2,
-                z41 + psi1 + self.gain3 * e1,
-                z42 + psi2 + self.gain3 * e2,
-                self.gain4 * e1,
-                self.gain4 * e2)
+        return (z21 + (u[0] - fmn2_1 * y21) / k1 - y11 + gain1 * e1,
+                z22 + (u[1] - fmn2_2 * y22) / k2 - y12 + gain1 * e2,
+                z31 + gain2 * e1,
+                z32 + gain2 * e2,
+                z41 + psi1 + gain3 * e1,
+                z42 + psi2 + gain3 * e2,
+                gain4 * e1,
+                gain4 * e2)
 
     def step(self, q_m: tuple, qd_m: tuple, gamma_m_applied: tuple, dt_s: float) -> tuple:
         """
@@ -184,6 +197,7 @@ class HighGainObserver:
         n_sub = self.params.substeps
         h = dt_s / n_sub
         z = self.z
+        derivative = self.derivative
         for i in range(n_sub):
             tau0 = i / n_sub
             tau_half = (i + 0.5) / n_sub
@@ -191,13 +205,24 @@ class HighGainObserver:
             ya = _measurement_at(tau0, dt_s, qa1, qa2, va1, va2, qb1, qb2, vb1, vb2)
             ym = _measurement_at(tau_half, dt_s, qa1, qa2, va1, va2, qb1, qb2, vb1, vb2)
             yb = _measurement_at(tau1, dt_s, qa1, qa2, va1, va2, qb1, qb2, vb1, vb2)
-            k1 = self.derivative(z, ya[0], ya[1], u)
-            k2 = self.derivative([a + 0.5 * h * b for a, b in zip(z, k1)], ym[0], ym[1], u)
-            k3 = self.derivative([a + 0.5 * h * b for a, b in zip(z, k2)], ym[0], ym[1], u)
-            k4 = self.derivative([a + h * b for a, b in zip(z, k3)], yb[0], yb[1], u)
+            # RK4 written out per component, operation for operation z + (h/2) k etc.
+            hh = 0.5 * h
+            z1, z2, z3, z4, z5, z6, z7, z8 = z
+            a1, a2, a3, a4, a5, a6, a7, a8 = derivative(z, ya[0], ya[1], u)
+            b1, b2, b3, b4, b5, b6, b7, b8 = derivative(
+                (z1 + hh * a1, z2 + hh * a2, z3 + hh * a3, z4 + hh * a4,
+                 z5 + hh * a5, z6 + hh * a6, z7 + hh * a7, z8 + hh * a8), ym[0], ym[1], u)
+            c1, c2, c3, c4, c5, c6, c7, c8 = derivative(
+                (z1 + hh * b1, z2 + hh * b2, z3 + hh * b3, z4 + hh * b4,
+                 z5 + hh * b5, z6 + hh * b6, z7 + hh * b7, z8 + hh * b8), ym[0], ym[1], u)
+            d1, d2, d3, d4, d5, d6, d7, d8 = derivative(
+                (z1 + h * c1, z2 + h * c2, z3 + h * c3, z4 + h * c4,
+                 z5 + h * c5, z6 + h * c6, z7 + h * c7, z8 + h * c8), yb[0], yb[1], u)
             h6 = h / 6.0
-            z = tuple([zi + h6 * (a + 2.0 * (b + c) + d)
-                       for zi, a, b, c, d in zip(z, k1, k2, k3, k4)])
+            z = (z1 + h6 * (a1 + 2.0 * (b1 + c1) + d1), z2 + h6 * (a2 + 2.0 * (b2 + c2) + d2),
+                 z3 + h6 * (a3 + 2.0 * (b3 + c3) + d3), z4 + h6 * (a4 + 2.0 * (b4 + c4) + d4),
+                 z5 + h6 * (a5 + 2.0 * (b5 + c5) + d5), z6 + h6 * (a6 + 2.0 * (b6 + c6) + d6),
+                 z7 + h6 * (a7 + 2.0 * (b7 + c7) + d7), z8 + h6 * (a8 + 2.0 * (b8 + c8) + d8))
         self.z = z
         self._previous = ((qb1, qb2), (vb1, vb2))
         return z

@@ -96,7 +96,7 @@ class RobotModel:
 
     # slots: attribute reads on the hot path are measurably faster
     __slots__ = ('params', 'l1', 'l2', 'c_a', 'c_b', 'c_d', 'n1', 'n2', 'k1', 'k2',
-                 'jmn2_1', 'jmn2_2', 'fmn2_1', 'fmn2_2', 'fq1', 'fq2')
+                 'jmn2_1', 'jmn2_2', 'fmn2_1', 'fmn2_2', 'fq1', 'fq2', 'plant_constants')
 
     def __init__(self, params: RobotParams):
         params.validate()
@@ -121,6 +121,10 @@ class RobotModel:
         self.jmn2_1, self.jmn2_2 = jm1 * self.n1 ** 2, jm2 * self.n2 ** 2
         self.fmn2_1, self.fmn2_2 = fm1 * self.n1 ** 2, fm2 * self.n2 ** 2
         self.fq1, self.fq2 = params.joint_friction_nms_per_rad
+        # one unpack instead of 15 attribute reads in plant.derivative (4 calls a step)
+        self.plant_constants = (self.k1, self.k2, self.l1, self.l2, self.c_a, self.c_b,
+                                self.c_d, self.fq1, self.fq2, self.n1, self.n2,
+                                self.fmn2_1, self.fmn2_2, self.jmn2_1, self.jmn2_2)
 
 
 def forward_kinematics(model: RobotModel, q1: float, q2: float) -> tuple:

@@ -313,3 +313,23 @@ def test_static_deflection_under_torque_and_force():
     np.testing.assert_allclose(plant.derivative(model, x, gamma_m, tuple(force)), 0.0,
                                atol=1e-9)
     assert plant.elastic_torque(model, x) == pytest.approx(tuple(jtf), rel=1e-9)
+
+
+def _textbook_rk4(f, x, h):
+    """Return x + h/6 (k1 + 2 k2 + 2 k3 + k4), stage by stage as the textbook writes it."""
+    k1 = f(x)
+    k2 = f([a + 0.5 * h * b for a, b in zip(x, k1)])
+    k3 = f([a + 0.5 * h * b for a, b in zip(x, k2)])
+    k4 = f([a + h * b for a, b in zip(x, k3)])
+    return tuple(a + h / 6.0 * (b + 2.0 * (c + d) + e) for a, b, c, d, e in zip(x, k1, k2, k3, k4))
+
+
+def test_written_out_rk4_is_the_textbook_step_bit_for_bit():
+    model = RobotModel(DEFAULT)
+    rng = np.random.default_rng(11)
+    for _ in range(50):
+        x = tuple(float(v) for v in rng.normal(0.0, [1, 1, 1, 1, 1, 1, 1, 1]))
+        gamma, force = tuple(rng.normal(0.0, 0.05, 2)), tuple(rng.normal(0.0, 60.0, 2))
+        reference = _textbook_rk4(lambda s: plant.derivative(model, s, gamma, force), x, DT)
+        assert plant.rk4_step(model, x, gamma, force, DT) == reference
+        assert plant.step(model, x, gamma, force, DT, 1) == reference
