@@ -52,7 +52,7 @@ def _best(function):
 
 def batch_replay(bag) -> int:
     """Replay through BatchObserver with T = 1 (same reading, windows and metrics)."""
-    scenario, history = scenario_of(bag), history_of(bag)
+    scenario, history = scenario_of(bag), history_of(bag, with_estimates=False)
     params, robot, _ = resolve_tuning(recorded_tuning(bag), CHANGES)
     t_s, x = history.t_s, history.state
     observe_batch_metrics(history.measured_q_m, history.measured_qd_m, history.gamma_m,
@@ -70,7 +70,7 @@ def main(argv) -> int:
         n = len(result['_estimates'][0])
         # where the time goes
         def read():
-            scenario, history = scenario_of(bag), history_of(bag)
+            scenario, history = scenario_of(bag), history_of(bag, with_estimates=False)
             return scenario, history, resolve_tuning(recorded_tuning(bag), CHANGES)
 
         reading, (scenario, history, (params, robot, _)) = _best(read)

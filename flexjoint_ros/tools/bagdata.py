@@ -43,17 +43,27 @@ def scenario_of(path, overrides: dict = None):
     return scenario_from_parameters(info['node_parameters'], info.get('scenario'), overrides)
 
 
-def history_of(path) -> History:
-    """Every per-step topic of a bag as a History; BagError names a missing or short topic."""
+def history_of(path, with_estimates: bool = True) -> History:
+    """
+    Every per-step topic of a bag as a History; BagError names a missing or short topic.
+
+    ``with_estimates=False`` skips the recorded estimates (a replay makes its own):
+    ``est_*`` are then NaN, and two of the seven topics are not read.
+    """
     bag = reader.open_bag(path)   # once: its summary serves every topic
     js = reader.read_joint_states(bag, _abs(topics.PLANT_JOINT_STATES))
     ms = reader.read_joint_states(bag, _abs(topics.PLANT_MOTOR_STATES))
     enc = reader.read_joint_states(bag, _abs(topics.ENCODER_JOINT_STATES))
     cmd = reader.read_joint_states(bag, _abs(topics.MOTOR_TORQUE))
-    est = reader.read_joint_states(bag, _abs(topics.OBSERVER_JOINT_STATES))
     force = reader.read_wrenches(bag, _abs(topics.PROCESS_WRENCH))
-    est_force = reader.read_wrenches(bag, _abs(topics.ESTIMATED_WRENCH))
     stamp = js['stamp_ns']
+    if with_estimates:
+        est = reader.read_joint_states(bag, _abs(topics.OBSERVER_JOINT_STATES))
+        est_force = reader.read_wrenches(bag, _abs(topics.ESTIMATED_WRENCH))
+    else:
+        nan = np.full((len(stamp), 2), np.nan)
+        est = {'stamp_ns': stamp, 'position': nan, 'velocity': nan}
+        est_force = {'stamp_ns': stamp, 'force': nan}
     for name, part in (('plant/motor_states', ms), ('motor_encoder/joint_states', enc),
                        ('axis_controller/motor_torque', cmd), ('observer/joint_states', est),
                        ('process_force/wrench', force), ('estimated_wrench', est_force)):

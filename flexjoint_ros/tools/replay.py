@@ -111,7 +111,7 @@ def replay(bag, changes: dict = None, case: str = None) -> dict:
     ``"_estimates"``, (est_q, est_qd, est_force) for writing a bag.
     """
     scenario = scenario_of(bag)
-    history = history_of(bag)
+    history = history_of(bag, with_estimates=False)   # the replay makes its own
     params, robot, tuning = resolve_tuning(recorded_tuning(bag), changes or {})
     case, q_meas, qd_meas = case_measurements(history, scenario, case)
     dt_s = ns_to_s(period_ns(scenario.control_period_s))

@@ -156,7 +156,7 @@ def sweep(bag, grid: list, case: str = None, out_dir=None, write: bool = True) -
         except ReplayError as error:
             raise ReplayError(f'grid point {_label(point)}: {error}') from None
     scenario = scenario_of(bag)
-    history = history_of(bag)
+    history = history_of(bag, with_estimates=False)   # a sweep makes its own
     case, q_meas, qd_meas = case_measurements(history, scenario, case)
     dt_s = ns_to_s(period_ns(scenario.control_period_s))
     t_s, x = history.t_s, history.state

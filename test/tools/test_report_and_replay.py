@@ -36,7 +36,8 @@ def test_report_writes_every_listed_figure(recorded_bag, tmp_path):
 
 def test_replay_with_the_recorded_tuning_reproduces_the_recorded_estimates(recorded_bag):
     result = replay(recorded_bag, {})
-    history, q_hat, qd_hat, f_hat = result['_estimates'][:4]
+    q_hat, qd_hat, f_hat = result['_estimates'][1:4]
+    history = history_of(recorded_bag)    # the recorded estimates (replay skips them)
     assert np.array_equal(q_hat, history.est_q)
     assert np.array_equal(qd_hat, history.est_qd)
     assert np.array_equal(f_hat, history.est_force)
