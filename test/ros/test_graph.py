@@ -16,6 +16,7 @@ import time
 import numpy as np
 import pytest
 from run_helpers import env as _env, record
+import yaml
 
 from flexjoint_ros.bag import reader
 from flexjoint_ros.core.simulation import simulate
@@ -75,6 +76,23 @@ def test_single_process_bag_equals_multi_process_bag(multi_bag, tmp_path):
     a, b = history_of(bag), history_of(single)
     for field in ('stamp_ns', 'state', 'gamma_m', 'force', 'est_q', 'est_qd', 'est_force'):
         assert np.array_equal(getattr(a, field), getattr(b, field)), field
+
+
+def test_controller_waiting_for_the_estimate_runs_the_same_graph(multi_bag, tmp_path):
+    """wait_for_estimate puts the observer on the critical path; the result stays the same."""
+    bag, _ = multi_bag
+    scenario = yaml.safe_load((REPO / 'config' / 'scenario_paper.yaml').read_text())
+    scenario['axis_controller'] = {'ros__parameters': {'wait_for_estimate': True}}
+    scenario_file = tmp_path / 'waiting.yaml'
+    scenario_file.write_text(yaml.safe_dump(scenario))
+    waiting, _ = record(tmp_path / 'waiting', 0.3, str(scenario_file))
+    info = run_info(waiting)
+    assert info['node_parameters']['axis_controller']['wait_for_estimate'] is True
+    a, b = history_of(bag), history_of(waiting)
+    n = len(b)
+    assert n == int(round(0.3 / 1e-4)) + 1
+    for field in ('stamp_ns', 'state', 'gamma_m', 'force', 'est_q', 'est_qd', 'est_force'):
+        assert np.array_equal(getattr(a, field)[:n], getattr(b, field)), field
 
 
 def test_lossless_with_a_cpu_hog_beside_the_graph(tmp_path):

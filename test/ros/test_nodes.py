@@ -173,16 +173,23 @@ def test_encoder_quantizer_answers_each_state_and_drops_bad_ones(
 
 # -- axis_controller -----------------------------------------------------------------------
 
-def test_axis_controller_matches_the_core_and_takes_runtime_gains(make_node, probe, executor):
-    node = make_node(AxisControllerNode, 'expected_subscribers:=[axis_controller/motor_torque=1]')
+def _controller_io(make_node, probe, executor, *overrides):
+    """Start an axis_controller; return (node, measurement publisher, torque inbox, core)."""
+    node = make_node(AxisControllerNode, *overrides,
+                     'expected_subscribers:=[axis_controller/motor_torque=1]')
     measurements = probe.publisher(JointState, topics.ENCODER_JOINT_STATES)
     torques = probe.inbox(JointState, topics.MOTOR_TORQUE)
     ready = probe.inbox(String, topics.READY, qos.READY)
     wait_ready(executor, ready, 'axis_controller')
-
     robot = SCENARIO.robot
     core = CascadeController(gains_from_bandwidths(SCENARIO.controller, robot),
                              robot.gear_ratios, robot.torque_constants_nm_per_v)
+    return node, measurements, torques, core
+
+
+def test_axis_controller_matches_the_core_and_takes_runtime_gains(make_node, probe, executor):
+    node, measurements, torques, core = _controller_io(make_node, probe, executor)
+    robot = SCENARIO.robot
     rng = np.random.default_rng(11)
 
     def step(k, core_controller):
@@ -228,6 +235,30 @@ def test_axis_controller_matches_the_core_and_takes_runtime_gains(make_node, pro
     gamma, inputs = step(51, core)
     assert gamma == core.step(*inputs, DT_S)
     assert node.drops.counts == {}
+
+
+def test_axis_controller_waits_for_the_estimate_of_the_same_step(make_node, probe, executor):
+    """wait_for_estimate: step k is answered only once the observer's estimate of t_k is in."""
+    estimates = probe.publisher(JointState, topics.OBSERVER_JOINT_STATES, qos.DEEP)
+    _, measurements, torques, core = _controller_io(make_node, probe, executor,
+                                                    'wait_for_estimate:=true')
+    for k in range(3):
+        stamp_ns = k * DT_NS
+        q_ref, qd_ref = joint_reference(MODEL, SCENARIO.path, ns_to_s(stamp_ns))
+        q_m, qd_m = (q_ref[0] + 1e-4, q_ref[1] - 1e-4), (0.01, -0.02)
+        measurements.publish(joint_state(stamp_ns, NAMES, q_m, qd_m, (0.0, 0.0)))
+        spin_for(executor, 0.2)
+        assert len(torques) == k, f'step {k} answered before its estimate'
+        # an estimate of another step does not release it
+        estimates.publish(joint_state(1000 * DT_NS, NAMES, q_m, qd_m, (0.0, 0.0)))
+        spin_for(executor, 0.2)
+        assert len(torques) == k
+        estimates.publish(joint_state(stamp_ns, NAMES, q_m, qd_m, (0.0, 0.0)))
+        assert spin_until(executor, lambda: len(torques) == k + 1), f'no torque for {k}'
+        msg = torques[-1]
+        assert stamp_to_ns(msg.header.stamp) == stamp_ns
+        # the paper's control law does not use the estimate: the torque is the core's
+        assert tuple(msg.effort) == core.step(q_ref, qd_ref, q_m, qd_m, DT_S)
 
 
 # -- process_force -------------------------------------------------------------------------
