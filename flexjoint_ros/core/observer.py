@@ -103,13 +103,12 @@ class HighGainObserver:
         self.c2 = model.jmn2_2 / model.k2
         self.z = None
         self._previous = None
-        m = model
         # one unpack instead of ~25 attribute reads in derivative() (4 calls a step)
         self._constants = (
             self.c1, self.c2, self.deflection_bound, self.deflection_bound ** 2,
-            self.speed_bound, self.speed_bound ** 2, m.k1, m.k2, m.c_a, m.c_b, m.c_d,
-            m.fq1, m.fq2, m.fmn2_1, m.fmn2_2, self.gain1, self.gain2, self.gain3, self.gain4,
-            self.literal, self.force_saturation)
+            self.speed_bound, self.speed_bound ** 2, model.k1, model.k2, model.c_a,
+            model.c_b, model.c_d, model.fq1, model.fq2, model.fmn2_1, model.fmn2_2,
+            self.gain1, self.gain2, self.gain3, self.gain4, self.literal, self.force_saturation)
 
     def reset(self, q_m: tuple, qd_m: tuple, q: tuple = None, qd: tuple = None,
               force: tuple = (0.0, 0.0)) -> None:
