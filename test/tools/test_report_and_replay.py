@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 from flexjoint_ros.bag import reader
+from flexjoint_ros.bag._mcap import IndexedMcap
 from flexjoint_ros.tools.bagdata import history_of
 from flexjoint_ros.tools.plots import FIGURES
 from flexjoint_ros.tools.replay import parse_assignments, replay, ReplayError
@@ -108,7 +109,11 @@ def _broken_copies(recorded_bag, tmp_path):
     shutil.copytree(recorded_bag, corrupt)
     mcap = next(corrupt.glob('*.mcap'))
     data = bytearray(mcap.read_bytes())
-    middle = len(data) // 3
+    # inside the records of a chunk (which holds every topic), not in a message index
+    # of one topic that a command may not need to read
+    chunk = sorted(IndexedMcap(mcap).summary.chunk_indexes,
+                   key=lambda c: c.chunk_start_offset)[0]
+    middle = chunk.chunk_start_offset + chunk.chunk_length // 2
     data[middle:middle + 64] = bytes(64)
     mcap.write_bytes(bytes(data))
     cases['corrupt_chunk'] = (corrupt, str(corrupt.name))
