@@ -109,12 +109,14 @@ def _broken_copies(recorded_bag, tmp_path):
     shutil.copytree(recorded_bag, corrupt)
     mcap = next(corrupt.glob('*.mcap'))
     data = bytearray(mcap.read_bytes())
-    # inside the records of a chunk (which holds every topic), not in a message index
-    # of one topic that a command may not need to read
+    # 8 kB inside the records of the first chunk: about eight steps of every per-step
+    # topic, record headers included, so every command meets the damage. (rosbags writes
+    # no chunk CRC, so damage only to topics a command does not read goes unnoticed.)
     chunk = sorted(IndexedMcap(mcap).summary.chunk_indexes,
                    key=lambda c: c.chunk_start_offset)[0]
+    assert chunk.chunk_length > 3 * 8192
     middle = chunk.chunk_start_offset + chunk.chunk_length // 2
-    data[middle:middle + 64] = bytes(64)
+    data[middle:middle + 8192] = bytes(8192)
     mcap.write_bytes(bytes(data))
     cases['corrupt_chunk'] = (corrupt, str(corrupt.name))
     return cases
