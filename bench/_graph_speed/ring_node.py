@@ -179,20 +179,15 @@ class Plant:
             self.ms_pub.publish(data)
             self.published = time.monotonic()
             return
-        js = JointState()
-        js.header.stamp = stamp
-        js.name = NAMES
-        js.position = [v, v]
-        js.velocity = [v, v]
-        js.effort = [v, v]
-        self.js_pub.publish(js)
-        ms = JointState()
-        ms.header.stamp = stamp
-        ms.name = NAMES
-        ms.position = [v, v]
-        ms.velocity = [v, v]
-        ms.effort = [v, v]
-        self.ms_pub.publish(ms)
+        # two messages, as the graph's plant builds two
+        for pub in (self.js_pub, self.ms_pub):
+            msg = JointState()
+            msg.header.stamp = stamp
+            msg.name = NAMES
+            msg.position = [v, v]
+            msg.velocity = [v, v]
+            msg.effort = [v, v]
+            pub.publish(msg)
         self.published = time.monotonic()
 
     def status(self) -> dict:

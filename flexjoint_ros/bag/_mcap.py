@@ -240,16 +240,25 @@ def read_footer(fileobj, size: int):
     return summary_start, summary_offset_start
 
 
+def _take_definition(buf, opcode: int, start: int, end: int, into) -> bool:
+    """Add a schema or channel record to ``into.schemas``/``channels``; False if neither."""
+    if opcode == OP_SCHEMA:
+        schema = parse_schema(buf, start, end)
+        into.schemas[schema.id] = schema
+    elif opcode == OP_CHANNEL:
+        channel = parse_channel(buf, start, end)
+        into.channels[channel.id] = channel
+    else:
+        return False
+    return True
+
+
 def _parse_summary(buf) -> Summary:
     summary = Summary()
     for opcode, start, end in iter_records(buf, 0, len(buf)):
-        if opcode == OP_SCHEMA:
-            schema = parse_schema(buf, start, end)
-            summary.schemas[schema.id] = schema
-        elif opcode == OP_CHANNEL:
-            channel = parse_channel(buf, start, end)
-            summary.channels[channel.id] = channel
-        elif opcode == OP_CHUNK_INDEX:
+        if _take_definition(buf, opcode, start, end, summary):
+            continue
+        if opcode == OP_CHUNK_INDEX:
             body = _Body(buf, start, end)
             t0, t1, offset, length = body.u64(), body.u64(), body.u64(), body.u64()
             inner = body.sub()
@@ -462,13 +471,9 @@ def scan(buf) -> ScanResult:
 
 def _take_records(buf, records, result: ScanResult) -> None:
     for opcode, start, end in records:
-        if opcode == OP_SCHEMA:
-            schema = parse_schema(buf, start, end)
-            result.schemas[schema.id] = schema
-        elif opcode == OP_CHANNEL:
-            channel = parse_channel(buf, start, end)
-            result.channels[channel.id] = channel
-        elif opcode == OP_MESSAGE:
+        if _take_definition(buf, opcode, start, end, result):
+            continue
+        if opcode == OP_MESSAGE:
             if end - start < _MESSAGE_HEAD.size:
                 raise McapFormatError(f'message record at {start} is too short')
             channel_id, _, log_time, _ = _MESSAGE_HEAD.unpack_from(buf, start)

@@ -270,9 +270,10 @@ def test_observer_from_the_install_serves_its_parameter_file(workspace, prefix, 
                                    stdout=output, stderr=subprocess.STDOUT,
                                    start_new_session=True)
     # rcl reads these at init: this side uses the graph's transport too.
-    for key, value in transport.graph_environment(domain_id=0).items():
-        if key != 'ROS_DOMAIN_ID' and os.environ.get(key) != value:
-            monkeypatch.setenv(key, value)
+    graph = transport.graph_environment()
+    for key in ('RMW_IMPLEMENTATION', 'ROS_AUTOMATIC_DISCOVERY_RANGE',
+                'FASTRTPS_DEFAULT_PROFILES_FILE'):
+        monkeypatch.setenv(key, graph[key])
     for key in transport.CLEARED:
         monkeypatch.delenv(key, raising=False)
     context = Context()

@@ -11,7 +11,6 @@ same tuning bit for bit; with ``--rate`` the play is paced and estimates come.
 import os
 from pathlib import Path
 import re
-import signal
 import subprocess
 import sys
 import time
@@ -26,14 +25,18 @@ from flexjoint_ros.ros import qos, topics, transport
 from flexjoint_ros.ros.convert import stamp_to_ns
 from flexjoint_ros.ros.spin import make_executor
 from flexjoint_ros.tools.replay import replay
-from flexjoint_ros.tools.runner import free_domain_id, remove_stale_shm, shm_files
+from flexjoint_ros.tools.runner import (
+    free_domain_id,
+    remove_stale_shm,
+    shm_files,
+    terminate_children,
+)
 
 REPO = Path(__file__).resolve().parents[2]
 CONFIG = REPO / 'config'
 DURATION_S = 0.3
 N_STEPS = int(round(DURATION_S / 1e-4)) + 1
 NEW_A = 1500.0
-GRACE_S = 5.0
 
 
 def _env(domain: int, tmp_path: Path, repo_on_path: bool = True) -> dict:
@@ -181,21 +184,8 @@ class Live:
 
 
 def _stop(proc) -> None:
-    """SIGINT the process group, SIGKILL it after the grace period."""
-    if proc.poll() is not None:
-        return
-    try:
-        os.killpg(proc.pid, signal.SIGINT)
-    except ProcessLookupError:
-        return
-    try:
-        proc.wait(timeout=GRACE_S)
-    except subprocess.TimeoutExpired:
-        try:
-            os.killpg(proc.pid, signal.SIGKILL)
-        except ProcessLookupError:
-            pass
-        proc.wait()
+    """SIGINT the process group, SIGKILL it after the grace period (the runner's teardown)."""
+    terminate_children({'process': proc})
 
 
 @pytest.fixture
