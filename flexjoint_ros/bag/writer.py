@@ -207,6 +207,12 @@ class BagWriter:
         self._counts[name] = 0
         return connection
 
+    def set_custom_data(self, key: str, value: str) -> None:
+        """Set one custom metadata entry (written with metadata.yaml when the bag closes)."""
+        self._check_open()
+        _check_custom_data({key: value})
+        self._writer.set_custom_data(key, value)
+
     def write_raw(self, connection, log_time_ns: int, cdr_bytes) -> None:
         """Write one serialized (CDR, with its encapsulation header) message."""
         self._check_open()

@@ -41,14 +41,15 @@ class AxisControllerNode(GraphNode):
             'answer step k only after the observer estimate stamped t_k', read_only=True)
         RuntimeUpdates(self, {'controller': (ControllerParams, self.apply_gains)})
         self.pending_measurement = None
-        self.estimates = {}
-        self.last_stamp_ns = None
+        self.estimate_stamp_ns = None
         self.last_output = None
         self.pub = self.step_publisher(JointState, topics.MOTOR_TORQUE)
+        self.step_gate(topics.ENCODER_JOINT_STATES)
         self.sub = self.step_subscription(JointState, topics.ENCODER_JOINT_STATES,
                                           self.on_measurement, qos.STEP)
         subs = {topics.ENCODER_JOINT_STATES: self.sub}
         if self.wait_for_estimate:
+            self.step_gate(topics.OBSERVER_JOINT_STATES)
             self.est_sub = self.step_subscription(JointState, topics.OBSERVER_JOINT_STATES,
                                                   self.on_estimate, qos.DEEP)
             subs[topics.OBSERVER_JOINT_STATES] = self.est_sub
@@ -58,38 +59,39 @@ class AxisControllerNode(GraphNode):
         self.controller.set_gains(gains_from_bandwidths(params, self.robot))
 
     def on_measurement(self, msg) -> None:
-        read = self.read_step_joint_state(msg, topics.ENCODER_JOINT_STATES)
-        if read is None:
+        step = self.read_step_joint_state(msg, topics.ENCODER_JOINT_STATES)
+        if step is None:
             return
-        if read[0] == self.last_stamp_ns:
-            # a resent step: answer again without stepping the integrators twice
-            self.republish(topics.MOTOR_TORQUE, self.last_output)
+        fresh, read = step
+        if not fresh:
+            # a resent step: answer again without stepping the integrators twice (unless
+            # the answer still waits for its estimate: it goes out once that arrives)
+            if self.pending_measurement is None:
+                self.pub.publish(self.last_output)
             return
         self.pending_measurement = read
         self._answer()
 
     def on_estimate(self, msg) -> None:
-        read = self.read_step_joint_state(msg, topics.OBSERVER_JOINT_STATES)
-        if read is not None:
-            self.estimates[read[0]] = read
+        step = self.read_step_joint_state(msg, topics.OBSERVER_JOINT_STATES)
+        if step is not None and step[0]:
+            # the estimate of step k arrives once; step k+1's needs step k's torque first
+            self.estimate_stamp_ns = step[1][0]
             self._answer()
 
     def _answer(self) -> None:
         if self.pending_measurement is None:
             return
         stamp_ns, q_m, qd_m, _ = self.pending_measurement
-        if self.wait_for_estimate:
-            if stamp_ns not in self.estimates:
-                return
+        if self.wait_for_estimate and self.estimate_stamp_ns != stamp_ns:
             # The estimate of step k is available here for a correction of the
             # references; the control law of the paper does not use it.
-            self.estimates = {k: v for k, v in self.estimates.items() if k > stamp_ns}
+            return
         self.pending_measurement = None
         q_ref, qd_ref = joint_reference(self.model, self.path, ns_to_s(stamp_ns))
         gamma = self.controller.step(q_ref, qd_ref, q_m, qd_m, self.dt_s)
-        self.last_stamp_ns = stamp_ns
         self.last_output = self.joint_state_bytes(stamp_ns, q_ref, qd_ref, gamma)
-        self.publisher_of(topics.MOTOR_TORQUE).publish(self.last_output)
+        self.pub.publish(self.last_output)
 
 
 def main(args=None):

@@ -56,15 +56,21 @@ import yaml
 from ..bag import BagError, BagWriter
 from ..bag.cdr import decode_string, stamp_ns
 from ..bag.writer import DEFAULT_CHUNK_SIZE_BYTES, log_time_source, MAX_CHUNK_SIZE_BYTES
+from ..core.timebase import period_ns
 from ..ros import qos, topics
+from ..ros.convert import MessageError
 from ..ros.diagnostics import DropCounter
-from ..ros.lockstep import Readiness
+from ..ros.lockstep import FOREIGN, MALFORMED, NEXT, OFF_PERIOD, Readiness, REPEAT, StepGate
 from ..ros.parameters import ParameterError
 from ..ros.spin import make_executor, spin_for
+from ..ros.topics import JOINT_STATE_TYPE, WRENCH_TYPE
+from ..ros.wire import JointStateCodec, WrenchCodec
 
 NODE_NAME = 'bag_recorder'
 CLOCK_TYPE = 'rosgraph_msgs/msg/Clock'
-DIAGNOSTICS_TYPE = 'diagnostic_msgs/msg/DiagnosticArray'
+# custom metadata: the run description (given by the runner) and what was recorded of it
+RUN_INFO_KEY = 'flexjoint_ros.run_info'
+RUN_SUMMARY_KEY = 'flexjoint_ros.run_summary'
 # The open chunk is written out at least this often (steady clock), so a crash while the
 # plant waits loses little.
 FLUSH_PERIOD_S = 1.0
@@ -86,7 +92,10 @@ class RecordedTopic:
     kind: str
     connection: object = None
     count: int = 0
-    last_stamp_ns: int = -1
+    # per-step and clock topics: the lockstep rule (ros.lockstep.StepGate) and the
+    # content check of the graph's readers (a codec's decode, or None: stamp only)
+    gate: object = None
+    decode: object = None
 
 
 def parse_topic_entry(entry: str) -> tuple:
@@ -181,8 +190,25 @@ class BagRecorderNode(Node):
             'MCAP chunk size, bytes: a chunk is written out when full; a crash loses at '
             'most the open one',
             integer_range=[IntegerRange(from_value=1024, to_value=MAX_CHUNK_SIZE_BYTES)])
+        names = self._declare('joint_names', ['joint1', 'joint2'],
+                              'joint order of every JointState (robot.yaml)')
+        period_s = self._declare('control_period_s', 1e-4,
+                                 'control period, s: every per-step stamp is a multiple of it')
+        clock_every = self._declare(
+            'clock_every_n_steps', 10, "the plant's /clock period in steps",
+            integer_range=[IntegerRange(from_value=1, to_value=1_000_000)])
         if not bag_path.strip():
             raise ParameterError("parameter 'bag_path': must name a new bag directory")
+        if len(names) != 2 or len(set(names)) != 2:
+            raise ParameterError(f"parameter 'joint_names': need 2 distinct names, got {names}")
+        try:
+            self.dt_ns = period_ns(period_s)
+        except ValueError as error:
+            raise ParameterError(f"parameter 'control_period_s': {error}") from None
+        self._codecs = {JOINT_STATE_TYPE: JointStateCodec(tuple(names)).decode,
+                        WRENCH_TYPE: WrenchCodec(topics.TOOL_FRAME).decode,
+                        CLOCK_TYPE: None}
+        self._clock_every = clock_every
         self._state_topic = self.resolve_topic_name(topics.RUN_STATE)
         self._info_topic = self.resolve_topic_name(topics.RUN_INFO)
         latched = {self._info_topic, self._state_topic}
@@ -191,6 +217,10 @@ class BagRecorderNode(Node):
             custom = parse_custom_data(custom_yaml)
         except ValueError as error:
             raise ParameterError(f"parameter 'custom_data_yaml': {error}") from None
+        # the run description this run publishes (the runner gives both the same text)
+        self._run_info = custom.get(RUN_INFO_KEY)
+        self._steps = None        # from run_state finished
+        self._ended = None        # how recording ended: finished | failed | signal
 
         try:
             self._writer = BagWriter(bag_path, custom, chunk_size_bytes=chunk_size_bytes)
@@ -257,7 +287,13 @@ class BagRecorderNode(Node):
                 raise ParameterError(f"parameter 'topics': {entry!r}: {error}") from None
             if name in result:
                 raise ParameterError(f"parameter 'topics': {name} is listed twice")
-            result[name] = RecordedTopic(name, msgtype, source, self._kind(name, msgtype))
+            topic = RecordedTopic(name, msgtype, source, self._kind(name, msgtype))
+            if topic.kind == 'step':
+                topic.gate = StepGate(self.dt_ns)
+            elif topic.kind == 'clock':
+                topic.gate = StepGate(self.dt_ns * self._clock_every)
+            topic.decode = self._codecs.get(msgtype)
+            result[name] = topic
         return result
 
     def _kind(self, name: str, msgtype: str) -> str:
@@ -265,8 +301,8 @@ class BagRecorderNode(Node):
             return 'clock'
         if name == self._info_topic:
             return 'info'
-        if '/flexjoint/' in name or msgtype == DIAGNOSTICS_TYPE \
-                or name.rsplit('/', 1)[-1] == 'diagnostics':
+        if '/flexjoint/' in name or msgtype not in (JOINT_STATE_TYPE, WRENCH_TYPE):
+            # not a per-step message of the graph: recorded as it comes
             return 'other'
         return 'step'
 
@@ -282,23 +318,63 @@ class BagRecorderNode(Node):
                 log_time_ns = stamp_ns(data)
                 if log_time_ns < 0:
                     raise ValueError(f'negative stamp {log_time_ns} ns')
+            if not self._admit(topic, data, log_time_ns):
+                return
+            if topic.time_source != 'none':
                 self._sim_time_ns = max(self._sim_time_ns, log_time_ns)
-                if topic.kind == 'step':
-                    if log_time_ns <= topic.last_stamp_ns:
-                        return  # a step the plant resent: recorded already
-                    topic.last_stamp_ns = log_time_ns
             if topic.connection is None:
                 topic.connection = self._writer.add_topic(
                     topic.name, topic.msgtype, self._offered_qos(topic.name))
             self._writer.write_raw(topic.connection, log_time_ns, data)
             topic.count += 1
         except (ValueError, TypeError, BagError, OSError) as error:
-            self.drops.drop(topic.name, str(error))
+            self.drops.drop(topic.name, MALFORMED, str(error))
             return
         if topic.name == self._state_topic:
             self._on_run_state(data)
         elif self._finish is not None:
             self._check_drained()
+
+    def _admit(self, topic: RecordedTopic, data: bytes, log_time_ns: int) -> bool:
+        """
+        Tell whether a message is one of the graph's samples to record.
+
+        The checks of the graph's own readers: per-step and clock topics take
+        each stamp once, in order, from 0, with the content the nodes accept
+        (joint names, lengths, finite values, frame); the run description
+        only if it is this run's. A repeat of the last step (a resent step) is
+        counted, not written; anything else is dropped and counted by category,
+        so foreign traffic can neither enter the bag nor push a real sample out.
+        """
+        if topic.kind == 'info' and self._run_info is not None:
+            if decode_string(data) != self._run_info:
+                self.drops.drop(topic.name, FOREIGN, 'not the run_info of this run')
+                return False
+            if topic.count:
+                self.drops.repeat(topic.name)
+                return False
+            return True
+        if topic.gate is None:
+            return True
+        if topic.decode is not None:
+            try:
+                topic.decode(data)
+            except MessageError as error:
+                self.drops.drop(topic.name, MALFORMED, error.reason)
+                return False
+        if log_time_ns % self.dt_ns:
+            self.drops.drop(topic.name, OFF_PERIOD,
+                            f'stamp {log_time_ns} ns is not a multiple of {self.dt_ns} ns')
+            return False
+        verdict = topic.gate.classify(log_time_ns, data)
+        if verdict == NEXT:
+            return True
+        if verdict == REPEAT:
+            self.drops.repeat(topic.name)
+        else:
+            self.drops.drop(topic.name, verdict,
+                            f'stamp {log_time_ns} ns, expected {topic.gate.next_ns} ns')
+        return False
 
     def _on_state_only(self, data: bytes) -> None:
         self._on_run_state(data)
@@ -317,9 +393,15 @@ class BagRecorderNode(Node):
         if state == 'failed' and self.exit_code is None:
             reason = body.get('reason', '')
             self.get_logger().error(f'run failed ({reason}): closing the bag')
+            self._ended = 'failed'
             self.close_bag()
             self.exit_code = 1
         elif state == 'finished' and self._finish is None and self.exit_code is None:
+            if clock_every != self._clock_every:
+                self.get_logger().warning(
+                    f'the plant publishes /clock every {clock_every} steps, this recorder '
+                    f'expects {self._clock_every} (clock_every_n_steps): /clock will be short')
+            self._steps = steps
             self._finish = (steps, clock_every, time.monotonic() + self.drain_timeout_s)
             self.get_logger().info(f'run finished after {steps} steps: draining')
             self._check_drained()
@@ -346,12 +428,38 @@ class BagRecorderNode(Node):
         short = self.short_topics()
         if short and time.monotonic() < self._finish[2]:
             return
+        self._ended = 'finished'
         if short:
-            self.get_logger().warning(
-                f'drain timeout ({self.drain_timeout_s:g} s): short topics '
-                + ', '.join(f'{name} {got}/{want}' for name, (got, want) in short.items()))
+            # a bag without every sample is a failed run: say which and where it breaks
+            self.get_logger().error(
+                f'bag incomplete after the drain timeout ({self.drain_timeout_s:g} s): '
+                + self.describe_missing(short))
         self.close_bag()
-        self.exit_code = 0
+        self.exit_code = 1 if short else 0
+
+    def describe_missing(self, short: dict) -> str:
+        """One line: each short topic, how many samples it has, the stamps it lacks."""
+        parts = []
+        for name, (got, want) in short.items():
+            topic = self._topics[name]
+            step_ns = topic.gate.period_ns if topic.gate is not None else 0
+            gap = (f' (missing stamps {got * step_ns * 1e-9:.4f} s to '
+                   f'{(want - 1) * step_ns * 1e-9:.4f} s)' if step_ns else '')
+            parts.append(f'{name} {got} of {want}{gap}')
+        return '; '.join(parts)
+
+    def run_summary(self) -> dict:
+        """Return what the bag holds against what the run published (custom data, at close)."""
+        short = self.short_topics()
+        return {
+            'ended': self._ended or 'interrupted',
+            'steps': self._steps,
+            'complete': self._ended == 'finished' and not short,
+            'missing': {name: {'recorded': got, 'expected': want}
+                        for name, (got, want) in short.items()},
+            'dropped': self.drops.by_topic(),
+            'duplicates': dict(sorted(self.drops.repeats.items())),
+        }
 
     def tick(self) -> None:
         """Between spins: end a drain that timed out; write out an old open chunk."""
@@ -363,6 +471,11 @@ class BagRecorderNode(Node):
                 self._writer.flush()
             except (BagError, OSError) as error:
                 self.get_logger().error(f'cannot write bag {self.bag_path}: {error}')
+
+    def ended_by(self, cause: str) -> None:
+        """Note why recording ends early (a signal), for the run summary."""
+        if self._ended is None:
+            self._ended = cause
 
     def close(self) -> None:
         """Close the bag (the name every node's shutdown path calls)."""
@@ -380,6 +493,8 @@ class BagRecorderNode(Node):
                                                         self._offered_qos(topic.name))
                 except (BagError, ValueError):
                     pass
+        writer.set_custom_data(RUN_SUMMARY_KEY, yaml.safe_dump(self.run_summary(),
+                                                               sort_keys=False))
         writer.close()
         counts = writer.message_counts
         self.get_logger().info(
@@ -418,6 +533,7 @@ def main(args=None) -> int:
             spin_for(executor)
         if node.exit_code is None and stop.signum is not None:
             node.get_logger().info(f'{signal.Signals(stop.signum).name}: closing the bag')
+            node.ended_by(signal.Signals(stop.signum).name)
         code = node.exit_code or 0
     except ParameterError as error:
         rclpy.logging.get_logger(NODE_NAME).fatal(str(error))

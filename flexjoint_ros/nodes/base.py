@@ -5,8 +5,6 @@ No physics here or in any node: a node converts messages, calls the core and
 publishes (STYLE.md).
 """
 
-from rclpy.clock import Clock, ClockType
-from rclpy.duration import Duration
 from rclpy.node import Node
 
 from ..core.robot import RobotParams
@@ -14,6 +12,7 @@ from ..core.timebase import ns_to_s, period_ns
 from ..ros import lockstep, qos, topics
 from ..ros.convert import MessageError
 from ..ros.diagnostics import DropCounter
+from ..ros.lockstep import StepGate
 from ..ros.parameters import build, declare, declare_dataclass, ParameterError
 from ..ros.wire import JointStateCodec, WrenchCodec
 
@@ -59,20 +58,25 @@ class GraphNode(Node):
             raise ParameterError(f"parameter 'expected_subscribers': {error}") from None
 
     def step_publisher(self, msg_type, topic: str):
-        """Create a per-step publisher that :meth:`republish` can replace."""
-        if not hasattr(self, '_step_pubs'):
-            self._step_pubs = {}
-            self._pending = {}
-            self._retired = []
-            self._pending_timer = self.create_timer(
-                0.01, self._flush_pending, clock=Clock(clock_type=ClockType.STEADY_TIME))
-        pub = self.create_publisher(msg_type, topic, qos.DEEP)
-        self._step_pubs[topic] = (msg_type, pub)
-        return pub
+        """
+        Create the per-step publisher of ``topic``.
+
+        A resent step goes out through this same writer: one writer per topic
+        keeps every reader's samples in stamp order (a reliable reader delivers
+        a writer's samples in order), which the readers' gates rely on.
+        """
+        return self.create_publisher(msg_type, topic, qos.DEEP)
 
     def step_subscription(self, msg_type, topic: str, callback, qos_profile):
         """Subscribe to a per-step topic; ``callback`` gets the message's CDR bytes."""
         return self.create_subscription(msg_type, topic, callback, qos_profile, raw=True)
+
+    def step_gate(self, topic: str, running: bool = True) -> StepGate:
+        """Create the gate of a per-step input topic: stamps 0, dt, 2 dt, ... in order."""
+        if not hasattr(self, 'gates'):
+            self.gates = {}
+        self.gates[topic] = StepGate(self.dt_ns, 0, running)
+        return self.gates[topic]
 
     def joint_state_bytes(self, stamp_ns: int, position, velocity, effort) -> bytes:
         """Return a JointState of the node's joints as CDR bytes, ready to publish."""
@@ -81,48 +85,6 @@ class GraphNode(Node):
     def wrench_bytes(self, stamp_ns: int, force_xy) -> bytes:
         """Return an in-plane force in the tool frame as WrenchStamped CDR bytes."""
         return self.wrench_codec.encode(stamp_ns, force_xy)
-
-    def publisher_of(self, topic: str):
-        return self._step_pubs[topic][1]
-
-    def republish(self, topic: str, msg) -> None:
-        """
-        Publish ``msg`` again on ``topic`` through a new publisher (a resent step).
-
-        A resent step means an answer did not arrive: a reliable link of this
-        writer may be stuck (seen under load: a reader waiting for ever on a
-        sample that is never repaired). A new writer starts every link afresh;
-        the message goes out once the new writer has matched the subscribers
-        the graph expects (or after 5 s).
-        """
-        msg_type, old = self._step_pubs[topic]
-        # the old writer stays until its readers have acknowledged what it sent: a slow
-        # reader (the recorder) may still be repairing samples only it holds
-        self._retired.append(old)
-        pub = self.create_publisher(msg_type, topic, qos.DEEP)
-        self._step_pubs[topic] = (msg_type, pub)
-        self._pending[topic] = (msg, 0)
-        self.republished = getattr(self, 'republished', 0) + 1
-        self._flush_pending()
-
-    def step_publishers(self) -> list:
-        """Every per-step writer of this node: the current ones and retired ones alive."""
-        if not hasattr(self, '_step_pubs'):
-            return []
-        return [pub for _, pub in self._step_pubs.values()] + list(self._retired)
-
-    def _flush_pending(self) -> None:
-        for pub in [p for p in self._retired if p.wait_for_all_acked(Duration(seconds=0))]:
-            self._retired.remove(pub)
-            self.destroy_publisher(pub)
-        for topic, (msg, ticks) in list(self._pending.items()):
-            pub = self._step_pubs[topic][1]
-            if pub.get_subscription_count() >= max(1, self.expected_count(topic)) \
-                    or ticks >= 500:
-                pub.publish(msg)
-                del self._pending[topic]
-            else:
-                self._pending[topic] = (msg, ticks + 1)
 
     def declare_robot(self, read_only: bool = True) -> RobotParams:
         """Declare ``robot.*`` (Table 1) and return it validated."""
@@ -139,22 +101,40 @@ class GraphNode(Node):
         return self.readiness
 
     def read_step_joint_state(self, data: bytes, topic: str):
-        """Read a per-step JointState; None (dropped and counted) if it must not be used."""
+        """Read a per-step JointState through its gate: see :meth:`_read_step`."""
         return self._read_step(self.joint_codec, data, topic)
 
     def read_step_wrench(self, data: bytes, topic: str):
-        """Read a per-step WrenchStamped: (stamp_ns, force); None if dropped and counted."""
+        """Read a per-step WrenchStamped through its gate: see :meth:`_read_step`."""
         return self._read_step(self.wrench_codec, data, topic)
 
     def _read_step(self, codec, data: bytes, topic: str):
+        """
+        Return ``(fresh, decoded)`` for a message the node must handle, else None.
+
+        ``fresh`` is True for the step the topic's gate expects next (use it),
+        False for an identical repeat of the last step (answer it from cache).
+        Anything else is dropped, counted by category and warned about.
+        """
         try:
             read = codec.decode(data)
-            if read[0] % self.dt_ns:
-                raise MessageError(f'stamp {read[0]} ns is not a multiple of the period')
         except MessageError as error:
-            self.drops.drop(topic, error.reason)
+            self.drops.drop(topic, lockstep.MALFORMED, error.reason)
             return None
-        return read
+        gate = self.gates[topic]
+        if read[0] % self.dt_ns:
+            self.drops.drop(topic, lockstep.OFF_PERIOD,
+                            f'stamp {read[0]} ns is not a multiple of {self.dt_ns} ns')
+            return None
+        verdict = gate.classify(read[0], data)
+        if verdict == lockstep.NEXT:
+            return True, read
+        if verdict == lockstep.REPEAT:
+            self.drops.repeat(topic)
+            return False, read
+        expected = 'nothing' if gate.next_ns is None else f'{gate.next_ns} ns'
+        self.drops.drop(topic, verdict, f'stamp {read[0]} ns, expected {expected}')
+        return None
 
     def finish(self, code: int) -> None:
         """End the node's spin with ``code`` (the runner reads the process status)."""

@@ -33,32 +33,25 @@ class EncoderQuantizerNode(GraphNode):
             self.encoder = EncoderQuantizer(robot.gear_ratios, counts, speed, quantize)
         except ValueError as error:
             raise ParameterError(f'encoder parameters: {error}') from None
-        self.last_stamp_ns = None
         self.last_output = None
         self.pub = self.step_publisher(JointState, topics.ENCODER_JOINT_STATES)
+        self.step_gate(topics.PLANT_MOTOR_STATES)
         self.sub = self.step_subscription(JointState, topics.PLANT_MOTOR_STATES,
                                           self.on_motor_state, qos.STEP)
         self.start_readiness({topics.ENCODER_JOINT_STATES: self.pub},
                              {topics.PLANT_MOTOR_STATES: self.sub})
 
     def on_motor_state(self, msg) -> None:
-        read = self.read_step_joint_state(msg, topics.PLANT_MOTOR_STATES)
-        if read is None:
+        step = self.read_step_joint_state(msg, topics.PLANT_MOTOR_STATES)
+        if step is None:
             return
-        stamp_ns, q_m, qd_m, _ = read
-        if stamp_ns == self.last_stamp_ns:
-            # the plant resent this step (an answer went missing): answer it again,
-            # without measuring twice (the speed by differences keeps its state)
-            self.republish(topics.ENCODER_JOINT_STATES, self.last_output)
-            return
-        if self.last_stamp_ns is not None and stamp_ns != self.last_stamp_ns + self.dt_ns:
-            self.drops.drop(topics.PLANT_MOTOR_STATES,
-                            f'stamp {stamp_ns} ns does not follow {self.last_stamp_ns} ns')
-            return
-        self.last_stamp_ns = stamp_ns
-        position, speed = self.encoder.step(q_m, qd_m, self.dt_s)
-        self.last_output = self.joint_state_bytes(stamp_ns, position, speed, (0.0, 0.0))
-        self.publisher_of(topics.ENCODER_JOINT_STATES).publish(self.last_output)
+        fresh, (stamp_ns, q_m, qd_m, _) = step
+        if fresh:
+            # measured once per step: the speed by differences keeps its state
+            position, speed = self.encoder.step(q_m, qd_m, self.dt_s)
+            self.last_output = self.joint_state_bytes(stamp_ns, position, speed, (0.0, 0.0))
+        # a resent step is answered again from cache
+        self.pub.publish(self.last_output)
 
 
 def main(args=None):

@@ -7,8 +7,10 @@ k-1 (applied over [t_k-1, t_k)); it is published on observer/joint_states
 (position q_hat, velocity qd_hat, effort the joint torque K (q_m - q_hat)) and
 on estimated_wrench (force of the robot on the workpiece, tool0 axes). Off the
 lockstep's critical path, it reads with a deep queue and may lag; it never drops
-a sample.
+a sample of the graph, and takes each topic's stamps once, in order, from 0.
 """
+
+from collections import deque
 
 from geometry_msgs.msg import WrenchStamped
 from sensor_msgs.msg import JointState
@@ -33,13 +35,17 @@ class ObserverNode(GraphNode):
                        declare_dataclass(self, 'observer', ObserverParams()))
         self.core = HighGainObserver(params, self.model)
         RuntimeUpdates(self, {'observer': (ObserverParams, self.apply_tuning)})
-        self.measurements = {}
-        self.torques = {}
-        self.next_stamp_ns = None
+        # The gates pass each topic's steps once, in order, from stamp 0: the queues
+        # below hold contiguous stamps (measurements k, k+1, ...; torques k-1, k, ...).
+        self.measurements = deque()
+        self.torques = deque()
+        self.next_stamp_ns = 0
         self.est_pub = self.create_publisher(JointState, topics.OBSERVER_JOINT_STATES,
                                              qos.DEEP)
         self.wrench_pub = self.create_publisher(WrenchStamped, topics.ESTIMATED_WRENCH,
                                                 qos.DEEP)
+        self.step_gate(topics.ENCODER_JOINT_STATES)
+        self.step_gate(topics.MOTOR_TORQUE)
         self.meas_sub = self.step_subscription(JointState, topics.ENCODER_JOINT_STATES,
                                                self.on_measurement, qos.DEEP)
         self.torque_sub = self.step_subscription(JointState, topics.MOTOR_TORQUE,
@@ -56,43 +62,31 @@ class ObserverNode(GraphNode):
         self.core = fresh
 
     def on_measurement(self, msg) -> None:
-        read = self.read_step_joint_state(msg, topics.ENCODER_JOINT_STATES)
-        if read is not None and not self._done(read[0]):
-            self.measurements[read[0]] = read
+        # a repeated step (resent) was estimated already: nothing to do
+        step = self.read_step_joint_state(msg, topics.ENCODER_JOINT_STATES)
+        if step is not None and step[0]:
+            self.measurements.append(step[1])
             self._advance()
 
     def on_torque(self, msg) -> None:
-        read = self.read_step_joint_state(msg, topics.MOTOR_TORQUE)
-        if read is not None and not self._done(read[0] + self.dt_ns):
-            self.torques[read[0]] = read[3]
+        step = self.read_step_joint_state(msg, topics.MOTOR_TORQUE)
+        if step is not None and step[0]:
+            self.torques.append(step[1][3])
             self._advance()
-
-    def _done(self, stamp_ns: int) -> bool:
-        """Tell whether the estimate of ``stamp_ns`` is out already (a resent step)."""
-        return self.next_stamp_ns is not None and stamp_ns < self.next_stamp_ns
 
     def _advance(self) -> None:
         """Estimate every step whose measurement and previous torque have arrived, in order."""
-        while True:
-            if self.next_stamp_ns is None:
-                if not self.measurements:
-                    return
-                stamp_ns = min(self.measurements)
-            else:
-                stamp_ns = self.next_stamp_ns
-            measurement = self.measurements.get(stamp_ns)
-            if measurement is None:
-                return
-            _, q_m, qd_m, _ = measurement
-            if self.next_stamp_ns is None:
+        while self.measurements:
+            stamp_ns, q_m, qd_m, _ = self.measurements[0]
+            if stamp_ns == 0:
                 # first sample: the robot at rest, joints unloaded (docs/interfaces.md)
                 self.core.reset(q_m, qd_m)
+            elif self.torques:
+                # the torque stamped t_k-1, applied over [t_k-1, t_k)
+                self.core.step(q_m, qd_m, self.torques.popleft(), self.dt_s)
             else:
-                gamma = self.torques.pop(stamp_ns - self.dt_ns, None)
-                if gamma is None:
-                    return
-                self.core.step(q_m, qd_m, gamma, self.dt_s)
-            del self.measurements[stamp_ns]
+                return
+            self.measurements.popleft()
             self.next_stamp_ns = stamp_ns + self.dt_ns
             self._publish(stamp_ns, q_m)
 

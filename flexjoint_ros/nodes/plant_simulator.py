@@ -72,6 +72,13 @@ class PlantSimulatorNode(GraphNode):
             'steady-clock wait before the current step is published again, s: '
             'every node answers a repeated stamp from its cache, so a message or '
             'executor event lost under load cannot stall the lockstep')
+        self.resend_every = declare(
+            self, 'test_resend_every_n_steps', 0,
+            'testing only: publish every n-th step twice, as a resend does (0: never)',
+            read_only=True)
+        if self.resend_every < 0:
+            raise ParameterError("parameter 'test_resend_every_n_steps': must be >= 0, "
+                                 f'got {self.resend_every}')
         for name, value in (('plant_substeps', self.substeps),
                             ('clock_every_n_steps', self.clock_every)):
             if value < 1:
@@ -97,8 +104,11 @@ class PlantSimulatorNode(GraphNode):
         self.resends = 0
         self.duplicate_replies = 0
 
-        self.step_publisher(JointState, topics.PLANT_JOINT_STATES)
-        self.step_publisher(JointState, topics.PLANT_MOTOR_STATES)
+        self.joint_pub = self.step_publisher(JointState, topics.PLANT_JOINT_STATES)
+        self.motor_pub = self.step_publisher(JointState, topics.PLANT_MOTOR_STATES)
+        # replies are expected only once the run has started
+        self.step_gate(topics.MOTOR_TORQUE, running=False)
+        self.step_gate(topics.PROCESS_WRENCH, running=False)
         self.clock_pub = self.create_publisher(ClockMsg, topics.CLOCK, qos.DEEP)
         self.info_pub = self.create_publisher(String, topics.RUN_INFO, qos.LATCHED)
         self.state_pub = self.create_publisher(String, topics.RUN_STATE, qos.LATCHED)
@@ -117,8 +127,8 @@ class PlantSimulatorNode(GraphNode):
     def missing_for_start(self) -> list:
         missing = [f'node {n} not ready' for n in self.wait_for_nodes
                    if n not in self.ready_nodes]
-        for topic in (topics.PLANT_JOINT_STATES, topics.PLANT_MOTOR_STATES):
-            pub = self.publisher_of(topic)
+        for topic, pub in ((topics.PLANT_JOINT_STATES, self.joint_pub),
+                           (topics.PLANT_MOTOR_STATES, self.motor_pub)):
             have, want = pub.get_subscription_count(), self.expected_count(topic)
             if have < want:
                 missing.append(f'{topic}: {have} of {want} subscribers')
@@ -137,6 +147,8 @@ class PlantSimulatorNode(GraphNode):
                                 if name != 'run_info_yaml'}})
         self.info_pub.publish(String(data=info))
         self.publish_run_state('running')
+        for gate in self.gates.values():
+            gate.start(0)
         self.get_logger().info(f'all nodes ready: running {self.n_steps} steps of '
                                f'{self.dt_s * 1e3:g} ms')
         self.publish_step()
@@ -151,45 +163,44 @@ class PlantSimulatorNode(GraphNode):
     # -- lockstep ------------------------------------------------------------------------
     def publish_step(self) -> None:
         stamp_ns = self.step_index * self.dt_ns
-        x = self.x
         if self.step_index % self.clock_every == 0:
             self.clock_pub.publish(ClockMsg(clock=ns_to_stamp(stamp_ns)))
-        self.publisher_of(topics.PLANT_JOINT_STATES).publish(self.joint_state_bytes(
-            stamp_ns, x[0:2], x[2:4], elastic_torque(self.model, x)))
-        self.publisher_of(topics.PLANT_MOTOR_STATES).publish(self.joint_state_bytes(
-            stamp_ns, x[4:6], x[6:8], self.gamma_applied))
+        self._step_messages = self.step_messages(stamp_ns)
+        self.joint_pub.publish(self._step_messages[0])
+        self.motor_pub.publish(self._step_messages[1])
         self.published_ns = self.steady.now().nanoseconds
         self.resent_ns = self.published_ns
-        self._step_messages = (stamp_ns, x)
+        if self.resend_every and self.step_index % self.resend_every == 0:
+            self.resend_step()
+
+    def step_messages(self, stamp_ns: int) -> tuple:
+        """Return the CDR bytes of plant/joint_states and plant/motor_states of this step."""
+        x = self.x
+        return (self.joint_state_bytes(stamp_ns, x[0:2], x[2:4], elastic_torque(self.model, x)),
+                self.joint_state_bytes(stamp_ns, x[4:6], x[6:8], self.gamma_applied))
 
     def on_torque(self, msg) -> None:
-        read = self.read_step_joint_state(msg, topics.MOTOR_TORQUE)
-        if read is None:
-            return
-        if not self._is_current(read[0], topics.MOTOR_TORQUE):
-            return
-        self.gamma = read[3]
-        self._advance()
+        step = self._read_reply(msg, self.read_step_joint_state, topics.MOTOR_TORQUE)
+        if step is not None:
+            self.gamma = step[3]
+            self._advance()
 
     def on_wrench(self, msg) -> None:
-        read = self.read_step_wrench(msg, topics.PROCESS_WRENCH)
-        if read is None:
-            return
-        stamp_ns, force = read
-        if not self._is_current(stamp_ns, topics.PROCESS_WRENCH):
-            return
-        self.force = force
-        self._advance()
+        step = self._read_reply(msg, self.read_step_wrench, topics.PROCESS_WRENCH)
+        if step is not None:
+            self.force = step[1]
+            self._advance()
 
-    def _is_current(self, stamp_ns: int, topic: str) -> bool:
-        current_ns = self.step_index * self.dt_ns
-        if self.started and stamp_ns < current_ns:
+    def _read_reply(self, msg, read, topic: str):
+        """Return the decoded reply of the current step, else None (see GraphNode)."""
+        step = read(msg, topic)
+        if step is None:
+            return None
+        fresh, decoded = step
+        if not fresh:
             self.duplicate_replies += 1   # an answer to a resent step: already used
-            return False
-        if not self.started or self.finished or stamp_ns != current_ns:
-            self.drops.drop(topic, f'stamp {stamp_ns} ns is not the current step')
-            return False
-        return True
+            return None
+        return decoded
 
     def _advance(self) -> None:
         if self.gamma is None or self.force is None:
@@ -197,6 +208,8 @@ class PlantSimulatorNode(GraphNode):
         if self.step_index == self.n_steps - 1:
             self.finished = True
             self.finished_ns = self.steady.now().nanoseconds
+            for gate in self.gates.values():
+                gate.stop()
             self.publish_run_state('finished')
             self.get_logger().info(f'finished {self.n_steps} steps at t = '
                                    f'{ns_to_s(self.step_index * self.dt_ns):.4f} s')
@@ -241,23 +254,29 @@ class PlantSimulatorNode(GraphNode):
 
     def unacknowledged_topics(self) -> list:
         """Topics whose published samples some matched reader has not acknowledged."""
-        publishers = [self.clock_pub, self.info_pub, self.state_pub] + self.step_publishers()
+        publishers = [self.clock_pub, self.info_pub, self.state_pub, self.joint_pub,
+                      self.motor_pub]
         return sorted({pub.topic_name for pub in publishers
                        if not pub.wait_for_all_acked(Duration(seconds=0))})
 
     def resend_step(self) -> None:
-        """Publish the current step's state again (same stamp, same values)."""
-        stamp_ns, x = self._step_messages
+        """
+        Publish the current step's state again (same stamp, same bytes).
+
+        Through the same writers: every reader then sees the repeat after the
+        original (a reliable writer's samples arrive in order) and answers it
+        from cache; a second writer would let later steps overtake earlier
+        ones at a slow reader (the recorder lost samples so, docs/decisions.md).
+        """
         self.resends += 1
         self.resent_ns = self.steady.now().nanoseconds
-        self.get_logger().warning(
-            f'no reply for step {self.step_index} after {self.resend_after_s:g} s: '
-            f'publishing it again ({self.resends} resends so far)', throttle_duration_sec=1.0)
-        # through new writers: a stuck reliable link does not survive its writer
-        self.republish(topics.PLANT_JOINT_STATES, self.joint_state_bytes(
-            stamp_ns, x[0:2], x[2:4], elastic_torque(self.model, x)))
-        self.republish(topics.PLANT_MOTOR_STATES, self.joint_state_bytes(
-            stamp_ns, x[4:6], x[6:8], self.gamma_applied))
+        if not self.resend_every:
+            self.get_logger().warning(
+                f'no reply for step {self.step_index} after {self.resend_after_s:g} s: '
+                f'publishing it again ({self.resends} resends so far)',
+                throttle_duration_sec=1.0)
+        self.joint_pub.publish(self._step_messages[0])
+        self.motor_pub.publish(self._step_messages[1])
 
     def fail(self, reason: str) -> None:
         self.get_logger().error(reason)

@@ -39,7 +39,8 @@ class ProcessForceNode(GraphNode):
                                declare_dataclass(self, 'milling', MillingParams())))
         RuntimeUpdates(self, {'milling': (MillingParams, self.set_milling)})
         self.pub = self.step_publisher(WrenchStamped, topics.PROCESS_WRENCH)
-        self.last_stamp_ns = None
+        self.last_output = None
+        self.step_gate(topics.PLANT_JOINT_STATES)
         self.sub = self.step_subscription(JointState, topics.PLANT_JOINT_STATES,
                                           self.on_state, qos.STEP)
         self.start_readiness({topics.PROCESS_WRENCH: self.pub},
@@ -49,17 +50,15 @@ class ProcessForceNode(GraphNode):
         self.force = make_process_force(self.process_model, params, self.workpiece)
 
     def on_state(self, msg) -> None:
-        read = self.read_step_joint_state(msg, topics.PLANT_JOINT_STATES)
-        if read is None:
+        step = self.read_step_joint_state(msg, topics.PLANT_JOINT_STATES)
+        if step is None:
             return
-        stamp_ns, q, qd, _ = read
-        force = self.force(*tool_point(self.model, q, qd))
-        msg = self.wrench_bytes(stamp_ns, force)
-        if stamp_ns == self.last_stamp_ns:
-            self.republish(topics.PROCESS_WRENCH, msg)   # a resent step
-            return
-        self.last_stamp_ns = stamp_ns
-        self.publisher_of(topics.PROCESS_WRENCH).publish(msg)
+        fresh, (stamp_ns, q, qd, _) = step
+        if fresh:
+            force = self.force(*tool_point(self.model, q, qd))
+            self.last_output = self.wrench_bytes(stamp_ns, force)
+        # a resent step is answered from cache: a retune since cannot change a past answer
+        self.pub.publish(self.last_output)
 
 
 def main(args=None):

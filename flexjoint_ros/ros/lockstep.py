@@ -7,12 +7,77 @@ publisher. It then publishes its name, latched, on ``flexjoint/ready``. The
 plant starts step 0 only when every node it waits for is ready and its own
 publishers are matched: discovery, not a sleep. Until then a steady-clock
 timeout names what is missing.
+
+Per-step messages pass a :class:`StepGate` per reader and topic: only the
+stamp the reader expects next reaches the physics, an identical repeat of the
+last one (a resent step) is answered from cache, and anything else is dropped
+under one of a fixed set of categories (docs/interfaces.md, Bad input).
 """
 
 from rclpy.clock import Clock, ClockType
 from std_msgs.msg import String
 
 from . import qos, topics
+
+# Drop categories: the keys of /diagnostics and of a bag's run summary. Fixed, so that a
+# flood of bad messages cannot grow either (the detail goes into the warning only).
+MALFORMED = 'malformed'                    # undecodable, wrong lengths/names/frame, non-finite
+OFF_PERIOD = 'off_period'                  # stamp not a multiple of the control period
+PAST = 'past'                              # before the expected stamp, not the last one
+FUTURE = 'future'                          # after the expected stamp
+CONFLICTING_REPEAT = 'conflicting_repeat'  # the last stamp again, with other content
+NOT_RUNNING = 'not_running'                # the reader expects nothing (before start, after end)
+FOREIGN = 'foreign'                        # a run description that is not this run's
+CATEGORIES = (MALFORMED, OFF_PERIOD, PAST, FUTURE, CONFLICTING_REPEAT, NOT_RUNNING, FOREIGN)
+
+NEXT = 'next'        # the expected stamp: use it
+REPEAT = 'repeat'    # the last stamp with the same bytes: a resent step, answer from cache
+
+
+class StepGate:
+    """
+    The lockstep rule of one reader on one per-step topic (issue: lockstep integrity).
+
+    The stamps a topic carries are known in advance: ``first_ns``, then one
+    every ``period_ns``. :meth:`classify` says what a message stamped
+    ``stamp_ns`` with CDR bytes ``data`` is: :data:`NEXT` (the one expected,
+    and :meth:`classify` takes it: the gate then expects the one after),
+    :data:`REPEAT` (the last accepted stamp with identical bytes: the graph
+    resends a step byte for byte), or a drop category. A message that is not
+    the next step can therefore neither advance an integrator nor block the
+    steps after it: the gate keeps waiting for the real next stamp.
+    """
+
+    def __init__(self, period_ns: int, first_ns: int = 0, running: bool = True):
+        self.period_ns = int(period_ns)
+        self.next_ns = int(first_ns) if running else None
+        self.last_ns = None
+        self._last_data = None
+
+    @property
+    def running(self) -> bool:
+        return self.next_ns is not None
+
+    def start(self, first_ns: int = 0) -> None:
+        """Expect ``first_ns`` next (a reader that waited for the run to start)."""
+        self.next_ns = int(first_ns)
+
+    def stop(self) -> None:
+        """Expect nothing more; identical repeats of the last stamp stay repeats."""
+        self.next_ns = None
+
+    def classify(self, stamp_ns: int, data) -> str:
+        """Return NEXT (and take the message), REPEAT, or the drop category of a message."""
+        if stamp_ns == self.next_ns:
+            self.last_ns = stamp_ns
+            self._last_data = bytes(data)
+            self.next_ns = stamp_ns + self.period_ns
+            return NEXT
+        if stamp_ns == self.last_ns:
+            return REPEAT if data == self._last_data else CONFLICTING_REPEAT
+        if self.next_ns is None:
+            return NOT_RUNNING
+        return PAST if stamp_ns < self.next_ns else FUTURE
 
 
 def parse_expected(entries) -> dict:

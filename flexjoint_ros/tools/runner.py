@@ -171,6 +171,7 @@ def build_run(scenario_file, bag_path: Path, duration_s, wait_subscribers: int) 
     plant['run_info_yaml'] = info
     overrides[RECORDER] = {
         'bag_path': str(bag_path), 'topics': recorded_topics(),
+        'clock_every_n_steps': int(params[PLANT].get('clock_every_n_steps', 10)),
         'custom_data_yaml': yaml.safe_dump({'flexjoint_ros.run_info': info,
                                             'flexjoint_ros.version': __version__})}
     write()
@@ -286,9 +287,23 @@ def run_graph(scenario_file=None, bag_path: Path = None, duration_s=None,
             _run_single_process(scenario_file, overrides_file, env, timeout_s)
         else:
             _run_processes(scenario_file, overrides_file, env, timeout_s)
+    except RunError as error:
+        raise RunError(f'{error}{_incomplete_bag(bag_path)}') from None
     finally:
         lease.release()
     return bag_path
+
+
+def _incomplete_bag(bag_path: Path) -> str:
+    """Name what a closed bag lacks, from the recorder's run summary ('' if nothing)."""
+    try:
+        from ..bag.reader import custom_data
+        summary = yaml.safe_load(custom_data(bag_path).get('flexjoint_ros.run_summary', ''))
+        missing = summary.get('missing') or {}
+    except Exception:  # noqa: BLE001 - no bag, or none closed: nothing to add
+        return ''
+    return ''.join(f'; bag incomplete: {name} has {m["recorded"]} of {m["expected"]} samples'
+                   for name, m in missing.items())
 
 
 def _watch(executor, progress, timeout_s, exit_codes) -> str:

@@ -8,6 +8,7 @@ SIGKILL after a grace period); the shared-memory files of a killed one are remov
 
 import fcntl
 import itertools
+import math
 import os
 from pathlib import Path
 import signal
@@ -194,19 +195,25 @@ class Publisher:
 
     def publish_steps(self, count: int) -> None:
         for _ in range(count):
-            stamp_ns = self.step * PERIOD_NS
-            msg = JointState()
-            msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(stamp_ns, 1_000_000_000)
-            msg.name = ['joint1', 'joint2']
-            msg.position = [float(self.step), -float(self.step)]
-            msg.velocity = [0.5 * self.step, 1.0]
-            msg.effort = [0.0, 1e-3 * self.step]
+            self.joints.publish(self.step_message(self.step))
             if self.step % CLOCK_EVERY == 0:
                 tick = Clock()
-                tick.clock = msg.header.stamp
+                tick.clock.sec, tick.clock.nanosec = divmod(self.step * PERIOD_NS,
+                                                            1_000_000_000)
                 self.clock.publish(tick)
-            self.joints.publish(msg)
             self.step += 1
+
+    @staticmethod
+    def step_message(step: int, stamp_ns: int = None) -> JointState:
+        """Return the JointState of ``step`` (stamped ``stamp_ns``, default its own)."""
+        stamp_ns = step * PERIOD_NS if stamp_ns is None else stamp_ns
+        msg = JointState()
+        msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(stamp_ns, 1_000_000_000)
+        msg.name = ['joint1', 'joint2']
+        msg.position = [float(step), -float(step)]
+        msg.velocity = [0.5 * step, 1.0]
+        msg.effort = [0.0, 1e-3 * step]
+        return msg
 
     def all_acked(self, timeout_s: float = 20.0) -> None:
         for publisher in (self.joints, self.clock):
@@ -284,7 +291,11 @@ def test_run_finished_closes_the_bag_with_every_message(graph):
     (state_time, state), = read_strings(recorder.bag, '/flexjoint/run_state')
     assert yaml.safe_load(state)['state'] == 'finished'
     assert 0 <= state_time <= 499 * PERIOD_NS  # the latest sim time seen
-    assert custom_data(recorder.bag) == yaml.safe_load(CUSTOM_YAML)
+    custom = custom_data(recorder.bag)
+    assert yaml.safe_load(custom.pop('flexjoint_ros.run_summary')) == {
+        'ended': 'finished', 'steps': 500, 'complete': True, 'missing': {}, 'dropped': {},
+        'duplicates': {}}
+    assert custom == yaml.safe_load(CUSTOM_YAML)
     info = yaml.safe_load((recorder.bag / 'metadata.yaml').read_text())
     qos = {t['topic_metadata']['name']: t['topic_metadata']['offered_qos_profiles']
            for t in info['rosbag2_bagfile_information']['topics_with_message_count']}
@@ -293,13 +304,62 @@ def test_run_finished_closes_the_bag_with_every_message(graph):
     assert 'closed bag' in recorder.output()
 
 
-def test_drain_timeout_names_the_short_topics(graph):
+def test_a_short_bag_is_a_failed_run_naming_the_topic_and_the_missing_stamps(graph):
     recorder, plant = graph(drain_timeout_s=1.0)
     plant.publish_steps(20)
     plant.publish_state(state='finished', steps=30, clock_every=CLOCK_EVERY)
-    assert recorder.wait() == 0, recorder.output()
+    assert recorder.wait() == 1, recorder.output()
     assert_steps_recorded(recorder.bag, 20)
-    assert '/plant/joint_states 20/30' in recorder.output()
+    assert ('/plant/joint_states 20 of 30 (missing stamps 0.0020 s to 0.0029 s)'
+            in recorder.output())
+    summary = yaml.safe_load(custom_data(recorder.bag)['flexjoint_ros.run_summary'])
+    assert summary['complete'] is False
+    assert summary['missing'] == {'/plant/joint_states': {'recorded': 20, 'expected': 30},
+                                  '/clock': {'recorded': 2, 'expected': 3}}
+
+
+def _summary(bag: Path) -> dict:
+    return yaml.safe_load(custom_data(bag)['flexjoint_ros.run_summary'])
+
+
+def test_foreign_messages_neither_enter_the_bag_nor_erase_real_samples(graph):
+    """Garbage and wrong stamps on a recorded topic are counted, not recorded (issue 8)."""
+    recorder, plant = graph()
+    plant.publish_steps(100)
+    bad = {
+        'future': plant.step_message(7, 100 * 1_000_000_000),   # 100 s: erased the rest
+        'past': plant.step_message(3),
+        'off_period': plant.step_message(5, 100 * PERIOD_NS + 1),
+    }
+    nan = plant.step_message(100)
+    nan.position = [math.nan, 0.0]
+    names = plant.step_message(100)
+    names.name = ['joint2', 'jointX']
+    for msg in bad.values():
+        plant.joints.publish(msg)
+    plant.joints.publish(nan)
+    plant.joints.publish(names)
+    plant.joints.publish(plant.step_message(99))        # a resent step, byte for byte
+    plant.publish_steps(100)
+    plant.publish_state(state='finished', steps=200, clock_every=CLOCK_EVERY)
+    assert recorder.wait() == 0, recorder.output()
+    assert_steps_recorded(recorder.bag, 200)
+    summary = _summary(recorder.bag)
+    assert summary['complete'] is True
+    assert summary['dropped'] == {'/plant/joint_states': {
+        'future': 1, 'past': 1, 'off_period': 1, 'malformed': 2}}
+    assert summary['duplicates'] == {'/plant/joint_states': 1}
+
+
+def test_a_foreign_run_info_is_not_recorded(graph):
+    recorder, plant = graph()
+    plant.run_info.publish(String(data='scenario: someone else\n'))
+    plant.publish_steps(10)
+    plant.publish_state(state='finished', steps=10, clock_every=CLOCK_EVERY)
+    assert recorder.wait() == 0, recorder.output()
+    assert [text for _, text in read_strings(recorder.bag, '/flexjoint/run_info')] == [
+        RUN_INFO]
+    assert _summary(recorder.bag)['dropped'] == {'/flexjoint/run_info': {'foreign': 1}}
 
 
 def test_run_failed_closes_at_once_and_exits_1(graph):
@@ -328,6 +388,8 @@ def test_signal_mid_stream_closes_a_readable_bag(graph, signum):
     assert 200 <= count <= 300
     assert_steps_recorded(recorder.bag, count)
     assert f'{signal.Signals(signum).name}: closing the bag' in recorder.output()
+    summary = _summary(recorder.bag)
+    assert summary['ended'] == signal.Signals(signum).name and summary['complete'] is False
 
 
 def test_sigkill_leaves_chunks_that_recover_salvages(graph, tmp_path):

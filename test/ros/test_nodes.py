@@ -156,15 +156,12 @@ def test_encoder_quantizer_answers_each_state_and_drops_bad_ones(
     expect_dropped(executor, node, diagnostics, measured, lambda: states.publish(
         joint_state((k + 1) * DT_NS, NAMES, q_m, qd_m, (0, 0))))
     topic = topics.PLANT_MOTOR_STATES
-    assert node.drops.counts == {
-        (topic, 'position has 1 entries, expected 2'): 1,
-        (topic, "joint names ['a', 'b'] are not ['joint1', 'joint2']"): 1,
-        (topic, 'velocity has a non-finite value'): 1,
-        (topic, f'stamp {(k + 1) * DT_NS} ns does not follow {(k - 1) * DT_NS} ns'): 1,
-    }
+    # counted by fixed category (the detail is in the warning and the status message)
+    assert node.drops.counts == {(topic, 'malformed'): 3, (topic, 'future'): 1}
     status = node_diagnostics(diagnostics, 'encoder_quantizer')[-1]
     assert dropped_total(status) == 4
-    assert status.message == '4 messages dropped'
+    assert status.message == (f'4 messages dropped; last: {topic} future: stamp '
+                              f'{(k + 1) * DT_NS} ns, expected {k * DT_NS} ns')
 
     # The next good states are answered as if the bad ones had never come.
     send_and_check(k, q_m, qd_m)
@@ -293,29 +290,28 @@ def test_process_force_matches_the_milling_model(make_node, probe, executor):
     milling = MillingModel(SCENARIO.milling, SCENARIO.workpiece)
     in_cut = inverse_kinematics(MODEL, 0.45, 0.0, 1)
     feed = joint_velocity_for(in_cut, (0.0, 0.06))
-    force = force_at(100, in_cut, feed)
+    force = force_at(0, in_cut, feed)
     assert force == milling.force(*tool_point(MODEL, in_cut, feed))
     assert force[1] == pytest.approx(56.5, abs=0.05)
 
     outside = inverse_kinematics(MODEL, 0.45, -0.25, 1)
-    assert force_at(101, outside, joint_velocity_for(outside, (0.0, 0.06))) == (0.0, 0.0)
+    assert force_at(1, outside, joint_velocity_for(outside, (0.0, 0.06))) == (0.0, 0.0)
 
     expect_dropped(executor, node, diagnostics, wrenches, lambda: states.publish(
-        joint_state(102 * DT_NS, NAMES, in_cut, (math.nan, feed[1]), (0.0, 0.0))))
-    assert node.drops.counts == {
-        (topics.PLANT_JOINT_STATES, 'velocity has a non-finite value'): 1}
+        joint_state(2 * DT_NS, NAMES, in_cut, (math.nan, feed[1]), (0.0, 0.0))))
+    assert node.drops.counts == {(topics.PLANT_JOINT_STATES, 'malformed'): 1}
 
     result = node.set_parameters([Parameter('milling.radial_force_ratio', value=0.5)])[0]
     assert result.successful, result.reason
     harder = MillingModel(replace(SCENARIO.milling, radial_force_ratio=0.5), SCENARIO.workpiece)
-    changed = force_at(103, in_cut, feed)
+    changed = force_at(2, in_cut, feed)
     assert changed == harder.force(*tool_point(MODEL, in_cut, feed))
     assert changed != force
 
     result = node.set_parameters([Parameter('milling.teeth', value=0)])[0]
     assert not result.successful
     assert 'teeth' in result.reason
-    assert force_at(104, in_cut, feed) == changed
+    assert force_at(3, in_cut, feed) == changed
 
 
 # -- observer ------------------------------------------------------------------------------
@@ -360,11 +356,8 @@ def test_observer_matches_the_core_in_any_arrival_order(make_node, probe, execut
     assert np.array_equal(longer.est_q[:n], history.est_q)
 
     def processed(kind, k):
-        stamp_ns = k * DT_NS
-        done = node.next_stamp_ns is not None
-        if kind == 'm':
-            return stamp_ns in node.measurements or (done and node.next_stamp_ns > stamp_ns)
-        return stamp_ns in node.torques or (done and node.next_stamp_ns > stamp_ns + DT_NS)
+        topic = topics.ENCODER_JOINT_STATES if kind == 'm' else topics.MOTOR_TORQUE
+        return node.gates[topic].next_ns > k * DT_NS
 
     for kind, k in observer_events(n):
         stamp_ns = int(history.stamp_ns[k])
@@ -388,8 +381,8 @@ def test_observer_matches_the_core_in_any_arrival_order(make_node, probe, execut
     assert np.array_equal([m.effort for m in estimates],
                           stiffness * (history.measured_q_m - history.est_q))
     # Everything is consumed but the last torque, held for a step that has not come.
-    assert node.measurements == {}
-    assert list(node.torques) == [int(history.stamp_ns[-1])]
+    assert len(node.measurements) == 0
+    assert list(node.torques) == [tuple(history.gamma_m[-1])]
     assert node.drops.counts == {}
 
     # The core observer over the same inputs, retuned to a = 1000 after step n-1 with its
@@ -463,10 +456,13 @@ def test_plant_simulator_steps_in_lockstep_with_the_core(make_node, probe, execu
         assert positions(ms) == x[4:6] and tuple(ms.velocity) == x[6:8]
         assert tuple(ms.effort) == gamma_applied
 
+    sent = {}
+
     def reply(k):
         gamma = tuple(float(v) for v in rng.uniform(-0.05, 0.05, 2))
         force = tuple(float(v) for v in rng.uniform(-60.0, 60.0, 2))
-        io['torque'].publish(joint_state(k * DT_NS, NAMES, x[0:2], x[2:4], gamma))
+        sent[k] = joint_state(k * DT_NS, NAMES, x[0:2], x[2:4], gamma)
+        io['torque'].publish(sent[k])
         io['wrench'].publish(wrench(k * DT_NS, force, 'tool0'))
         return gamma, force
 
@@ -484,16 +480,19 @@ def test_plant_simulator_steps_in_lockstep_with_the_core(make_node, probe, execu
         gamma_applied = gamma
         check_step(k + 1)
         if k == 0:
-            # A late answer to an earlier step (a resent one) is counted as a duplicate,
-            # a reply stamped ahead of the current step is dropped; the plant waits on.
+            # A late identical answer to the last step (a resent one) is counted as a
+            # duplicate; the same stamp with other values, a reply stamped ahead of the
+            # current step and one off the period are dropped; the plant waits on.
             drops = node.drops.total
-            io['torque'].publish(joint_state(0, NAMES, x[0:2], x[2:4], (1.0, 1.0)))
+            io['torque'].publish(sent[0])
             assert spin_until(executor, lambda: node.duplicate_replies == 1)
-            future_ns = 5 * DT_NS
-            io['torque'].publish(joint_state(future_ns, NAMES, x[0:2], x[2:4], (1.0, 1.0)))
-            assert spin_until(executor, lambda: node.drops.total == drops + 1)
-            assert node.drops.counts == {
-                (topics.MOTOR_TORQUE, f'stamp {future_ns} ns is not the current step'): 1}
+            io['torque'].publish(joint_state(0, NAMES, x[0:2], x[2:4], (1.0, 1.0)))
+            io['torque'].publish(joint_state(5 * DT_NS, NAMES, x[0:2], x[2:4], (1.0, 1.0)))
+            io['torque'].publish(joint_state(DT_NS + 1, NAMES, x[0:2], x[2:4], (1.0, 1.0)))
+            assert spin_until(executor, lambda: node.drops.total == drops + 3)
+            assert node.drops.counts == {(topics.MOTOR_TORQUE, 'conflicting_repeat'): 1,
+                                         (topics.MOTOR_TORQUE, 'future'): 1,
+                                         (topics.MOTOR_TORQUE, 'off_period'): 1}
             spin_for(executor, 0.05)
             assert node.gamma is None
             assert {stamp_to_ns(m.header.stamp) for m in io['motor_states']} == {0, DT_NS}
