@@ -126,6 +126,18 @@ class HighGainObserver:
                   float(qd[0]), float(qd[1]), z4[0], z4[1])
         self._previous = (tuple(q_m), tuple(qd_m))
 
+    def retuned(self, params: ObserverParams) -> 'HighGainObserver':
+        """
+        Return an observer with new gains that carries this one's estimate over.
+
+        The next :meth:`step` (the estimate of the next stamp) is the first computed
+        with ``params``. The node's runtime retune and replay's recorded changes both
+        go through here, so they agree bit for bit.
+        """
+        fresh = HighGainObserver(params, self.model)
+        fresh.z, fresh._previous = self.z, self._previous
+        return fresh
+
     def fourth_state(self, q: tuple, force: tuple) -> tuple:
         """z4 of a known force: w = -D^-1 J^T F (corrected) or J^T F (literal)."""
         j11, j12, j21, j22 = jacobian(self.model, q[0], q[1])

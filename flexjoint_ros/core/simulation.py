@@ -155,17 +155,23 @@ def measure(history: History, scenario: Scenario, case: str) -> tuple:
 
 def observe_measurements(q_meas: np.ndarray, qd_meas: np.ndarray, gamma_m: np.ndarray,
                          observer_params: ObserverParams, robot, dt_s: float,
-                         initial_error: tuple = (0.0, 0.0, 0.0, 0.0)) -> tuple:
+                         initial_error: tuple = (0.0, 0.0, 0.0, 0.0),
+                         retunes: tuple = ()) -> tuple:
     """
     Run the observer alone over measurement and torque histories, as the node does.
 
     Sample k uses the measurement of step k and the torque of step k-1. The
     observer starts from the first measurement with the robot at rest (the
     scenarios start at rest, unloaded); ``initial_error`` (dq1, dq2 in rad,
-    dF_x, dF_y in N) is added to that start. Returns (est_q, est_qd, est_force),
-    arrays of shape (n, 2).
+    dF_x, dF_y in N) is added to that start. ``retunes``: (k, ObserverParams)
+    pairs, k >= 1 ascending, a runtime retune whose first estimate is sample k
+    (``HighGainObserver.retuned``, as the node applies it). Returns (est_q,
+    est_qd, est_force), arrays of shape (n, 2).
     """
     observer = HighGainObserver(observer_params, RobotModel(robot))
+    if retunes:
+        return _observe_retuned(observer, q_meas, qd_meas, gamma_m, dt_s, initial_error,
+                                retunes)
     q_list, qd_list, gamma = q_meas.tolist(), qd_meas.tolist(), gamma_m.tolist()
     observer.reset(q_list[0], qd_list[0],
                    q=(q_list[0][0] + initial_error[0], q_list[0][1] + initial_error[1]),
@@ -179,18 +185,37 @@ def observe_measurements(q_meas: np.ndarray, qd_meas: np.ndarray, gamma_m: np.nd
     return np.asarray(q_hat), np.asarray(qd_hat), np.asarray(f_hat)
 
 
+def _observe_retuned(observer, q_meas, qd_meas, gamma_m, dt_s, initial_error,
+                     retunes) -> tuple:
+    """observe_measurements with retunes: the same loop, run in segments between them."""
+    q_list, qd_list, gamma = q_meas.tolist(), qd_meas.tolist(), gamma_m.tolist()
+    observer.reset(q_list[0], qd_list[0],
+                   q=(q_list[0][0] + initial_error[0], q_list[0][1] + initial_error[1]),
+                   force=(initial_error[2], initial_error[3]))
+    out = [observer.estimate()]
+    pending = list(retunes)
+    for k in range(1, len(q_list)):
+        while pending and pending[0][0] <= k:
+            observer = observer.retuned(pending.pop(0)[1])
+        observer.step(q_list[k], qd_list[k], gamma[k - 1], dt_s)
+        out.append(observer.estimate())
+    q_hat, qd_hat, f_hat = zip(*out)
+    return np.asarray(q_hat), np.asarray(qd_hat), np.asarray(f_hat)
+
+
 def observe(history: History, scenario: Scenario, case: str,
             observer_params: ObserverParams = None, robot=None,
-            initial_error: tuple = (0.0, 0.0, 0.0, 0.0)) -> tuple:
+            initial_error: tuple = (0.0, 0.0, 0.0, 0.0), retunes: tuple = ()) -> tuple:
     """
     Run the observer alone over a recorded run, with the measurements of ``case``.
 
     The measurements are re-derived from the recorded true motor state through
     the encoder of ``case``; the torques are the recorded ones. See
-    :func:`observe_measurements` for the start and the return value.
+    :func:`observe_measurements` for the start, ``retunes`` and the return value.
     """
     q_meas, qd_meas = measure(history, scenario, case)
     return observe_measurements(q_meas, qd_meas, history.gamma_m,
                                 observer_params or scenario.observer,
                                 robot or scenario.observer_robot,
-                                ns_to_s(period_ns(scenario.control_period_s)), initial_error)
+                                ns_to_s(period_ns(scenario.control_period_s)), initial_error,
+                                retunes)

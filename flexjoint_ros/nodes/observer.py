@@ -51,9 +51,9 @@ class ObserverNode(GraphNode):
 
     def apply_tuning(self, params: ObserverParams) -> None:
         """Apply new gains from the next step on; the estimate itself carries over."""
-        fresh = HighGainObserver(params, self.model)
-        fresh.z, fresh._previous = self.core.z, self.core._previous
-        self.core = fresh
+        # the estimate stamped next_stamp_ns is the first with the new gains; replay
+        # applies a recorded change through the same core method
+        self.core = self.core.retuned(params)
 
     def on_measurement(self, msg) -> None:
         read = self.read_step_joint_state(msg, topics.ENCODER_JOINT_STATES)
