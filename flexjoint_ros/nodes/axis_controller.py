@@ -16,6 +16,7 @@ from ..core.robot import RobotModel
 from ..core.timebase import ns_to_s
 from ..core.trajectory import joint_reference, LinePath
 from ..ros import qos, topics
+from ..ros.param_log import ParameterChangeLog
 from ..ros.parameters import build, declare, declare_dataclass, RuntimeUpdates
 from ..ros.spin import exit_with
 from .base import GraphNode
@@ -39,7 +40,12 @@ class AxisControllerNode(GraphNode):
         self.wait_for_estimate = declare(
             self, 'wait_for_estimate', False,
             'answer step k only after the observer estimate stamped t_k', read_only=True)
-        RuntimeUpdates(self, {'controller': (ControllerParams, self.apply_gains)})
+        # new gains take effect at the next measurement answered (a resent one is
+        # answered from cache): the step after last_stamp_ns
+        self.param_log = ParameterChangeLog(self, lambda: None if self.last_stamp_ns is None
+                                            else self.last_stamp_ns + self.dt_ns)
+        RuntimeUpdates(self, {'controller': (ControllerParams, self.apply_gains)},
+                       self.param_log.on_applied)
         self.pending_measurement = None
         self.estimates = {}
         self.last_stamp_ns = None

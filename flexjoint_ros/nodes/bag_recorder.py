@@ -185,7 +185,9 @@ class BagRecorderNode(Node):
             raise ParameterError("parameter 'bag_path': must name a new bag directory")
         self._state_topic = self.resolve_topic_name(topics.RUN_STATE)
         self._info_topic = self.resolve_topic_name(topics.RUN_INFO)
-        latched = {self._info_topic, self._state_topic}
+        # parameter changes too: one made before the recorder matched must be recorded
+        latched = {self._info_topic, self._state_topic,
+                   self.resolve_topic_name(topics.PARAMETER_CHANGES)}
         self._topics = self._parse_topics(entries)
         try:
             custom = parse_custom_data(custom_yaml)

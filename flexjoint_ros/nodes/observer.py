@@ -16,6 +16,7 @@ from sensor_msgs.msg import JointState
 from ..core.observer import HighGainObserver, ObserverParams
 from ..core.robot import RobotModel
 from ..ros import qos, topics
+from ..ros.param_log import ParameterChangeLog
 from ..ros.parameters import build, declare_dataclass, RuntimeUpdates
 from ..ros.spin import exit_with
 from .base import GraphNode
@@ -32,7 +33,10 @@ class ObserverNode(GraphNode):
         params = build('observer', ObserverParams,
                        declare_dataclass(self, 'observer', ObserverParams()))
         self.core = HighGainObserver(params, self.model)
-        RuntimeUpdates(self, {'observer': (ObserverParams, self.apply_tuning)})
+        # a new tuning takes effect at the next estimate (apply_tuning): next_stamp_ns
+        self.param_log = ParameterChangeLog(self, lambda: self.next_stamp_ns)
+        RuntimeUpdates(self, {'observer': (ObserverParams, self.apply_tuning)},
+                       self.param_log.on_applied)
         self.measurements = {}
         self.torques = {}
         self.next_stamp_ns = None

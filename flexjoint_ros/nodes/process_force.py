@@ -15,6 +15,7 @@ from ..core.robot import RobotModel
 from ..core.scenario import PROCESS_MODELS
 from ..core.simulation import make_process_force, tool_point
 from ..ros import qos, topics
+from ..ros.param_log import ParameterChangeLog
 from ..ros.parameters import build, declare, declare_dataclass, ParameterError, RuntimeUpdates
 from ..ros.spin import exit_with
 from .base import GraphNode
@@ -37,7 +38,11 @@ class ProcessForceNode(GraphNode):
                                declare_dataclass(self, 'workpiece', Workpiece(), read_only=True))
         self.set_milling(build('milling', MillingParams,
                                declare_dataclass(self, 'milling', MillingParams())))
-        RuntimeUpdates(self, {'milling': (MillingParams, self.set_milling)})
+        # new milling values take effect at the next state answered: after last_stamp_ns
+        self.param_log = ParameterChangeLog(self, lambda: None if self.last_stamp_ns is None
+                                            else self.last_stamp_ns + self.dt_ns)
+        RuntimeUpdates(self, {'milling': (MillingParams, self.set_milling)},
+                       self.param_log.on_applied)
         self.pub = self.step_publisher(WrenchStamped, topics.PROCESS_WRENCH)
         self.last_stamp_ns = None
         self.sub = self.step_subscription(JointState, topics.PLANT_JOINT_STATES,

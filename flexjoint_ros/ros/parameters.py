@@ -115,12 +115,14 @@ class RuntimeUpdates:
     if the whole group, with the change, passes the dataclass's validation;
     ``apply_fn(new_instance)`` then takes effect from the next step (callbacks
     run between steps on a single-threaded executor). Read-only parameters are
-    refused by rclpy itself.
+    refused by rclpy itself. ``on_applied({full.name: value})``, if given, is
+    called after an accepted change has been applied (ros/param_log.py records it).
     """
 
-    def __init__(self, node, groups: dict):
+    def __init__(self, node, groups: dict, on_applied=None):
         self.node = node
         self.groups = groups
+        self.on_applied = on_applied
         node.add_on_set_parameters_callback(self._on_set)
 
     def _on_set(self, params) -> SetParametersResult:
@@ -144,4 +146,7 @@ class RuntimeUpdates:
         for prefix, instance in built.items():
             self.groups[prefix][1](instance)
             self.node.get_logger().info(f'{prefix}.* updated; applies from the next step')
+        if built and self.on_applied is not None:
+            self.on_applied({p.name: p.value for p in params
+                             if p.name.rpartition('.')[0] in built})
         return SetParametersResult(successful=True)

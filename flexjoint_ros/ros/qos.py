@@ -20,3 +20,9 @@ LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
 # Readiness flags: one latched message per node.
 READY = QoSProfile(depth=20, reliability=ReliabilityPolicy.RELIABLE,
                    durability=DurabilityPolicy.TRANSIENT_LOCAL, history=HistoryPolicy.KEEP_LAST)
+# Runtime parameter changes: every one must reach the recorder, also one made before
+# the recorder matched, so transient-local with a history far beyond any number of
+# retunes in a run.
+PARAMETER_CHANGES = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE,
+                               durability=DurabilityPolicy.TRANSIENT_LOCAL,
+                               history=HistoryPolicy.KEEP_LAST)

@@ -11,6 +11,7 @@ ESTIMATED_WRENCH = 'estimated_wrench'
 RUN_INFO = 'flexjoint/run_info'
 RUN_STATE = 'flexjoint/run_state'
 READY = 'flexjoint/ready'
+PARAMETER_CHANGES = 'flexjoint/parameter_changes'
 DIAGNOSTICS = '/diagnostics'
 
 TOOL_FRAME = 'tool0'
@@ -30,6 +31,7 @@ RECORDED = (
     (ESTIMATED_WRENCH, WRENCH_TYPE),
     (RUN_INFO, 'std_msgs/msg/String'),
     (RUN_STATE, 'std_msgs/msg/String'),
+    (PARAMETER_CHANGES, 'std_msgs/msg/String'),
 )
 # Topics with exactly one message per control step.
 PER_STEP = (PLANT_JOINT_STATES, PLANT_MOTOR_STATES, ENCODER_JOINT_STATES, MOTOR_TORQUE,

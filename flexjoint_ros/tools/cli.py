@@ -91,6 +91,15 @@ def cmd_run(args) -> int:
     return 0
 
 
+def _print_tuning_changes(bag, result, changes) -> None:
+    """Name the recorded retunes replay applied, or say why it did not."""
+    from .param_changes import describe, parameter_changes
+    for change in result['tuning_changes']:
+        print(f'  retuned: {describe(change)}')
+    if changes and any(c['node'] == 'observer' for c in parameter_changes(bag)):
+        print('  the run retuned its observer: your tuning replaces it for the whole run')
+
+
 def cmd_replay(args) -> int:
     """Re-estimate a bag with a new observer tuning; print metrics; optionally a new bag."""
     from .analysis import _fmt
@@ -107,6 +116,7 @@ def cmd_replay(args) -> int:
         return 0
     print(f"case {result['case']}; tuning " + ', '.join(
         f'{k.split(".", 1)[1]}={v}' for k, v in result['tuning'].items()))
+    _print_tuning_changes(args.bag, result, changes)
     for name, row in result['windows'].items():
         print(f"  {name:11s} q err max {_fmt(row['q_err_max_rad'])} rad   qd err max "
               f"{_fmt(row['qd_err_max_rad_s'])} rad/s   F err max {row['force_err_max_n']:.3g} N"

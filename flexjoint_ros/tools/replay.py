@@ -8,7 +8,7 @@ against the recorded ground truth, optionally writing a new bag with the new
 estimates beside the recorded ones (docs/interfaces.md, Replay).
 """
 
-from dataclasses import fields
+from dataclasses import asdict, fields
 
 import numpy as np
 import yaml
@@ -24,13 +24,14 @@ from ..core.timebase import ns_to_s, period_ns
 from ..ros import topics
 from .analysis import windows_of
 from .bagdata import _abs, history_of, run_info, scenario_of
+from .param_changes import recorded_observer_retunes
 
 OBSERVER_FIELDS = {f.name for f in fields(ObserverParams)}
 ROBOT_FIELDS = {f.name for f in fields(RobotParams)}
 RECORDED_PREFIX = '/recorded'
 TRUTH_TOPICS = (topics.PLANT_JOINT_STATES, topics.PLANT_MOTOR_STATES, topics.PROCESS_WRENCH,
                 topics.ENCODER_JOINT_STATES, topics.MOTOR_TORQUE, topics.CLOCK,
-                topics.RUN_INFO)
+                topics.RUN_INFO, topics.PARAMETER_CHANGES)
 
 
 class ReplayError(ValueError):
@@ -113,13 +114,22 @@ def replay(bag, changes: dict = None, case: str = None) -> dict:
     scenario = scenario_of(bag)
     history = history_of(bag, with_estimates=False)   # the replay makes its own
     params, robot, tuning = resolve_tuning(recorded_tuning(bag), changes or {})
+    retunes, used = (), []
+    if not changes:
+        # the recorded tuning is run_info's plus the run's own retunes, each at its step;
+        # a user's tuning replaces it for the whole run (docs/interfaces.md)
+        start, retunes, used = recorded_observer_retunes(bag, params, history.stamp_ns)
+        if start != params:
+            params = start
+            tuning = {f'observer.{k}': v for k, v in sorted(asdict(start).items())}
     case, q_meas, qd_meas = case_measurements(history, scenario, case)
     dt_s = ns_to_s(period_ns(scenario.control_period_s))
     q_hat, qd_hat, f_hat = observe_measurements(q_meas, qd_meas, history.gamma_m, params,
-                                                robot, dt_s)
+                                                robot, dt_s, retunes=retunes)
     t_s, x = history.t_s, history.state
     windows = windows_of(scenario, t_s)
-    result = {'case': case, 'tuning': tuning, 'window_times': windows, 'windows': {
+    result = {'case': case, 'tuning': tuning, 'tuning_changes': used,
+              'window_times': windows, 'windows': {
         name: metrics.window_metrics(t_s, x[:, :2], x[:, 2:4], history.force, q_hat, qd_hat,
                                      f_hat, window)
         for name, window in windows.items()}}
@@ -150,7 +160,8 @@ def write_replay_bag(src, dst, result: dict) -> dict:
     model_k = np.array(robot.joint_stiffness_nm_per_rad)
     custom = dict(src_bag.custom_data)
     custom['flexjoint_ros.replay'] = yaml.safe_dump({'case': result['case'],
-                                                     'tuning': result['tuning']})
+                                                     'tuning': result['tuning'],
+                                                     'tuning_changes': result['tuning_changes']})
     with BagWriter(dst, custom) as out:
         for topic in TRUTH_TOPICS + (topics.OBSERVER_JOINT_STATES, topics.ESTIMATED_WRENCH):
             name = _abs(topic)
@@ -181,5 +192,6 @@ def write_replay_bag(src, dst, result: dict) -> dict:
 
 def public(result: dict) -> dict:
     """Return the JSON part of a replay result."""
-    return {'case': result['case'], 'tuning': result['tuning'], 'windows': result['windows']}
+    return {'case': result['case'], 'tuning': result['tuning'],
+            'tuning_changes': result['tuning_changes'], 'windows': result['windows']}
 
