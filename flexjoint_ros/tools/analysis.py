@@ -13,6 +13,7 @@ from ..core.milling import MillingModel
 from ..core.robot import RobotModel
 from ..core.scenario import ENCODER_CASES, Scenario
 from ..core.simulation import History, observe
+from .param_changes import describe, observer_retunes
 
 CASES = tuple(ENCODER_CASES)
 
@@ -35,19 +36,27 @@ def windows_of(scenario: Scenario, t_s: np.ndarray) -> dict:
                                t_s)
 
 
-def case_estimates(history: History, scenario: Scenario, case: str) -> tuple:
-    """(est_q, est_qd, est_force) of ``case``: recorded if it is the case that ran, else a pass."""
+def case_estimates(history: History, scenario: Scenario, case: str, changes=()) -> tuple:
+    """
+    (est_q, est_qd, est_force) of ``case``: recorded if it is the case that ran, else a pass.
+
+    ``changes``: the run's recorded parameter changes (tools/param_changes.py); a pass
+    applies the observer's at the steps the run's observer did, so every case of the
+    table has the tuning of the recorded one.
+    """
     if case == scenario.encoder_case:
         return history.est_q, history.est_qd, history.est_force
-    return observe(history, scenario, case)
+    start, retunes, _ = observer_retunes(changes, scenario.observer, history.stamp_ns)
+    return observe(history, scenario, case, start, retunes=retunes)
 
 
-def paper_table(history: History, scenario: Scenario, cases=CASES) -> dict:
+def paper_table(history: History, scenario: Scenario, cases=CASES, changes=()) -> dict:
     """
     Return the paper table as the stable JSON of docs/interfaces.md.
 
     ``{"steady_force_n": {"x", "y"}, "windows": {..}, "cases": {CASE: {WINDOW: {..}}},
-    "sources": {CASE: "recorded" | "observer pass"}}``.
+    "sources": {CASE: "recorded" | "observer pass"}}``, and ``"parameter_changes"``
+    (``changes``, see :func:`case_estimates`) when the run had any.
     """
     t_s = history.t_s
     windows = windows_of(scenario, t_s)
@@ -56,10 +65,12 @@ def paper_table(history: History, scenario: Scenario, cases=CASES) -> dict:
     along, across = metrics.tool_errors(model, x[:, :2], scenario.path, t_s)
     out = {'scenario': scenario.name, 'closed_loop_case': scenario.encoder_case,
            'windows': windows, 'cases': {}, 'sources': {}}
+    if changes:
+        out['parameter_changes'] = list(changes)
     if 'steady_cut' in windows:
         out['steady_force_n'] = metrics.steady_force(t_s, history.force, windows)
     for case in cases:
-        q_hat, qd_hat, f_hat = case_estimates(history, scenario, case)
+        q_hat, qd_hat, f_hat = case_estimates(history, scenario, case, changes)
         out['sources'][case] = 'recorded' if case == scenario.encoder_case else 'observer pass'
         per_window = {}
         for name, window in windows.items():
@@ -70,6 +81,16 @@ def paper_table(history: History, scenario: Scenario, cases=CASES) -> dict:
             per_window[name] = row
         out['cases'][case] = per_window
     return out
+
+
+def changes_lines(table: dict) -> list:
+    """Lines naming the run's runtime parameter changes (none: no line)."""
+    changes = table.get('parameter_changes') or ()
+    if not changes:
+        return []
+    return ['parameters changed during the run (run_info has the start values; the observer '
+            'passes apply the observer changes at the same steps):'] + \
+        [f'  {describe(c)}' for c in changes]
 
 
 def _fmt(value) -> str:
@@ -86,6 +107,7 @@ def format_table(table: dict) -> str:
         f = table['steady_force_n']
         lines.append(f"steady cut force  F_x {f['x']:8.2f} N   F_y {f['y']:8.2f} N   "
                      f"(paper: F_y about {PAPER['steady_force_y_n']:.0f} N)")
+    lines += changes_lines(table)
     for name, (t0, t1) in table['windows'].items():
         lines.append(f'window {name:11s} {t0:7.4f} s .. {t1:7.4f} s')
     header = f"{'case [source] window':46s} {'q err max rad':>19s} {'qd err max rad/s':>19s} " \

@@ -79,7 +79,8 @@ def cmd_run(args) -> int:
         print(f'flexjoint run: {error}', file=sys.stderr)
         return 1
     if args.no_report:
-        table = paper_table(history_of(bag), scenario_of(bag))
+        from .param_changes import parameter_changes
+        table = paper_table(history_of(bag), scenario_of(bag), changes=parameter_changes(bag))
     else:
         from .report import write_report
         result = write_report(bag)

@@ -8,8 +8,9 @@ ours) into the output directory, default ``<BAG>/report/``.
 
 from pathlib import Path
 
-from .analysis import case_estimates, CASES, format_table, PAPER, paper_table
+from .analysis import case_estimates, CASES, changes_lines, format_table, PAPER, paper_table
 from .bagdata import history_of, scenario_of
+from .param_changes import parameter_changes
 from .plots import FIGURES, write_figures
 
 
@@ -22,6 +23,9 @@ def summary_markdown(table: dict, bag) -> str:
         f = table['steady_force_n']
         lines += [f"Steady-cut force: F_x = {f['x']:.2f} N, F_y = {f['y']:.2f} N "
                   f"(paper: F_y about {PAPER['steady_force_y_n']:.0f} N).", '']
+    if table.get('parameter_changes'):
+        lines += ['**Retuned run.** ' + changes_lines(table)[0].capitalize(), '']
+        lines += [f'- {line.strip()}' for line in changes_lines(table)[1:]] + ['']
     lines += ['| case | source | window | q err max (rad) | qd err max (rad/s) | '
               'F err max (N) | F err RMS (N) | paper (q, qd, F) |',
               '|---|---|---|---|---|---|---|---|']
@@ -52,8 +56,9 @@ def write_report(bag, out_dir=None) -> dict:
     out_dir = Path(out_dir) if out_dir else Path(bag) / 'report'
     history = history_of(bag)
     scenario = scenario_of(bag)
-    table = paper_table(history, scenario)
-    estimates = {case: case_estimates(history, scenario, case) for case in CASES}
+    changes = parameter_changes(bag)
+    table = paper_table(history, scenario, changes=changes)
+    estimates = {case: case_estimates(history, scenario, case, changes) for case in CASES}
     figures = write_figures(history, scenario, estimates, table['windows'], out_dir)
     summary = out_dir / 'summary.md'
     summary.write_text(summary_markdown(table, bag), encoding='utf-8')

@@ -36,9 +36,11 @@ from flexjoint_ros.nodes.observer import ObserverNode
 from flexjoint_ros.nodes.process_force import ProcessForceNode
 from flexjoint_ros.ros import qos, topics
 from flexjoint_ros.ros.convert import joint_state, stamp_to_ns
-from flexjoint_ros.tools.bagdata import history_of
+from flexjoint_ros.tools.analysis import format_table, paper_table
+from flexjoint_ros.tools.bagdata import history_of, scenario_of
 from flexjoint_ros.tools.param_changes import parameter_changes
 from flexjoint_ros.tools.replay import replay
+from flexjoint_ros.tools.report import summary_markdown
 from flexjoint_ros.tools.runner import free_domain_id
 
 REPO = Path(__file__).resolve().parents[2]
@@ -222,9 +224,14 @@ def test_the_change_is_recorded_with_the_step_it_applied_from(retuned_bag):
     assert not np.array_equal(f_hat[k], recorded.est_force[k])
 
 
-def test_replay_json_names_the_change(retuned_bag):
+def test_replay_json_the_table_and_the_summary_name_the_change(retuned_bag):
     result = replay(retuned_bag)
     assert result['tuning']['observer.a'] == 2000.0   # the start tuning (run_info)
     assert [c['parameters'] for c in result['tuning_changes']] == [{'observer.a': NEW_A}]
     # a user's tuning replaces the recorded one for the whole run
     assert replay(retuned_bag, {'observer.G': 1.0})['tuning_changes'] == []
+    table = paper_table(history_of(retuned_bag), scenario_of(retuned_bag),
+                        changes=parameter_changes(retuned_bag))
+    assert table['parameter_changes'] == result['tuning_changes']
+    assert 'observer.a = 1500.0' in summary_markdown(table, retuned_bag)
+    assert 'observer.a = 1500.0' in format_table(table)
