@@ -16,6 +16,7 @@ from ..core.robot import RobotModel
 from ..core.timebase import ns_to_s
 from ..core.trajectory import joint_reference, LinePath
 from ..ros import qos, topics
+from ..ros.param_log import ParameterChangeLog
 from ..ros.parameters import build, declare, declare_dataclass, RuntimeUpdates
 from ..ros.spin import exit_with
 from .base import GraphNode
@@ -39,7 +40,13 @@ class AxisControllerNode(GraphNode):
         self.wait_for_estimate = declare(
             self, 'wait_for_estimate', False,
             'answer step k only after the observer estimate stamped t_k', read_only=True)
-        RuntimeUpdates(self, {'controller': (ControllerParams, self.apply_gains)})
+        # new gains take effect at the next measurement answered (a resent one is
+        # answered from cache): the one waiting for its estimate, else the gate's next
+        self.param_log = ParameterChangeLog(self, lambda: (
+            self.pending_measurement[0] if self.pending_measurement is not None
+            else self.gates[topics.ENCODER_JOINT_STATES].next_ns))
+        RuntimeUpdates(self, {'controller': (ControllerParams, self.apply_gains)},
+                       self.param_log.on_applied)
         self.pending_measurement = None
         self.estimate_stamp_ns = None
         self.last_output = None

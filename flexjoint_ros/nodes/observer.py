@@ -18,6 +18,7 @@ from sensor_msgs.msg import JointState
 from ..core.observer import HighGainObserver, ObserverParams
 from ..core.robot import RobotModel
 from ..ros import qos, topics
+from ..ros.param_log import ParameterChangeLog
 from ..ros.parameters import build, declare_dataclass, RuntimeUpdates
 from ..ros.spin import exit_with
 from .base import GraphNode
@@ -34,7 +35,10 @@ class ObserverNode(GraphNode):
         params = build('observer', ObserverParams,
                        declare_dataclass(self, 'observer', ObserverParams()))
         self.core = HighGainObserver(params, self.model)
-        RuntimeUpdates(self, {'observer': (ObserverParams, self.apply_tuning)})
+        # a new tuning takes effect at the next estimate (apply_tuning): next_stamp_ns
+        self.param_log = ParameterChangeLog(self, lambda: self.next_stamp_ns)
+        RuntimeUpdates(self, {'observer': (ObserverParams, self.apply_tuning)},
+                       self.param_log.on_applied)
         # The gates pass each topic's steps once, in order, from stamp 0: the queues
         # below hold contiguous stamps (measurements k, k+1, ...; torques k-1, k, ...).
         self.measurements = deque()
@@ -57,9 +61,9 @@ class ObserverNode(GraphNode):
 
     def apply_tuning(self, params: ObserverParams) -> None:
         """Apply new gains from the next step on; the estimate itself carries over."""
-        fresh = HighGainObserver(params, self.model)
-        fresh.z, fresh._previous = self.core.z, self.core._previous
-        self.core = fresh
+        # the estimate stamped next_stamp_ns is the first with the new gains; replay
+        # applies a recorded change through the same core method
+        self.core = self.core.retuned(params)
 
     def on_measurement(self, msg) -> None:
         # a repeated step (resent) was estimated already: nothing to do

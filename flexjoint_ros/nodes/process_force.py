@@ -15,6 +15,7 @@ from ..core.robot import RobotModel
 from ..core.scenario import PROCESS_MODELS
 from ..core.simulation import make_process_force, tool_point
 from ..ros import qos, topics
+from ..ros.param_log import ParameterChangeLog
 from ..ros.parameters import build, declare, declare_dataclass, ParameterError, RuntimeUpdates
 from ..ros.spin import exit_with
 from .base import GraphNode
@@ -37,7 +38,12 @@ class ProcessForceNode(GraphNode):
                                declare_dataclass(self, 'workpiece', Workpiece(), read_only=True))
         self.set_milling(build('milling', MillingParams,
                                declare_dataclass(self, 'milling', MillingParams())))
-        RuntimeUpdates(self, {'milling': (MillingParams, self.set_milling)})
+        # new milling values take effect at the next state answered (a resent one is
+        # answered from cache): the stamp its gate expects next
+        self.param_log = ParameterChangeLog(
+            self, lambda: self.gates[topics.PLANT_JOINT_STATES].next_ns)
+        RuntimeUpdates(self, {'milling': (MillingParams, self.set_milling)},
+                       self.param_log.on_applied)
         self.pub = self.step_publisher(WrenchStamped, topics.PROCESS_WRENCH)
         self.last_output = None
         self.step_gate(topics.PLANT_JOINT_STATES)
