@@ -72,3 +72,17 @@ def test_a_recorder_left_waiting_after_the_plant_exits_fails_the_run(monkeypatch
 def test_a_run_ends_when_the_recorder_has_finished():
     codes = {name: 0 for name in runner.NODE_NAMES}
     assert runner._watch(_IdleExecutor(), _Progress(), 5.0, lambda: codes) is None
+
+
+def test_a_failed_run_names_what_its_bag_lacks(tmp_path):
+    """The recorder's run summary is read back into the run's error (issue 8, finding 4)."""
+    from flexjoint_ros.bag import BagWriter
+    summary = {'ended': 'finished', 'steps': 8001, 'complete': False,
+               'missing': {'/plant/motor_states': {'recorded': 3752, 'expected': 8001}},
+               'dropped': {}, 'duplicates': {}}
+    with BagWriter(tmp_path / 'bag') as writer:
+        writer.add_topic('/plant/motor_states', 'sensor_msgs/msg/JointState')
+        writer.set_custom_data('flexjoint_ros.run_summary', yaml.safe_dump(summary))
+    assert runner._incomplete_bag(tmp_path / 'bag') == (
+        '; bag incomplete: /plant/motor_states has 3752 of 8001 samples')
+    assert runner._incomplete_bag(tmp_path / 'no_bag') == ''
