@@ -15,6 +15,7 @@ import time
 
 import rclpy
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.signals import uninstall_signal_handlers
 
 from .parameters import ParameterError
 
@@ -49,12 +50,12 @@ def spin_for(executor, duration_s: float = BATCH_S, timeout_s: float = BATCH_S) 
         spin_once(timeout_sec=timeout_s)
 
 
-def spin_nodes(nodes, executor, timeout_s: float = 0.1) -> int:
-    """Spin until a node sets ``exit_code`` or the context shuts down; return the code."""
+def spin_nodes(nodes, executor, timeout_s: float = 0.1, stop=None) -> int:
+    """Spin until a node sets ``exit_code``, the context shuts down or ``stop`` has a signal."""
     for node in nodes:
         executor.add_node(node)
     context = executor.context
-    while context.ok():
+    while context.ok() and (stop is None or stop.signum is None):
         spin_for(executor, BATCH_S, min(timeout_s, BATCH_S))
         codes = [n.exit_code for n in nodes if getattr(n, 'exit_code', None) is not None]
         if codes:
@@ -62,16 +63,39 @@ def spin_nodes(nodes, executor, timeout_s: float = 0.1) -> int:
     return 0
 
 
+class StopSignals:
+    """
+    SIGINT and SIGTERM only set ``signum``: the spin loop ends between callbacks.
+
+    rclpy's own handlers shut the context down at once, under a running callback,
+    whose next publish then fails ("publisher's context is invalid"); the
+    EventsExecutor logs that as a FATAL trace before anything can catch it.
+    """
+
+    def __init__(self, signums=(signal.SIGINT, signal.SIGTERM)):
+        self.signum = None
+        uninstall_signal_handlers()
+        self._previous = {s: signal.signal(s, self._handle) for s in signums}
+
+    def _handle(self, signum, frame) -> None:
+        self.signum = signum
+
+    def restore(self) -> None:
+        for signum, handler in self._previous.items():
+            signal.signal(signum, handler)
+
+
 def main_for(node_class, args=None) -> int:
     """Run one node class as a process: the body of each node module's ``main()``."""
     # `kill -USR1 <pid>` prints every thread's Python stack: what a stuck node is doing
     faulthandler.register(signal.SIGUSR1, all_threads=True)
     rclpy.init(args=args)
+    stop = StopSignals()
     node = None
     code = 0
     try:
         node = node_class()
-        code = spin_nodes([node], make_executor())
+        code = spin_nodes([node], make_executor(), stop=stop)
     except ParameterError as error:
         rclpy.logging.get_logger(node_class.NODE_NAME).fatal(str(error))
         code = 2
@@ -90,6 +114,7 @@ def main_for(node_class, args=None) -> int:
                 close()
             node.destroy_node()
         rclpy.try_shutdown()
+        stop.restore()
     return code
 
 
