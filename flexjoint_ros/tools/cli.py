@@ -77,7 +77,7 @@ def cmd_run(args) -> int:
                   args.wait_subscribers, args.timeout)
     except RunError as error:
         print(f'flexjoint run: {error}', file=sys.stderr)
-        return 1
+        return error.exit_status
     if args.no_report:
         table = paper_table(history_of(bag), scenario_of(bag))
     else:

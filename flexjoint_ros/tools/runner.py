@@ -35,6 +35,27 @@ RECORDER_AFTER_PLANT_S = 30.0
 class RunError(RuntimeError):
     """A run that failed; the message names the node or topic at fault."""
 
+    exit_status = 1
+
+
+class RunInterruptedError(RunError):
+    """A run stopped by SIGINT or SIGTERM: exit status 128 + the signal (130 for Ctrl-C)."""
+
+    def __init__(self, signum: int):
+        self.signum = signum
+        self.exit_status = 128 + signum
+        super().__init__(f'interrupted by {signal.Signals(signum).name}')
+
+
+def exit_status_text(code: int) -> str:
+    """Describe a Popen exit status: 'exited with status 3', 'was killed by SIGKILL' (-9)."""
+    if code < 0:
+        try:
+            return f'was killed by {signal.Signals(-code).name}'
+        except ValueError:
+            return f'was killed by signal {-code}'
+    return f'exited with status {code}'
+
 
 def busy_udp_ports() -> set:
     """Local UDP ports bound on this machine (from /proc/net/udp and udp6)."""
@@ -234,8 +255,35 @@ def _die_with_parent() -> None:
         pass
 
 
-def _sigterm_as_interrupt(signum, frame):
-    raise KeyboardInterrupt
+class _Stop:
+    """
+    The runner's SIGINT and SIGTERM: noted by the handler, acted on between callbacks.
+
+    A KeyboardInterrupt raised by the signal itself would land in whichever callback
+    of the runner's node is running, where the EventsExecutor logs it as a FATAL trace.
+    """
+
+    signum = None
+
+    @classmethod
+    def install(cls) -> dict:
+        cls.signum = None
+        return {s: signal.signal(s, cls._handle) for s in (signal.SIGINT, signal.SIGTERM)}
+
+    @classmethod
+    def _handle(cls, signum, frame) -> None:
+        cls.signum = cls.signum or signum
+
+    @classmethod
+    def check(cls) -> None:
+        """Raise RunInterruptedError if a stop signal came."""
+        if cls.signum is not None:
+            raise RunInterruptedError(cls.signum)
+
+    @staticmethod
+    def restore(previous: dict) -> None:
+        for signum, handler in previous.items():
+            signal.signal(signum, handler)
 
 
 def _reason(progress) -> str:
@@ -307,11 +355,12 @@ def _watch(executor, progress, timeout_s, exit_codes) -> str:
     plant_left = None
     while executor.context.ok():
         spin_for(executor)
+        _Stop.check()
         progress.report()
         codes = exit_codes()
         dead = [n for n, c in codes.items() if c not in (None, 0)]
         if dead:
-            failure = f'node {dead[0]} exited with status {codes[dead[0]]}' + _reason(progress)
+            failure = f'node {dead[0]} {exit_status_text(codes[dead[0]])}' + _reason(progress)
             break
         if codes[RECORDER] == 0:
             break
@@ -337,7 +386,7 @@ def _run_processes(scenario_file, overrides_file, env, timeout_s) -> None:
     before = shm_files()
     procs = {}
     # a SIGTERM to the runner tears the graph down like Ctrl-C: no orphans
-    previous_term = signal.signal(signal.SIGTERM, _sigterm_as_interrupt)
+    previous_signals = _Stop.install()
     order = [RECORDER] + [n for n in NODE_NAMES if n != RECORDER]
     context = Context()
     rclpy.init(context=context)
@@ -355,10 +404,12 @@ def _run_processes(scenario_file, overrides_file, env, timeout_s) -> None:
         failure = _watch(executor, progress, timeout_s,
                          lambda: {n: p.poll() for n, p in procs.items()})
     except KeyboardInterrupt:
-        failure = 'interrupted'
+        failure = RunInterruptedError(signal.SIGINT)
+    except RunInterruptedError as stop:
+        failure = stop
     finally:
         killed = terminate_children(procs)
-        signal.signal(signal.SIGTERM, previous_term)
+        _Stop.restore(previous_signals)
         executor.shutdown()
         progress.node.destroy_node()
         rclpy.try_shutdown(context=context)
@@ -367,7 +418,7 @@ def _run_processes(scenario_file, overrides_file, env, timeout_s) -> None:
             print(f'flexjoint run: killed {", ".join(killed)} after {GRACE_S:g} s; removed '
                   f'{len(removed)} shared-memory files', file=sys.stderr)
     if failure:
-        raise RunError(failure)
+        raise failure if isinstance(failure, RunError) else RunError(failure)
 
 
 def _run_single_process(scenario_file, overrides_file, env, timeout_s) -> None:
@@ -382,6 +433,7 @@ def _run_single_process(scenario_file, overrides_file, env, timeout_s) -> None:
 
     context = Context()
     rclpy.init(context=context)
+    previous_signals = _Stop.install()
     nodes = {}
     failure = None
     executor = make_executor(context)
@@ -401,8 +453,11 @@ def _run_single_process(scenario_file, overrides_file, env, timeout_s) -> None:
     except ParameterError as error:
         failure = str(error)
     except KeyboardInterrupt:
-        failure = 'interrupted'
+        failure = RunInterruptedError(signal.SIGINT)
+    except RunInterruptedError as stop:
+        failure = stop
     finally:
+        _Stop.restore(previous_signals)
         for node in nodes.values():
             close = getattr(node, 'close', None)
             if close is not None:
@@ -412,4 +467,4 @@ def _run_single_process(scenario_file, overrides_file, env, timeout_s) -> None:
             node.destroy_node()
         rclpy.try_shutdown(context=context)
     if failure:
-        raise RunError(failure)
+        raise failure if isinstance(failure, RunError) else RunError(failure)

@@ -1,0 +1,67 @@
+"""
+What the commands leave behind and say: clean stderr, no temporary files, exit codes, --out.
+
+One short run (0.3 s: the path does not reach the stock) is recorded for the module
+by the real runner; a second run is stopped with SIGINT as Ctrl-C would.
+"""
+
+import signal
+
+from cli_helpers import interrupted_run
+import pytest
+from run_helpers import record
+
+from flexjoint_ros.tools import runner
+
+NOISE = ('Traceback', 'FATAL', 'context is invalid', 'Error occurred at')
+
+
+@pytest.fixture(scope='module')
+def short_run(tmp_path_factory):
+    """Record 0.3 s through the graph; return (bag, stderr of the run)."""
+    bag, result = record(tmp_path_factory.mktemp('hygiene') / 'short', 0.3)
+    return bag, result.stderr
+
+
+def test_a_successful_run_has_no_trace_on_stderr(short_run):
+    _, stderr = short_run
+    assert 'closed bag' in stderr
+    assert not [word for word in NOISE if word in stderr], stderr[-3000:]
+
+
+def test_ctrl_c_of_a_run_exits_130_and_says_so_in_one_line(tmp_path):
+    bag = tmp_path / 'ctrl_c'
+    code, stderr = interrupted_run(bag, signal.SIGINT, 0.05)
+    assert code == 130, stderr[-3000:]
+    assert stderr.strip().splitlines()[-1] == 'flexjoint run: interrupted by SIGINT'
+    assert not [word for word in NOISE if word in stderr], stderr[-3000:]
+
+
+def test_sigterm_is_128_plus_its_number():
+    assert runner.RunInterruptedError(signal.SIGTERM).exit_status == 143
+    assert str(runner.RunInterruptedError(signal.SIGTERM)) == 'interrupted by SIGTERM'
+
+
+class _IdleExecutor:
+    class context:   # noqa: N801 - stands for rclpy's Context
+        @staticmethod
+        def ok():
+            return True
+
+    def spin_once(self, timeout_sec):
+        pass
+
+
+class _Progress:
+    state = {}
+
+    def report(self, force=False):
+        pass
+
+
+def test_a_killed_node_is_named_with_its_signal():
+    codes = {name: None for name in runner.NODE_NAMES}
+    codes['observer'] = -signal.SIGKILL
+    failure = runner._watch(_IdleExecutor(), _Progress(), 5.0, lambda: codes)
+    assert failure == 'node observer was killed by SIGKILL'
+    assert runner.exit_status_text(3) == 'exited with status 3'
