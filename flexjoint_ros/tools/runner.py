@@ -12,6 +12,7 @@ other.
 import os
 from pathlib import Path
 import random
+import shutil
 import signal
 import subprocess
 import sys
@@ -336,6 +337,8 @@ def run_graph(scenario_file=None, bag_path: Path = None, duration_s=None,
             _run_processes(scenario_file, overrides_file, env, timeout_s)
     finally:
         lease.release()
+        # the overrides file is read by the nodes at start only; nothing needs it now
+        shutil.rmtree(overrides_file.parent, ignore_errors=True)
     return bag_path
 
 

@@ -5,7 +5,9 @@ One short run (0.3 s: the path does not reach the stock) is recorded for the mod
 by the real runner; a second run is stopped with SIGINT as Ctrl-C would.
 """
 
+from pathlib import Path
 import signal
+import tempfile
 
 from cli_helpers import interrupted_run
 import pytest
@@ -23,10 +25,31 @@ def short_run(tmp_path_factory):
     return bag, result.stderr
 
 
+def _leftover_run_dirs(bag) -> list:
+    """Return the runner's temporary directories that belong to the run into ``bag``."""
+    return [p for p in Path(tempfile.gettempdir()).glob('flexjoint_run_*')
+            if (p / 'runner.yaml').is_file() and str(bag) in (p / 'runner.yaml').read_text()]
+
+
 def test_a_successful_run_has_no_trace_on_stderr(short_run):
     _, stderr = short_run
     assert 'closed bag' in stderr
     assert not [word for word in NOISE if word in stderr], stderr[-3000:]
+
+
+def test_a_run_leaves_no_temporary_directory(short_run):
+    bag, _ = short_run
+    assert _leftover_run_dirs(bag) == []
+
+
+def test_a_failed_run_leaves_no_temporary_directory(tmp_path, monkeypatch):
+    def fail(*args):
+        raise runner.RunError('node observer exited with status 2')
+
+    monkeypatch.setattr(runner, '_run_processes', fail)
+    with pytest.raises(runner.RunError):
+        runner.run_graph(bag_path=tmp_path / 'bag')
+    assert _leftover_run_dirs(tmp_path / 'bag') == []
 
 
 def test_ctrl_c_of_a_run_exits_130_and_says_so_in_one_line(tmp_path):
