@@ -6,12 +6,15 @@ Metadata keys (docs/interfaces.md): the recorder writes ``flexjoint_ros.run_info
 bag's custom data, and the same text is recorded on /flexjoint/run_info.
 """
 
+import sys
+
 import numpy as np
 import yaml
 
 from ..bag import reader
 from ..core.scenario import scenario_from_parameters
 from ..core.simulation import History
+from ..core.timebase import ns_to_s, period_ns
 from ..ros import topics
 
 RUN_INFO_KEY = 'flexjoint_ros.run_info'
@@ -43,9 +46,46 @@ def scenario_of(path, overrides: dict = None):
     return scenario_from_parameters(info['node_parameters'], info.get('scenario'), overrides)
 
 
+def contiguous_steps(stamp_ns: np.ndarray, dt_ns: int) -> int:
+    """Return how many samples from the first are the steps 0, 1, 2, ... (stamps k * dt_ns)."""
+    expected = np.arange(len(stamp_ns), dtype=np.int64) * dt_ns
+    wrong = np.flatnonzero(np.asarray(stamp_ns, dtype=np.int64) != expected)
+    return int(wrong[0]) if len(wrong) else len(stamp_ns)
+
+
+def common_steps(path, parts: dict) -> int:
+    """
+    Return the number of steps, from step 0, that every topic of ``parts`` holds.
+
+    A bag from an interrupted run or from ``flexjoint bag recover`` has topics that end
+    at different stamps; the analysis uses the common complete range and says so in one
+    line on stderr (docs/interfaces.md, Bags). BagError when some topic holds no step 0.
+    """
+    scenario = scenario_of(path)
+    dt_ns = period_ns(scenario.control_period_s)
+    held = {name: contiguous_steps(part['stamp_ns'], dt_ns) for name, part in parts.items()}
+    first = min(held, key=held.get)
+    n = held[first]
+    if n == 0:
+        stamps = parts[first]['stamp_ns']
+        what = f'first stamp {int(stamps[0])} ns' if len(stamps) else 'no message'
+        raise reader.BagError(f'{path}: {first} does not start at step 0 ({what}): '
+                              'nothing to analyse')
+    planned = int(round(scenario.run_duration_s / ns_to_s(dt_ns))) + 1
+    longest = max(len(part['stamp_ns']) for part in parts.values())
+    if n < max(longest, planned):
+        print(f'{path}: bag ends early: using the 0.000-{ns_to_s((n - 1) * dt_ns):.4f} s '
+              f'every topic holds ({n} of {planned} steps; {first} ends first)',
+              file=sys.stderr)
+    return n
+
+
 def history_of(path, with_estimates: bool = True) -> History:
     """
-    Every per-step topic of a bag as a History; BagError names a missing or short topic.
+    Every per-step topic of a bag as a History; BagError names a missing topic.
+
+    Topics that end at different stamps (an interrupted or salvaged run) are cut
+    to the steps every one holds (:func:`common_steps`, which says so on stderr).
 
     ``with_estimates=False`` skips the recorded estimates (a replay makes its own):
     ``est_*`` are then NaN, and two of the seven topics are not read.
@@ -64,13 +104,16 @@ def history_of(path, with_estimates: bool = True) -> History:
         nan = np.full((len(stamp), 2), np.nan)
         est = {'stamp_ns': stamp, 'position': nan, 'velocity': nan}
         est_force = {'stamp_ns': stamp, 'force': nan}
-    for name, part in (('plant/motor_states', ms), ('motor_encoder/joint_states', enc),
-                       ('axis_controller/motor_torque', cmd), ('observer/joint_states', est),
-                       ('process_force/wrench', force), ('estimated_wrench', est_force)):
-        if not np.array_equal(part['stamp_ns'], stamp):
-            raise reader.BagError(
-                f'{path}: {name} has {len(part["stamp_ns"])} samples whose stamps do not match '
-                f'the {len(stamp)} of plant/joint_states')
+    parts = {'plant/joint_states': js, 'plant/motor_states': ms,
+             'motor_encoder/joint_states': enc, 'axis_controller/motor_torque': cmd,
+             'process_force/wrench': force}
+    if with_estimates:
+        parts.update({'observer/joint_states': est, 'estimated_wrench': est_force})
+    n = common_steps(path, parts)
+    js, ms, enc, cmd, force, est, est_force = (
+        {key: value[:n] if isinstance(value, np.ndarray) else value
+         for key, value in part.items()} for part in (js, ms, enc, cmd, force, est, est_force))
+    stamp = js['stamp_ns']
     state = np.concatenate([js['position'], js['velocity'], ms['position'], ms['velocity']],
                            axis=1)
     return History(stamp_ns=stamp.astype(np.int64), state=state,
