@@ -35,6 +35,16 @@ def windows_of(scenario: Scenario, t_s: np.ndarray) -> dict:
                                t_s)
 
 
+def no_cut_message(bag, end_s: float) -> str:
+    """
+    Return the one line every command prints for a run without a cut.
+
+    Not an error: the bag is a valid run, so the commands exit 0 (docs/interfaces.md).
+    """
+    return (f'{bag}: no cut: the path does not reach the stock in the {end_s:.4f} s '
+            'recorded; no window to measure')
+
+
 def case_estimates(history: History, scenario: Scenario, case: str) -> tuple:
     """(est_q, est_qd, est_force) of ``case``: recorded if it is the case that ran, else a pass."""
     if case == scenario.encoder_case:

@@ -47,10 +47,18 @@ def _report(history, scenario, table, out_dir) -> None:
     print(f'wrote {len(paths)} figures to {out_dir}', file=sys.stderr)
 
 
+def _say_if_no_cut(bag, windows: dict, end_s: float) -> None:
+    """Print the no-cut line (analysis.no_cut_message, the same in every command) if no window."""
+    if not windows:
+        from .analysis import no_cut_message
+        print(no_cut_message(bag, end_s), file=sys.stderr)
+
+
 def cmd_report(args) -> int:
     """Write the figures and the summary of a recorded run."""
     from .report import write_report
     result = write_report(args.bag, args.out)
+    _say_if_no_cut(args.bag, result['table']['windows'], result['end_s'])
     if args.json:
         print(json.dumps({'figures': result['figures'], 'summary': result['summary'],
                           'table': result['table']}, indent=2))
@@ -79,13 +87,16 @@ def cmd_run(args) -> int:
         print(f'flexjoint run: {error}', file=sys.stderr)
         return error.exit_status
     if args.no_report:
-        table = paper_table(history_of(bag), scenario_of(bag))
+        history = history_of(bag)
+        table = paper_table(history, scenario_of(bag))
+        end_s = float(history.t_s[-1])
     else:
         from .report import write_report
         result = write_report(bag)
-        table = result['table']
+        table, end_s = result['table'], result['end_s']
         print(f"report: {len(result['figures'])} figures and {result['summary']}",
               file=sys.stderr)
+    _say_if_no_cut(bag, table['windows'], end_s)
     print(json.dumps(table, indent=2) if args.json else format_table(table))
     print(f'bag: {bag}', file=sys.stderr)
     return 0
@@ -99,6 +110,7 @@ def cmd_replay(args) -> int:
     changes = tuning_from_file(args.params) if args.params else {}
     changes.update(parse_assignments(args.p))
     result = replay(args.bag, changes, args.case)
+    _say_if_no_cut(args.bag, result['window_times'], float(result['_estimates'][0].t_s[-1]))
     if args.out:
         counts = write_replay_bag(args.bag, args.out, result)
         print(f'wrote {args.out}: {sum(counts.values())} messages', file=sys.stderr)
@@ -116,10 +128,13 @@ def cmd_replay(args) -> int:
 
 def cmd_sweep(args) -> int:
     """Evaluate a grid of observer tunings over a bag in one vectorised pass; write the table."""
-    from .sweep import format_summary, parse_grid, sweep
+    from .sweep import format_summary, NoCutError, parse_grid, sweep
 
     grid = [parse_grid(spec) for spec in args.grid]
-    print(format_summary(sweep(args.bag, grid, args.case, args.out)))
+    try:
+        print(format_summary(sweep(args.bag, grid, args.case, args.out)))
+    except NoCutError as error:
+        print(f'{error}; sweep wrote nothing', file=sys.stderr)
     return 0
 
 

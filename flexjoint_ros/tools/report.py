@@ -57,4 +57,5 @@ def write_report(bag, out_dir=None) -> dict:
     figures = write_figures(history, scenario, estimates, table['windows'], out_dir)
     summary = out_dir / 'summary.md'
     summary.write_text(summary_markdown(table, bag), encoding='utf-8')
-    return {'table': table, 'figures': [str(p) for p in figures], 'summary': str(summary)}
+    return {'table': table, 'figures': [str(p) for p in figures], 'summary': str(summary),
+            'end_s': float(history.t_s[-1])}

@@ -29,7 +29,7 @@ import yaml
 
 from ..core.observer_batch import observe_batch_metrics
 from ..core.timebase import ns_to_s, period_ns
-from .analysis import windows_of
+from .analysis import no_cut_message, windows_of
 from .bagdata import history_of, scenario_of
 from .replay import canonical_name, case_measurements, recorded_tuning, ReplayError, resolve_tuning
 
@@ -46,6 +46,10 @@ LABELS = {
     'observer.substeps': 'RK4 substeps per period',
     'observer.form': 'observer form',
 }
+
+
+class NoCutError(ReplayError):
+    """The bag has no cut: no window, so no metric to sweep (not an input error: exit 0)."""
 
 
 def parse_grid(spec: str) -> tuple:
@@ -162,7 +166,7 @@ def sweep(bag, grid: list, case: str = None, out_dir=None, write: bool = True) -
     t_s, x = history.t_s, history.state
     windows = windows_of(scenario, t_s)
     if not windows:
-        raise ReplayError(f'{bag}: the run never reaches the stock: no window to measure')
+        raise NoCutError(no_cut_message(bag, float(t_s[-1])))
     groups = {}
     for index, (params, robot, _) in enumerate(resolved):
         groups.setdefault((params.form, params.substeps, robot), []).append(index)

@@ -9,13 +9,15 @@ from pathlib import Path
 import signal
 import tempfile
 
-from cli_helpers import interrupted_run
+from cli_helpers import cli, interrupted_run
 import pytest
 from run_helpers import record
 
 from flexjoint_ros.tools import runner
 
 NOISE = ('Traceback', 'FATAL', 'context is invalid', 'Error occurred at')
+NO_CUT = ': no cut: the path does not reach the stock in the 0.3000 s recorded; ' \
+    'no window to measure'
 
 
 @pytest.fixture(scope='module')
@@ -88,3 +90,16 @@ def test_a_killed_node_is_named_with_its_signal():
     failure = runner._watch(_IdleExecutor(), _Progress(), 5.0, lambda: codes)
     assert failure == 'node observer was killed by SIGKILL'
     assert runner.exit_status_text(3) == 'exited with status 3'
+
+
+def test_no_cut_is_said_in_the_same_line_by_every_command(short_run, tmp_path):
+    bag, stderr = short_run
+    assert f'{bag}{NO_CUT}' in stderr.splitlines()
+    for args in (['replay', bag], ['report', bag, '--out', tmp_path / 'report'],
+                 ['sweep', bag, '--grid', 'a=1000,2000', '--out', tmp_path / 'sweep']):
+        result = cli(*args)
+        assert result.returncode == 0, result.stderr[-3000:]
+        lines = [line for line in result.stderr.splitlines() if 'no cut' in line]
+        assert len(lines) == 1 and lines[0].startswith(f'{bag}{NO_CUT}'), result.stderr
+    assert not (tmp_path / 'sweep').exists()          # sweep: every output is a window metric
+    assert (tmp_path / 'report' / 'summary.md').is_file()
