@@ -47,6 +47,25 @@ def _report(history, scenario, table, out_dir) -> None:
     print(f'wrote {len(paths)} figures to {out_dir}', file=sys.stderr)
 
 
+def _out_in_use(command: str, out, default=None) -> bool:
+    """
+    Say so and return True if ``--out`` would overwrite something (checked before any work).
+
+    A replay's new bag must not exist; a report or sweep directory may exist only empty,
+    or be the default BAG/report, BAG/sweep, which a new report or sweep refreshes.
+    """
+    if out is None or not out.exists():
+        return False
+    if default is not None and out.is_dir():
+        if out.resolve() == default.resolve() or not any(out.iterdir()):
+            return False
+        print(f'flexjoint {command}: --out {out} exists and is not empty; choose another '
+              f'--out (only the default {default} is refreshed in place)', file=sys.stderr)
+        return True
+    print(f'flexjoint {command}: --out {out} exists; choose another --out', file=sys.stderr)
+    return True
+
+
 def _say_if_no_cut(bag, windows: dict, end_s: float) -> None:
     """Print the no-cut line (analysis.no_cut_message, the same in every command) if no window."""
     if not windows:
@@ -57,6 +76,8 @@ def _say_if_no_cut(bag, windows: dict, end_s: float) -> None:
 def cmd_report(args) -> int:
     """Write the figures and the summary of a recorded run."""
     from .report import write_report
+    if _out_in_use('report', args.out, args.bag / 'report'):
+        return 2
     result = write_report(args.bag, args.out)
     _say_if_no_cut(args.bag, result['table']['windows'], result['end_s'])
     if args.json:
@@ -107,6 +128,8 @@ def cmd_replay(args) -> int:
     from .analysis import _fmt
     from .replay import parse_assignments, public, replay, tuning_from_file, write_replay_bag
 
+    if _out_in_use('replay', args.out):
+        return 2
     changes = tuning_from_file(args.params) if args.params else {}
     changes.update(parse_assignments(args.p))
     result = replay(args.bag, changes, args.case)
@@ -130,6 +153,8 @@ def cmd_sweep(args) -> int:
     """Evaluate a grid of observer tunings over a bag in one vectorised pass; write the table."""
     from .sweep import format_summary, NoCutError, parse_grid, sweep
 
+    if _out_in_use('sweep', args.out, args.bag / 'sweep'):
+        return 2
     grid = [parse_grid(spec) for spec in args.grid]
     try:
         print(format_summary(sweep(args.bag, grid, args.case, args.out)))

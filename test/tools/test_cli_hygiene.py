@@ -13,7 +13,7 @@ from cli_helpers import cli, interrupted_run
 import pytest
 from run_helpers import record
 
-from flexjoint_ros.tools import runner
+from flexjoint_ros.tools import cli as flexjoint_cli, runner
 
 NOISE = ('Traceback', 'FATAL', 'context is invalid', 'Error occurred at')
 NO_CUT = ': no cut: the path does not reach the stock in the 0.3000 s recorded; ' \
@@ -103,3 +103,39 @@ def test_no_cut_is_said_in_the_same_line_by_every_command(short_run, tmp_path):
         assert len(lines) == 1 and lines[0].startswith(f'{bag}{NO_CUT}'), result.stderr
     assert not (tmp_path / 'sweep').exists()          # sweep: every output is a window metric
     assert (tmp_path / 'report' / 'summary.md').is_file()
+
+
+def _boom(*args, **kwargs):
+    raise AssertionError('the work started before --out was checked')
+
+
+@pytest.mark.parametrize('command, module, function', [
+    ('replay', 'replay', 'replay'), ('report', 'report', 'write_report'),
+    ('sweep', 'sweep', 'sweep')])
+def test_an_existing_out_is_refused_before_any_work(command, module, function, short_run,
+                                                    tmp_path, monkeypatch, capsys):
+    import importlib
+    bag, _ = short_run
+    monkeypatch.setattr(importlib.import_module(f'flexjoint_ros.tools.{module}'), function,
+                        _boom)
+    out = tmp_path / 'taken'
+    out.mkdir()
+    (out / 'keep.txt').write_text('mine')
+    extra = ['--grid', 'a=1000,2000'] if command == 'sweep' else []
+    code = flexjoint_cli.main([command, str(bag), '--out', str(out), *extra])
+    err = capsys.readouterr().err
+    assert code == 2
+    assert err.splitlines() == [f'flexjoint {command}: --out {out} exists' + (
+        '; choose another --out' if command == 'replay' else
+        f' and is not empty; choose another --out (only the default {bag / command} '
+        'is refreshed in place)')]
+    assert (out / 'keep.txt').read_text() == 'mine'
+
+
+def test_the_default_report_directory_is_refreshed(short_run, capsys):
+    bag, _ = short_run
+    assert flexjoint_cli.main(['report', str(bag)]) == 0
+    summary = bag / 'report' / 'summary.md'
+    summary.write_text('stale')
+    assert flexjoint_cli.main(['report', str(bag), '--out', str(bag / 'report')]) == 0
+    assert summary.read_text() != 'stale'
