@@ -74,9 +74,10 @@ def common_steps(path, parts: dict) -> int:
     planned = int(round(scenario.run_duration_s / ns_to_s(dt_ns))) + 1
     longest = max(len(part['stamp_ns']) for part in parts.values())
     if n < max(longest, planned):
+        # name the topic that cuts the range only if one does; else they all end there
+        which = f'{first} ends first' if n < longest else 'every topic ends there'
         print(f'{path}: bag ends early: using the 0.000-{ns_to_s((n - 1) * dt_ns):.4f} s '
-              f'every topic holds ({n} of {planned} steps; {first} ends first)',
-              file=sys.stderr)
+              f'every topic holds ({n} of {planned} steps; {which})', file=sys.stderr)
     return n
 
 

@@ -24,7 +24,7 @@ from flexjoint_ros.tools.replay import replay
 PLANNED = 10001                      # steps of the 1 s run
 STOP_AT_S = 0.66                     # past first contact: every window holds samples
 EARLY = re.compile(r'bag ends early: using the 0\.000-(\d+\.\d{4}) s every topic holds '
-                   r'\((\d+) of (\d+) steps; (\S+) ends first\)')
+                   r'\((\d+) of (\d+) steps; (\S+ ends first|every topic ends there)\)')
 
 
 @pytest.fixture(scope='module')
@@ -127,3 +127,13 @@ def test_a_topic_without_step_0_is_named(interrupted_bag, tmp_path):
     assert result.stderr.strip().splitlines() == [
         f'flexjoint replay: {bag}: motor_encoder/joint_states does not start at step 0 '
         '(first stamp 1000000 ns): nothing to analyse']
+
+
+def test_the_line_names_the_topic_that_ends_first_only_if_one_does(interrupted_bag, capsys):
+    from flexjoint_ros.tools.bagdata import common_steps
+    steps = {'stamp_ns': np.arange(50) * 100_000}
+    assert common_steps(interrupted_bag, {'a': steps, 'b': steps}) == 50
+    assert capsys.readouterr().err.rstrip().endswith('(50 of 10001 steps; every topic ends there)')
+    short = {'stamp_ns': steps['stamp_ns'][:40]}
+    assert common_steps(interrupted_bag, {'a': steps, 'b': short}) == 40
+    assert capsys.readouterr().err.rstrip().endswith('(40 of 10001 steps; b ends first)')
