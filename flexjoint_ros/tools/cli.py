@@ -47,10 +47,39 @@ def _report(history, scenario, table, out_dir) -> None:
     print(f'wrote {len(paths)} figures to {out_dir}', file=sys.stderr)
 
 
+def _out_in_use(command: str, out, default=None) -> bool:
+    """
+    Say so and return True if ``--out`` would overwrite something (checked before any work).
+
+    A replay's new bag must not exist; a report or sweep directory may exist only empty,
+    or be the default BAG/report, BAG/sweep, which a new report or sweep refreshes.
+    """
+    if out is None or not out.exists():
+        return False
+    if default is not None and out.is_dir():
+        if out.resolve() == default.resolve() or not any(out.iterdir()):
+            return False
+        print(f'flexjoint {command}: --out {out} exists and is not empty; choose another '
+              f'--out (only the default {default} is refreshed in place)', file=sys.stderr)
+        return True
+    print(f'flexjoint {command}: --out {out} exists; choose another --out', file=sys.stderr)
+    return True
+
+
+def _say_if_no_cut(bag, windows: dict, end_s: float) -> None:
+    """Print the no-cut line (analysis.no_cut_message, the same in every command) if no window."""
+    if not windows:
+        from .analysis import no_cut_message
+        print(no_cut_message(bag, end_s), file=sys.stderr)
+
+
 def cmd_report(args) -> int:
     """Write the figures and the summary of a recorded run."""
     from .report import write_report
+    if _out_in_use('report', args.out, args.bag / 'report'):
+        return 2
     result = write_report(args.bag, args.out)
+    _say_if_no_cut(args.bag, result['table']['windows'], result['end_s'])
     if args.json:
         print(json.dumps({'figures': result['figures'], 'summary': result['summary'],
                           'table': result['table']}, indent=2))
@@ -77,16 +106,19 @@ def cmd_run(args) -> int:
                   args.wait_subscribers, args.timeout)
     except RunError as error:
         print(f'flexjoint run: {error}', file=sys.stderr)
-        return 1
+        return error.exit_status
     if args.no_report:
         from .param_changes import parameter_changes
-        table = paper_table(history_of(bag), scenario_of(bag), changes=parameter_changes(bag))
+        history = history_of(bag)
+        table = paper_table(history, scenario_of(bag), changes=parameter_changes(bag))
+        end_s = float(history.t_s[-1])
     else:
         from .report import write_report
         result = write_report(bag)
-        table = result['table']
+        table, end_s = result['table'], result['end_s']
         print(f"report: {len(result['figures'])} figures and {result['summary']}",
               file=sys.stderr)
+    _say_if_no_cut(bag, table['windows'], end_s)
     print(json.dumps(table, indent=2) if args.json else format_table(table))
     print(f'bag: {bag}', file=sys.stderr)
     return 0
@@ -106,9 +138,12 @@ def cmd_replay(args) -> int:
     from .analysis import _fmt
     from .replay import parse_assignments, public, replay, tuning_from_file, write_replay_bag
 
+    if _out_in_use('replay', args.out):
+        return 2
     changes = tuning_from_file(args.params) if args.params else {}
     changes.update(parse_assignments(args.p))
     result = replay(args.bag, changes, args.case)
+    _say_if_no_cut(args.bag, result['window_times'], float(result['_estimates'][0].t_s[-1]))
     if args.out:
         counts = write_replay_bag(args.bag, args.out, result)
         print(f'wrote {args.out}: {sum(counts.values())} messages', file=sys.stderr)
@@ -127,10 +162,15 @@ def cmd_replay(args) -> int:
 
 def cmd_sweep(args) -> int:
     """Evaluate a grid of observer tunings over a bag in one vectorised pass; write the table."""
-    from .sweep import format_summary, parse_grid, sweep
+    from .sweep import format_summary, NoCutError, parse_grid, sweep
 
+    if _out_in_use('sweep', args.out, args.bag / 'sweep'):
+        return 2
     grid = [parse_grid(spec) for spec in args.grid]
-    print(format_summary(sweep(args.bag, grid, args.case, args.out)))
+    try:
+        print(format_summary(sweep(args.bag, grid, args.case, args.out)))
+    except NoCutError as error:
+        print(f'{error}; sweep wrote nothing', file=sys.stderr)
     return 0
 
 

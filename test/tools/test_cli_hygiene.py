@@ -1,0 +1,141 @@
+"""
+What the commands leave behind and say: clean stderr, no temporary files, exit codes, --out.
+
+One short run (0.3 s: the path does not reach the stock) is recorded for the module
+by the real runner; a second run is stopped with SIGINT as Ctrl-C would.
+"""
+
+from pathlib import Path
+import signal
+import tempfile
+
+from cli_helpers import cli, interrupted_run
+import pytest
+from run_helpers import record
+
+from flexjoint_ros.tools import cli as flexjoint_cli, runner
+
+NOISE = ('Traceback', 'FATAL', 'context is invalid', 'Error occurred at')
+NO_CUT = ': no cut: the path does not reach the stock in the 0.3000 s recorded; ' \
+    'no window to measure'
+
+
+@pytest.fixture(scope='module')
+def short_run(tmp_path_factory):
+    """Record 0.3 s through the graph; return (bag, stderr of the run)."""
+    bag, result = record(tmp_path_factory.mktemp('hygiene') / 'short', 0.3)
+    return bag, result.stderr
+
+
+def _leftover_run_dirs(bag) -> list:
+    """Return the runner's temporary directories that belong to the run into ``bag``."""
+    return [p for p in Path(tempfile.gettempdir()).glob('flexjoint_run_*')
+            if (p / 'runner.yaml').is_file() and str(bag) in (p / 'runner.yaml').read_text()]
+
+
+def test_a_successful_run_has_no_trace_on_stderr(short_run):
+    _, stderr = short_run
+    assert 'closed bag' in stderr
+    assert not [word for word in NOISE if word in stderr], stderr[-3000:]
+
+
+def test_a_run_leaves_no_temporary_directory(short_run):
+    bag, _ = short_run
+    assert _leftover_run_dirs(bag) == []
+
+
+def test_a_failed_run_leaves_no_temporary_directory(tmp_path, monkeypatch):
+    def fail(*args):
+        raise runner.RunError('node observer exited with status 2')
+
+    monkeypatch.setattr(runner, '_run_processes', fail)
+    with pytest.raises(runner.RunError):
+        runner.run_graph(bag_path=tmp_path / 'bag')
+    assert _leftover_run_dirs(tmp_path / 'bag') == []
+
+
+def test_ctrl_c_of_a_run_exits_130_and_says_so_in_one_line(tmp_path):
+    bag = tmp_path / 'ctrl_c'
+    code, stderr = interrupted_run(bag, signal.SIGINT, 0.05)
+    assert code == 130, stderr[-3000:]
+    assert stderr.strip().splitlines()[-1] == 'flexjoint run: interrupted by SIGINT'
+    assert not [word for word in NOISE if word in stderr], stderr[-3000:]
+
+
+def test_sigterm_is_128_plus_its_number():
+    assert runner.RunInterruptedError(signal.SIGTERM).exit_status == 143
+    assert str(runner.RunInterruptedError(signal.SIGTERM)) == 'interrupted by SIGTERM'
+
+
+class _IdleExecutor:
+    class context:   # noqa: N801 - stands for rclpy's Context
+        @staticmethod
+        def ok():
+            return True
+
+    def spin_once(self, timeout_sec):
+        pass
+
+
+class _Progress:
+    state = {}
+
+    def report(self, force=False):
+        pass
+
+
+def test_a_killed_node_is_named_with_its_signal():
+    codes = {name: None for name in runner.NODE_NAMES}
+    codes['observer'] = -signal.SIGKILL
+    failure = runner._watch(_IdleExecutor(), _Progress(), 5.0, lambda: codes)
+    assert failure == 'node observer was killed by SIGKILL'
+    assert runner.exit_status_text(3) == 'exited with status 3'
+
+
+def test_no_cut_is_said_in_the_same_line_by_every_command(short_run, tmp_path):
+    bag, stderr = short_run
+    assert f'{bag}{NO_CUT}' in stderr.splitlines()
+    for args in (['replay', bag], ['report', bag, '--out', tmp_path / 'report'],
+                 ['sweep', bag, '--grid', 'a=1000,2000', '--out', tmp_path / 'sweep']):
+        result = cli(*args)
+        assert result.returncode == 0, result.stderr[-3000:]
+        lines = [line for line in result.stderr.splitlines() if 'no cut' in line]
+        assert len(lines) == 1 and lines[0].startswith(f'{bag}{NO_CUT}'), result.stderr
+    assert not (tmp_path / 'sweep').exists()          # sweep: every output is a window metric
+    assert (tmp_path / 'report' / 'summary.md').is_file()
+
+
+def _boom(*args, **kwargs):
+    raise AssertionError('the work started before --out was checked')
+
+
+@pytest.mark.parametrize('command, module, function', [
+    ('replay', 'replay', 'replay'), ('report', 'report', 'write_report'),
+    ('sweep', 'sweep', 'sweep')])
+def test_an_existing_out_is_refused_before_any_work(command, module, function, short_run,
+                                                    tmp_path, monkeypatch, capsys):
+    import importlib
+    bag, _ = short_run
+    monkeypatch.setattr(importlib.import_module(f'flexjoint_ros.tools.{module}'), function,
+                        _boom)
+    out = tmp_path / 'taken'
+    out.mkdir()
+    (out / 'keep.txt').write_text('mine')
+    extra = ['--grid', 'a=1000,2000'] if command == 'sweep' else []
+    code = flexjoint_cli.main([command, str(bag), '--out', str(out), *extra])
+    err = capsys.readouterr().err
+    assert code == 2
+    assert err.splitlines() == [f'flexjoint {command}: --out {out} exists' + (
+        '; choose another --out' if command == 'replay' else
+        f' and is not empty; choose another --out (only the default {bag / command} '
+        'is refreshed in place)')]
+    assert (out / 'keep.txt').read_text() == 'mine'
+
+
+def test_the_default_report_directory_is_refreshed(short_run, capsys):
+    bag, _ = short_run
+    assert flexjoint_cli.main(['report', str(bag)]) == 0
+    summary = bag / 'report' / 'summary.md'
+    summary.write_text('stale')
+    assert flexjoint_cli.main(['report', str(bag), '--out', str(bag / 'report')]) == 0
+    assert summary.read_text() != 'stale'
