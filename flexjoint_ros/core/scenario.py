@@ -49,19 +49,43 @@ def flatten(tree: dict, prefix: str = '') -> dict:
     return out
 
 
+def yaml_error_line(error: yaml.YAMLError) -> str:
+    """One line for a YAML syntax error: where (line, column) and what, no excerpt."""
+    mark = getattr(error, 'problem_mark', None)
+    problem = getattr(error, 'problem', None)
+    if mark is None or problem is None:
+        return ' '.join(str(error).split())
+    return f'invalid YAML at line {mark.line + 1}, column {mark.column + 1}: {problem}'
+
+
+def read_parameter_file(path) -> dict:
+    """
+    Read one parameter file as a mapping; ValueError (one line, naming the file) if not.
+
+    A YAML syntax error becomes a ValueError too, so every command reports it as
+    bad input in one line instead of a traceback.
+    """
+    try:
+        with open(path, encoding='utf-8') as stream:
+            document = yaml.safe_load(stream) or {}
+    except yaml.YAMLError as error:
+        raise ValueError(f'{path}: {yaml_error_line(error)}') from None
+    if not isinstance(document, dict):
+        raise ValueError(f'{path}: expected a mapping of node names')
+    return document
+
+
 def load_parameter_files(paths, node_name: str) -> dict:
     """
     Merge ROS 2 parameter files in order for ``node_name``: later files win.
 
     Sections ``/**`` and ``node_name`` (with or without a leading slash) apply.
-    Raises ValueError naming a file that is not in the ``ros__parameters`` layout.
+    Raises ValueError naming a file that is not YAML or not in the ``ros__parameters``
+    layout.
     """
     merged = {}
     for path in paths:
-        with open(path, encoding='utf-8') as stream:
-            document = yaml.safe_load(stream) or {}
-        if not isinstance(document, dict):
-            raise ValueError(f'{path}: expected a mapping of node names')
+        document = read_parameter_file(path)
         for section, body in document.items():
             if section not in ('/**', node_name, '/' + node_name):
                 continue

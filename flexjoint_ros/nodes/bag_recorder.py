@@ -59,6 +59,7 @@ from ..bag.writer import DEFAULT_CHUNK_SIZE_BYTES, log_time_source, MAX_CHUNK_SI
 from ..ros import qos, topics
 from ..ros.diagnostics import DropCounter
 from ..ros.lockstep import Readiness
+from ..ros.parameter_check import init_process
 from ..ros.parameters import ParameterError
 from ..ros.spin import make_executor, spin_for
 
@@ -404,7 +405,8 @@ class _StopSignals:
 
 def main(args=None) -> int:
     faulthandler.register(signal.SIGUSR1, all_threads=True)   # stacks of a stuck recorder
-    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    if not init_process(NODE_NAME, args, signal_handler_options=SignalHandlerOptions.NO):
+        return 2
     stop = _StopSignals()
     node = None
     executor = None

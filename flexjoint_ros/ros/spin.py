@@ -16,6 +16,7 @@ import time
 import rclpy
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 
+from .parameter_check import init_process
 from .parameters import ParameterError
 
 
@@ -66,7 +67,8 @@ def main_for(node_class, args=None) -> int:
     """Run one node class as a process: the body of each node module's ``main()``."""
     # `kill -USR1 <pid>` prints every thread's Python stack: what a stuck node is doing
     faulthandler.register(signal.SIGUSR1, all_threads=True)
-    rclpy.init(args=args)
+    if not init_process(node_class.NODE_NAME, args):
+        return 2
     node = None
     code = 0
     try:

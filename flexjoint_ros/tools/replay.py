@@ -18,7 +18,7 @@ from ..bag.writer import BagWriter, typestore
 from ..core import metrics
 from ..core.observer import ObserverParams
 from ..core.robot import RobotParams
-from ..core.scenario import ENCODER_CASES, load_parameter_files
+from ..core.scenario import ENCODER_CASES, load_parameter_files, yaml_error_line
 from ..core.simulation import measure, observe_measurements
 from ..core.timebase import ns_to_s, period_ns
 from ..ros import topics
@@ -56,8 +56,16 @@ def parse_assignments(items) -> dict:
         name, sep, text = item.partition(':=')
         if not sep:
             raise ReplayError(f'-p {item!r}: expected NAME:=VALUE')
-        out[canonical_name(name.strip())] = yaml.safe_load(text)
+        out[canonical_name(name.strip())] = _yaml_value(item, text)
     return out
+
+
+def _yaml_value(item: str, text: str):
+    """Read the VALUE of ``-p NAME:=VALUE`` as YAML; a syntax error is a one-line ReplayError."""
+    try:
+        return yaml.safe_load(text)
+    except yaml.YAMLError as error:
+        raise ReplayError(f'-p {item!r}: {yaml_error_line(error)}') from None
 
 
 def tuning_from_file(path) -> dict:

@@ -1,0 +1,64 @@
+"""
+Bad parameter sources given to a node: one fatal line naming them, exit status 2.
+
+The node executables are started as processes, the way a user or the runner
+starts them, with the standard config files and one bad source added.
+"""
+
+import os
+import signal
+import subprocess
+import sys
+
+from conftest import node_cli_args, REPO
+import pytest
+
+DOMAIN_ID = str(150 + os.getpid() % 80)
+EXIT_TIMEOUT_S = 20.0
+
+
+def run_node(node_name: str, args: list) -> subprocess.CompletedProcess:
+    """Run ``flexjoint_ros.nodes.<node_name>`` with ``args``; it must exit by itself."""
+    env = dict(os.environ, ROS_DOMAIN_ID=DOMAIN_ID,
+               PYTHONPATH=os.pathsep.join([str(REPO)] + [
+                   p for p in os.environ.get('PYTHONPATH', '').split(os.pathsep) if p]))
+    proc = subprocess.Popen([sys.executable, '-m', f'flexjoint_ros.nodes.{node_name}', *args],
+                            cwd=REPO, env=env, stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True, start_new_session=True)
+    try:
+        stdout, stderr = proc.communicate(timeout=EXIT_TIMEOUT_S)
+    except subprocess.TimeoutExpired:
+        os.killpg(proc.pid, signal.SIGKILL)
+        proc.communicate()
+        pytest.fail(f'{node_name} {args} still running after {EXIT_TIMEOUT_S} s')
+    return subprocess.CompletedProcess(proc.args, proc.returncode, stdout, stderr)
+
+
+def assert_fatal_line(result, *words):
+    """Exit status 2 and exactly one stderr line, a FATAL one, holding every word."""
+    lines = result.stderr.strip().splitlines()
+    assert result.returncode == 2, result.stderr[-3000:]
+    assert len(lines) == 1, result.stderr[-3000:]
+    assert 'FATAL' in lines[0], lines[0]
+    for word in words:
+        assert word in lines[0], lines[0]
+
+
+# -- unreadable parameter files (finding 9) ------------------------------------------------
+
+BROKEN_FILES = {
+    'missing': None,
+    'yaml_syntax': 'observer:\n  ros__parameters:\n    observer: {a: [1,\n',
+    # YAML that PyYAML reads but rcl refuses (a list of mixed types)
+    'rcl_refuses': 'observer:\n  ros__parameters:\n    observer:\n      a: [1, abc]\n',
+}
+
+
+@pytest.mark.parametrize('node_name', ['observer', 'bag_recorder'])
+@pytest.mark.parametrize('case', sorted(BROKEN_FILES))
+def test_an_unreadable_params_file_is_one_fatal_line(tmp_path, node_name, case):
+    path = tmp_path / 'broken.yaml'
+    if BROKEN_FILES[case] is not None:
+        path.write_text(BROKEN_FILES[case], encoding='utf-8')
+    args = node_cli_args(node_name) + ['--params-file', str(path)]
+    assert_fatal_line(run_node(node_name, args), str(path))

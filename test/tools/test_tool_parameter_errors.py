@@ -1,0 +1,57 @@
+"""
+Bad parameter input to the tools: one line on stderr naming it, exit status 2.
+
+Each command is run as a user runs it (``python -m flexjoint_ros.tools.cli``);
+none of these cases gets as far as starting a node or reading a bag.
+"""
+
+from pathlib import Path
+import subprocess
+import sys
+
+import pytest
+from run_helpers import env, REPO
+
+CONFIG = REPO / 'config'
+
+
+def cli(*args, timeout=120):
+    return subprocess.run([sys.executable, '-m', 'flexjoint_ros.tools.cli', *map(str, args)],
+                          capture_output=True, text=True, timeout=timeout, env=env(),
+                          cwd=REPO)
+
+
+def assert_one_line(result, *words):
+    """Exit status 2 and exactly one stderr line that contains every one of ``words``."""
+    lines = result.stderr.strip().splitlines()
+    assert result.returncode == 2, result.stderr[-3000:]
+    assert len(lines) == 1, result.stderr[-3000:]
+    for word in words:
+        assert word in lines[0], lines[0]
+
+
+def scenario_copy(tmp_path: Path, old: str, new: str) -> Path:
+    """Return a copy of the paper scenario with one text replacement."""
+    text = (CONFIG / 'scenario_paper.yaml').read_text(encoding='utf-8')
+    assert old in text
+    path = tmp_path / 'scenario.yaml'
+    path.write_text(text.replace(old, new, 1), encoding='utf-8')
+    return path
+
+
+# -- YAML syntax errors (finding 9) -------------------------------------------------------
+
+@pytest.mark.parametrize('command', [['paper-table', '--duration', '0.01'],
+                                     ['run', '--duration', '0.01', '--no-report']])
+def test_a_yaml_syntax_error_in_the_scenario_is_one_line(tmp_path, command):
+    scenario = scenario_copy(tmp_path, 'teeth: 4', 'teeth: [4,')
+    extra = ['--bag', tmp_path / 'bag'] if command[0] == 'run' else []
+    result = cli(command[0], scenario, *command[1:], *extra)
+    assert_one_line(result, str(scenario), 'invalid YAML at line')
+    assert not (tmp_path / 'bag').exists()
+
+
+def test_a_yaml_syntax_error_in_a_replay_value_is_one_line(tmp_path):
+    # the -p values are read before the bag, so no bag is needed to meet the error
+    result = cli('replay', tmp_path / 'no_bag', '-p', 'a:=[1500,')
+    assert_one_line(result, "-p 'a:=[1500,'", 'invalid YAML')
