@@ -6,7 +6,8 @@ Parameter files use the ROS 2 layout (``node: ros__parameters: ...``, with
 in-process loop reads exactly the parameters the nodes are given.
 """
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
+import difflib
 from pathlib import Path
 
 import yaml
@@ -75,13 +76,33 @@ def read_parameter_file(path) -> dict:
     return document
 
 
+# The parameter groups that are fields of one core dataclass, in every node that declares
+# them (``declare_dataclass``): a name under such a prefix that is no field is a typo.
+GROUPS = {'robot': RobotParams, 'controller': ControllerParams, 'observer': ObserverParams,
+          'path': LinePath, 'workpiece': Workpiece, 'milling': MillingParams}
+
+
+def check_group_names(values: dict, path) -> None:
+    """Raise ValueError naming the first dotted name of a dataclass group that is no field."""
+    for name in values:
+        prefix, dot, rest = name.partition('.')
+        if not dot or prefix not in GROUPS:
+            continue
+        known = [f.name for f in fields(GROUPS[prefix])]
+        if rest not in known:
+            close = difflib.get_close_matches(rest, known, n=1)
+            hint = f"did you mean '{prefix}.{close[0]}'?" if close else \
+                f'known: {", ".join(sorted(known))}'
+            raise ValueError(f'{path}: unknown parameter {name!r} ({hint})')
+
+
 def load_parameter_files(paths, node_name: str) -> dict:
     """
     Merge ROS 2 parameter files in order for ``node_name``: later files win.
 
     Sections ``/**`` and ``node_name`` (with or without a leading slash) apply.
     Raises ValueError naming a file that is not YAML or not in the ``ros__parameters``
-    layout.
+    layout, or that names a field its dataclass group lacks (``milling.tooth``).
     """
     merged = {}
     for path in paths:
@@ -91,7 +112,9 @@ def load_parameter_files(paths, node_name: str) -> dict:
                 continue
             if not isinstance(body, dict) or 'ros__parameters' not in body:
                 raise ValueError(f'{path}: section {section!r} has no ros__parameters')
-            merged.update(flatten(body['ros__parameters'] or {}))
+            values = flatten(body['ros__parameters'] or {})
+            check_group_names(values, path)
+            merged.update(values)
     return merged
 
 

@@ -59,7 +59,7 @@ from ..bag.writer import DEFAULT_CHUNK_SIZE_BYTES, log_time_source, MAX_CHUNK_SI
 from ..ros import qos, topics
 from ..ros.diagnostics import DropCounter
 from ..ros.lockstep import Readiness
-from ..ros.parameter_check import init_process
+from ..ros.parameter_check import arguments_of, init_process, refuse_unknown_parameters
 from ..ros.parameters import ParameterError
 from ..ros.spin import make_executor, spin_for
 
@@ -192,6 +192,8 @@ class BagRecorderNode(Node):
             custom = parse_custom_data(custom_yaml)
         except ValueError as error:
             raise ParameterError(f"parameter 'custom_data_yaml': {error}") from None
+        # before the bag exists: a refused name must not leave an empty bag behind
+        refuse_unknown_parameters(self, arguments_of(kwargs))
 
         try:
             self._writer = BagWriter(bag_path, custom, chunk_size_bytes=chunk_size_bytes)

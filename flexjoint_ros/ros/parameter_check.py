@@ -4,16 +4,20 @@ Checks of a node's parameter sources: the ``--params-file`` arguments and ``-p``
 rcl reads the files itself, at ``rclpy.init``; a file it cannot open or parse
 ends there in a traceback. :func:`init_process` reads them first and stops the
 process with one fatal line naming the file (exit status 2, as for any bad
-parameter).
+parameter). rclpy ignores a given name that no one declares, so a typo would
+leave the default in force: :func:`refuse_unknown_parameters`, called once a
+node is built, refuses the names that are the node's own but undeclared.
 """
 
+import difflib
 import re
 import sys
 
 import rclpy
 import rclpy.logging
 
-from ..core.scenario import read_parameter_file
+from ..core.scenario import flatten, read_parameter_file
+from .parameters import ParameterError
 
 # ROS arguments that take a value (rcl's arguments.c); the others are flags.
 _WITH_VALUE = {'-r', '--remap', '-p', '--param', '--params-file', '-e', '--enclave',
@@ -87,3 +91,106 @@ def init_process(node_name: str, args=None, **init_kwargs) -> bool:
             rclpy.logging.set_logger_level('rcl', rclpy.logging.LoggingSeverity.UNSET)
     logger.fatal(error)
     return False
+
+
+# -- unknown names ---------------------------------------------------------------------------
+
+def _matches(pattern: list, tokens: list) -> bool:
+    """Match a node name's tokens against a section's (rcl wildcards: ``*``, ``**``)."""
+    if not pattern:
+        return not tokens
+    if pattern[0] == '**':
+        return any(_matches(pattern[1:], tokens[i:]) for i in range(len(tokens) + 1))
+    return bool(tokens) and pattern[0] in ('*', tokens[0]) and _matches(pattern[1:], tokens[1:])
+
+
+def section_scope(section: str, node_name: str, fqn: str):
+    """
+    Tell how a parameter-file section (or ``-p`` node prefix) addresses a node.
+
+    'node': by name (``observer``, ``/observer``, ``/**/observer``); 'shared': by
+    wildcards only (``/**``); None: the section is for other nodes.
+    """
+    tokens = fqn.strip('/').split('/')
+    pattern = section.strip('/').split('/')
+    if '*' not in section:
+        return 'node' if section.strip('/') in (node_name, fqn.strip('/')) else None
+    if not _matches(pattern, tokens):
+        return None
+    return 'node' if pattern[-1] == node_name else 'shared'
+
+
+def parameter_sources(node, args) -> list:
+    """
+    Return ``(name, source, scope)`` for every parameter that ``args`` gives ``node``.
+
+    ``source`` is the parameter file, or ``-p NAME:=VALUE`` for an override on the
+    command line; ``scope`` as for :func:`section_scope`.
+    """
+    name, fqn = node.get_name(), node.get_fully_qualified_name()
+    out = []
+    for flag, value in ros_arguments(args):
+        if flag == '--params-file' and value is not None:
+            for section, body in read_parameter_file(value).items():
+                scope = section_scope(str(section), name, fqn)
+                if scope is not None and isinstance(body, dict):
+                    out += [(n, value, scope) for n in
+                            flatten(body.get('ros__parameters') or {})]
+        elif flag in ('-p', '--param') and value is not None:
+            target, _, assignment = value.partition(':=')[0].rpartition(':')
+            scope = section_scope(target, name, fqn) if target else 'shared'
+            if scope is not None:
+                out.append((assignment, f'-p {value}', scope))
+    return out
+
+
+def unknown_parameters(node, args) -> list:
+    """
+    Return ``(name, source)`` of the given parameters that are the node's own but undeclared.
+
+    A name is the node's own if it is given in a section addressed to the node
+    by name, or if its first component is the first component of a name the
+    node declares (``observer.aa`` for the observer): the shared files
+    (robot.yaml, the scenario, under ``/**``) carry names of other nodes too.
+    """
+    declared = set(node.get_parameters_by_prefix(''))
+    prefixes = {n.split('.', 1)[0] for n in declared}
+    unknown = {}
+    for name, source, scope in parameter_sources(node, args):
+        if name in declared:
+            continue
+        if scope == 'node' or name.split('.', 1)[0] in prefixes:
+            unknown.setdefault(name, source)
+    return list(unknown.items())
+
+
+def describe_unknown(node_name: str, declared, unknown: list) -> str:
+    """One line naming each unknown parameter, its file and the closest declared name."""
+    parts = []
+    for name, source in unknown:
+        close = difflib.get_close_matches(name, sorted(declared), n=1)
+        hint = f"; did you mean '{close[0]}'?" if close else ''
+        parts.append(f'{name!r} (in {source}{hint})')
+    return f'unknown parameter{"s" if len(parts) > 1 else ""} of {node_name}: ' + \
+        ', '.join(parts)
+
+
+def refuse_unknown_parameters(node, args) -> None:
+    """
+    Raise ParameterError if ``args`` give ``node`` a parameter it does not declare.
+
+    Called once the node is built (every name declared); the error names each
+    parameter and the file (or ``-p``) that gives it.
+    """
+    unknown = unknown_parameters(node, sys.argv if args is None else args)
+    if unknown:
+        raise ParameterError(describe_unknown(
+            node.get_name(), node.get_parameters_by_prefix(''), unknown))
+
+
+def arguments_of(node_kwargs: dict) -> list:
+    """Return the ROS arguments a node built with ``node_kwargs`` reads (global, then own)."""
+    args = list(node_kwargs.get('cli_args') or ())
+    if node_kwargs.get('use_global_arguments', True):
+        args = list(sys.argv) + args
+    return args

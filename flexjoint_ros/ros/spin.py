@@ -16,7 +16,7 @@ import time
 import rclpy
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 
-from .parameter_check import init_process
+from .parameter_check import init_process, refuse_unknown_parameters
 from .parameters import ParameterError
 
 
@@ -73,6 +73,7 @@ def main_for(node_class, args=None) -> int:
     code = 0
     try:
         node = node_class()
+        refuse_unknown_parameters(node, args)
         code = spin_nodes([node], make_executor())
     except ParameterError as error:
         rclpy.logging.get_logger(node_class.NODE_NAME).fatal(str(error))

@@ -377,6 +377,7 @@ def _run_single_process(scenario_file, overrides_file, env, timeout_s) -> None:
     import rclpy
     from rclpy.context import Context
 
+    from ..ros.parameter_check import refuse_unknown_parameters
     from ..ros.parameters import ParameterError
     from ..ros.spin import make_executor
 
@@ -394,6 +395,8 @@ def _run_single_process(scenario_file, overrides_file, env, timeout_s) -> None:
                        if isinstance(c, type) and getattr(c, 'NODE_NAME', None) == name)
             nodes[name] = cls(context=context, use_global_arguments=False,
                               cli_args=node_arguments(name, scenario_file, overrides_file))
+            refuse_unknown_parameters(nodes[name], node_arguments(name, scenario_file,
+                                                                  overrides_file))
             executor.add_node(nodes[name])
         failure = _watch(executor, progress, timeout_s,
                          lambda: {n: getattr(node, 'exit_code', None)

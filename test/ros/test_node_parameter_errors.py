@@ -62,3 +62,55 @@ def test_an_unreadable_params_file_is_one_fatal_line(tmp_path, node_name, case):
         path.write_text(BROKEN_FILES[case], encoding='utf-8')
     args = node_cli_args(node_name) + ['--params-file', str(path)]
     assert_fatal_line(run_node(node_name, args), str(path))
+
+
+# -- unknown parameter names (finding 6) -----------------------------------------------------
+
+def params_file(tmp_path, name: str, text: str):
+    path = tmp_path / name
+    path.write_text(text, encoding='utf-8')
+    return path
+
+
+def scenario_with(tmp_path, old: str, new: str):
+    text = (REPO / 'config' / 'scenario_paper.yaml').read_text(encoding='utf-8')
+    assert old in text
+    return params_file(tmp_path, 'scenario.yaml', text.replace(old, new, 1))
+
+
+def test_an_unknown_name_in_the_nodes_own_group_stops_it(tmp_path):
+    path = params_file(tmp_path, 'tuning.yaml',
+                       'observer:\n  ros__parameters:\n    observer:\n      aa: 1500.0\n')
+    args = node_cli_args('observer') + ['--params-file', str(path)]
+    assert_fatal_line(run_node('observer', args), "'observer.aa'", str(path), "'observer.a'")
+
+
+def test_an_unknown_name_in_a_section_of_the_node_stops_it(tmp_path):
+    path = params_file(tmp_path, 'plant.yaml',
+                       'plant_simulator:\n  ros__parameters:\n    reply_timout_s: 5.0\n')
+    args = node_cli_args('plant_simulator') + ['--params-file', str(path)]
+    assert_fatal_line(run_node('plant_simulator', args), "'reply_timout_s'", str(path))
+
+
+def test_an_unknown_name_in_the_shared_scenario_stops_the_node_that_owns_the_group(tmp_path):
+    scenario = scenario_with(tmp_path, 'teeth: 4', 'tooth: 4')
+    args = ['--ros-args', '--params-file', str(REPO / 'config' / 'robot.yaml'),
+            '--params-file', str(scenario)]
+    assert_fatal_line(run_node('process_force', args), "'milling.tooth'", str(scenario))
+
+
+def test_an_unknown_name_on_the_command_line_stops_the_node():
+    args = node_cli_args('observer') + ['-p', 'observer.aa:=1500.0']
+    assert_fatal_line(run_node('observer', args), "'observer.aa'", '-p observer.aa:=1500.0')
+
+
+def test_the_recorder_refuses_an_unknown_name_before_it_creates_the_bag(tmp_path):
+    bag = tmp_path / 'bag'
+    path = params_file(tmp_path, 'recorder.yaml', (
+        'bag_recorder:\n  ros__parameters:\n'
+        f'    bag_path: {bag}\n'
+        "    topics: ['/clock:rosgraph_msgs/msg/Clock']\n"
+        '    drain_timeout: 3.0\n'))
+    result = run_node('bag_recorder', ['--ros-args', '--params-file', str(path)])
+    assert_fatal_line(result, "'drain_timeout'", str(path), "'drain_timeout_s'")
+    assert not bag.exists()

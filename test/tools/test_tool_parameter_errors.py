@@ -55,3 +55,20 @@ def test_a_yaml_syntax_error_in_a_replay_value_is_one_line(tmp_path):
     # the -p values are read before the bag, so no bag is needed to meet the error
     result = cli('replay', tmp_path / 'no_bag', '-p', 'a:=[1500,')
     assert_one_line(result, "-p 'a:=[1500,'", 'invalid YAML')
+
+
+# -- unknown parameter names (finding 6) -----------------------------------------------------
+
+def test_paper_table_refuses_an_unknown_name_in_the_scenario(tmp_path):
+    scenario = scenario_copy(tmp_path, 'teeth: 4', 'tooth: 4')
+    result = cli('paper-table', scenario, '--duration', '0.01')
+    assert_one_line(result, "'milling.tooth'", str(scenario), "'milling.teeth'")
+
+
+def test_replay_refuses_an_unknown_name_in_its_params_file(tmp_path):
+    tuning = tmp_path / 'tuning.yaml'
+    tuning.write_text('observer:\n  ros__parameters:\n    observer:\n      aa: 1500.0\n',
+                      encoding='utf-8')
+    # the file is read before the bag, so no bag is needed to meet the error
+    result = cli('replay', tmp_path / 'no_bag', '--params', tuning)
+    assert_one_line(result, "'observer.aa'", str(tuning))
