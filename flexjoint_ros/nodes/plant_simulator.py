@@ -11,9 +11,13 @@ discovery: every node in ``wait_for_nodes`` ready and its own publishers
 matched. After the last step it publishes run_state ``finished``.
 """
 
+from dataclasses import asdict, fields
+
 from geometry_msgs.msg import WrenchStamped
+from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor, SetParametersResult
 from rclpy.clock import Clock, ClockType
 from rclpy.duration import Duration
+from rclpy.exceptions import InvalidParameterValueException, ParameterException
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
@@ -24,6 +28,7 @@ from ..core.plant import elastic_torque, step as plant_step
 from ..core.robot import RobotModel
 from ..core.simulation import initial_state_of_path
 from ..core.timebase import ns_to_s
+from ..core.timeouts import BOUNDS, check_timeout, PlantTimeouts
 from ..core.trajectory import LinePath
 from ..ros import qos, topics
 from ..ros.convert import ns_to_stamp
@@ -33,6 +38,72 @@ from .base import GraphNode
 
 DEFAULT_NODES = ['encoder_quantizer', 'axis_controller', 'process_force', 'observer',
                  'bag_recorder']
+
+TIMEOUT_DESCRIPTIONS = {
+    'reply_timeout_s': 'steady-clock wait for a step reply before failing, s',
+    'start_timeout_s': 'steady-clock wait for discovery before failing, s',
+    'resend_after_s': 'steady-clock wait before the current step is published again, s: '
+                      'every node answers a repeated stamp from its cache, so a message or '
+                      'executor event lost under load cannot stall the lockstep',
+    'linger_s': 'after the last step, longest steady-clock wait for every reader to '
+                "acknowledge all of the plant's samples before the node exits, s",
+}
+
+
+def declare_timeouts(node) -> PlantTimeouts:
+    """Declare the timeouts with their ranges (core.timeouts.BOUNDS); return them validated."""
+    values = {}
+    for f in fields(PlantTimeouts):
+        minimum, maximum = BOUNDS[f.name]
+        descriptor = ParameterDescriptor(
+            description=f'{TIMEOUT_DESCRIPTIONS[f.name]} (tunable)',
+            floating_point_range=[FloatingPointRange(from_value=minimum, to_value=maximum)])
+        try:
+            values[f.name] = node.declare_parameter(f.name, f.default, descriptor).value
+        except InvalidParameterValueException:
+            # rclpy's range check refused the override: the core says why, in its words
+            given = node._parameter_overrides[f.name].value
+            try:
+                check_timeout(f.name, given)
+            except ValueError as error:
+                raise ParameterError(f'parameter {f.name!r}: {error}') from None
+            raise ParameterError(f'parameter {f.name!r}: {given!r} is out of range') from None
+        except ParameterException as error:   # a type clash (an int for a float)
+            raise ParameterError(f'parameter {f.name!r}: {error}') from None
+    try:
+        return PlantTimeouts.from_dict(values)
+    except ValueError as error:
+        raise ParameterError(f'parameter {error}') from None
+
+
+class TimeoutUpdates:
+    """
+    Runtime changes of the timeouts: refused with the core's rule, else applied at once.
+
+    rclpy checks the descriptor range first; the core's check also refuses what a
+    range cannot express. Applied after rclpy has stored the value (post-set), as the
+    node attribute the watchdog reads at its next tick.
+    """
+
+    def __init__(self, node):
+        self.node = node
+        node.add_on_set_parameters_callback(self._check)
+        node.add_post_set_parameters_callback(self._apply)
+
+    def _check(self, params) -> SetParametersResult:
+        for param in params:
+            if param.name in BOUNDS:
+                try:
+                    check_timeout(param.name, param.value)
+                except ValueError as error:
+                    return SetParametersResult(successful=False, reason=str(error))
+        return SetParametersResult(successful=True)
+
+    def _apply(self, params) -> None:
+        for param in params:
+            if param.name in BOUNDS:
+                setattr(self.node, param.name, float(param.value))
+                self.node.get_logger().info(f'{param.name} = {param.value:g} s from now on')
 
 
 class PlantSimulatorNode(GraphNode):
@@ -51,10 +122,10 @@ class PlantSimulatorNode(GraphNode):
                              'simulated time, s; 0: the whole path', read_only=True)
         self.scenario_name = declare(self, 'scenario.name', 'paper_milling',
                                      'scenario name (run_info)', read_only=True)
-        self.reply_timeout_s = declare(self, 'reply_timeout_s', 10.0,
-                                       'steady-clock wait for a step reply before failing, s')
-        self.start_timeout_s = declare(self, 'start_timeout_s', 30.0,
-                                       'steady-clock wait for discovery before failing, s')
+        # attributes, read by the watchdog at every tick: a runtime change applies at once
+        for name, value in asdict(declare_timeouts(self)).items():
+            setattr(self, name, value)
+        TimeoutUpdates(self)
         self.clock_every = declare(self, 'clock_every_n_steps', 10,
                                    'publish /clock every n steps (nodes use stamps)',
                                    read_only=True)
@@ -63,15 +134,6 @@ class PlantSimulatorNode(GraphNode):
         self.run_info_yaml = declare(self, 'run_info_yaml', '',
                                      'run description (YAML) published on run_info; '
                                      'empty: this node composes one', read_only=True)
-        self.linger_s = declare(
-            self, 'linger_s', 30.0,
-            'after the last step, longest steady-clock wait for every reader to '
-            "acknowledge all of the plant's samples before the node exits, s")
-        self.resend_after_s = declare(
-            self, 'resend_after_s', 0.5,
-            'steady-clock wait before the current step is published again, s: '
-            'every node answers a repeated stamp from its cache, so a message or '
-            'executor event lost under load cannot stall the lockstep')
         for name, value in (('plant_substeps', self.substeps),
                             ('clock_every_n_steps', self.clock_every)):
             if value < 1:

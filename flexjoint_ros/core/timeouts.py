@@ -1,0 +1,50 @@
+"""
+Steady-clock timeouts of the lockstep's time source (plant_simulator): their rules.
+
+One table of bounds serves the node's descriptor ranges, its start-up check
+and its runtime updates, so the three cannot disagree.
+"""
+
+from dataclasses import dataclass, fields
+
+from . import validation as check
+
+# name: (minimum, maximum), s. Every one must be finite and positive. The minima keep
+# the watchdog (every 20 ms) meaningful: a resend replaces two writers, which need tens
+# of ms to match again, so resending faster only re-creates writers before they are used;
+# a reply or start timeout below 0.1 s fails a healthy graph on a busy machine. The
+# maxima: an hour of steady-clock wait is beyond any run; resending more seldom than once
+# a minute is no protection against a lost message.
+BOUNDS = {
+    'reply_timeout_s': (0.1, 3600.0),
+    'start_timeout_s': (0.1, 3600.0),
+    'resend_after_s': (0.1, 60.0),
+    'linger_s': (0.1, 3600.0),
+}
+
+
+def check_timeout(name: str, value) -> float:
+    """Return ``value`` as seconds within the bounds of ``name``, or raise ValueError naming it."""
+    minimum, maximum = BOUNDS[name]
+    return check.scalar(name, value, minimum=minimum, maximum=maximum)
+
+
+@dataclass(frozen=True)
+class PlantTimeouts:
+    """The plant's steady-clock waits, s (docs/interfaces.md, Time and lockstep)."""
+
+    reply_timeout_s: float = 10.0   # for the replies of a step, then the run fails
+    start_timeout_s: float = 30.0   # for discovery before step 0, then the run fails
+    resend_after_s: float = 0.5     # without replies, then the step is published again
+    linger_s: float = 30.0          # after the last step, for every reader's acknowledgement
+
+    def validate(self) -> 'PlantTimeouts':
+        for f in fields(self):
+            check_timeout(f.name, getattr(self, f.name))
+        return self
+
+    @classmethod
+    def from_dict(cls, values: dict) -> 'PlantTimeouts':
+        """Build from a parameter dict, ignoring keys that are not timeouts."""
+        names = {f.name for f in fields(cls)}
+        return cls(**{k: v for k, v in values.items() if k in names}).validate()
