@@ -23,6 +23,7 @@ import yaml
 from .. import __version__
 from ..core.scenario import NODE_NAMES, node_parameters, parameter_files
 from ..ros import topics, transport
+from .preflight import check_run, NodeRefusedError, RefusedRunError
 
 GRACE_S = 5.0
 PROGRESS_PERIOD_S = 2.0
@@ -280,15 +281,43 @@ def run_graph(scenario_file=None, bag_path: Path = None, duration_s=None,
     env = transport.graph_environment(domain_id=lease.domain)
     # this process's own rclpy node (progress) joins the same domain
     transport.apply_to_this_process(env)
-    print(f'flexjoint run: ROS_DOMAIN_ID={lease.domain}, bag {bag_path}', file=sys.stderr)
     try:
+        # in the run's domain, before any process: a refusal is the only line printed
+        check_run(lambda node: node_arguments(node, scenario_file, overrides_file), bag_path)
+        print(f'flexjoint run: ROS_DOMAIN_ID={lease.domain}, bag {bag_path}', file=sys.stderr)
         if single_process:
             _run_single_process(scenario_file, overrides_file, env, timeout_s)
         else:
             _run_processes(scenario_file, overrides_file, env, timeout_s)
+    except NodeRefusedError as error:
+        discard_unstarted_bag(bag_path, error)
+        raise
     finally:
         lease.release()
     return bag_path
+
+
+def refuse_if_unstarted(failure, progress, codes: dict) -> None:
+    """
+    Raise NodeRefusedError if a node refused its parameters (status 2) before step 0.
+
+    A node exits 2 only for a bad parameter at start; the plant then never
+    announced ``running``, so the bag holds nothing of the run. A recorder that
+    refused (its bag path, say) created no bag: nothing may be removed then.
+    """
+    refused = [n for n, c in codes.items() if c == 2]
+    if failure and refused and not progress.state:
+        raise NodeRefusedError(
+            f'node {refused[0]} refused its parameters at start (exit status 2)',
+            bag_created=codes.get(RECORDER) != 2)
+
+
+def discard_unstarted_bag(bag_path: Path, error: NodeRefusedError) -> None:
+    """Remove the bag directory of a run refused before step 0: empty, it blocks a re-run."""
+    import shutil
+    if error.bag_created and bag_path is not None and Path(bag_path).is_dir():
+        shutil.rmtree(bag_path, ignore_errors=True)
+        print(f'flexjoint run: removed the empty bag {bag_path}', file=sys.stderr)
 
 
 def _watch(executor, progress, timeout_s, exit_codes) -> str:
@@ -366,6 +395,7 @@ def _run_processes(scenario_file, overrides_file, env, timeout_s) -> None:
         if killed:
             print(f'flexjoint run: killed {", ".join(killed)} after {GRACE_S:g} s; removed '
                   f'{len(removed)} shared-memory files', file=sys.stderr)
+    refuse_if_unstarted(failure, progress, {n: p.returncode for n, p in procs.items()})
     if failure:
         raise RunError(failure)
 
@@ -402,7 +432,7 @@ def _run_single_process(scenario_file, overrides_file, env, timeout_s) -> None:
                          lambda: {n: getattr(node, 'exit_code', None)
                                   for n, node in nodes.items()})
     except ParameterError as error:
-        failure = str(error)
+        raise RefusedRunError(f'{name}: {error}') from None
     except KeyboardInterrupt:
         failure = 'interrupted'
     finally:
