@@ -61,6 +61,7 @@ from ..ros import qos, topics
 from ..ros.convert import MessageError
 from ..ros.diagnostics import DropCounter
 from ..ros.lockstep import FOREIGN, MALFORMED, NEXT, OFF_PERIOD, Readiness, REPEAT, StepGate
+from ..ros.parameter_check import arguments_of, init_process, refuse_unknown_parameters
 from ..ros.parameters import ParameterError
 from ..ros.spin import make_executor, spin_for
 from ..ros.topics import JOINT_STATE_TYPE, WRENCH_TYPE
@@ -219,6 +220,8 @@ class BagRecorderNode(Node):
             custom = parse_custom_data(custom_yaml)
         except ValueError as error:
             raise ParameterError(f"parameter 'custom_data_yaml': {error}") from None
+        # before the bag exists: a refused name must not leave an empty bag behind
+        refuse_unknown_parameters(self, arguments_of(kwargs))
         # the run description this run publishes (the runner gives both the same text)
         self._run_info = custom.get(RUN_INFO_KEY)
         self._steps = None        # from run_state finished
@@ -521,7 +524,8 @@ class _StopSignals:
 
 def main(args=None) -> int:
     faulthandler.register(signal.SIGUSR1, all_threads=True)   # stacks of a stuck recorder
-    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    if not init_process(NODE_NAME, args, signal_handler_options=SignalHandlerOptions.NO):
+        return 2
     stop = _StopSignals()
     node = None
     executor = None

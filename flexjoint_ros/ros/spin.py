@@ -17,6 +17,7 @@ import rclpy
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.signals import uninstall_signal_handlers
 
+from .parameter_check import init_process, refuse_unknown_parameters
 from .parameters import ParameterError
 
 
@@ -89,12 +90,14 @@ def main_for(node_class, args=None) -> int:
     """Run one node class as a process: the body of each node module's ``main()``."""
     # `kill -USR1 <pid>` prints every thread's Python stack: what a stuck node is doing
     faulthandler.register(signal.SIGUSR1, all_threads=True)
-    rclpy.init(args=args)
+    if not init_process(node_class.NODE_NAME, args):
+        return 2
     stop = StopSignals()
     node = None
     code = 0
     try:
         node = node_class()
+        refuse_unknown_parameters(node, args)
         code = spin_nodes([node], make_executor(), stop=stop)
     except ParameterError as error:
         rclpy.logging.get_logger(node_class.NODE_NAME).fatal(str(error))

@@ -24,6 +24,7 @@ import yaml
 from .. import __version__
 from ..core.scenario import NODE_NAMES, node_parameters, parameter_files
 from ..ros import topics, transport
+from .preflight import check_run, NodeRefusedError, RefusedRunError
 
 GRACE_S = 5.0
 PROGRESS_PERIOD_S = 2.0
@@ -330,12 +331,17 @@ def run_graph(scenario_file=None, bag_path: Path = None, duration_s=None,
     env = transport.graph_environment(domain_id=lease.domain)
     # this process's own rclpy node (progress) joins the same domain
     transport.apply_to_this_process(env)
-    print(f'flexjoint run: ROS_DOMAIN_ID={lease.domain}, bag {bag_path}', file=sys.stderr)
     try:
+        # in the run's domain, before any process: a refusal is the only line printed
+        check_run(lambda node: node_arguments(node, scenario_file, overrides_file), bag_path)
+        print(f'flexjoint run: ROS_DOMAIN_ID={lease.domain}, bag {bag_path}', file=sys.stderr)
         if single_process:
             _run_single_process(scenario_file, overrides_file, env, timeout_s)
         else:
             _run_processes(scenario_file, overrides_file, env, timeout_s)
+    except NodeRefusedError as error:
+        discard_unstarted_bag(bag_path, error)
+        raise
     except RunError as error:
         missing = _incomplete_bag(bag_path)
         if missing and not isinstance(error, RunInterruptedError):
@@ -358,6 +364,29 @@ def _incomplete_bag(bag_path: Path) -> str:
         return ''
     return ''.join(f'; bag incomplete: {name} has {m["recorded"]} of {m["expected"]} samples'
                    for name, m in missing.items())
+
+
+def refuse_if_unstarted(failure, progress, codes: dict) -> None:
+    """
+    Raise NodeRefusedError if a node refused its parameters (status 2) before step 0.
+
+    A node exits 2 only for a bad parameter at start; the plant then never
+    announced ``running``, so the bag holds nothing of the run. A recorder that
+    refused (its bag path, say) created no bag: nothing may be removed then.
+    """
+    refused = [n for n, c in codes.items() if c == 2]
+    if failure and refused and not progress.state:
+        raise NodeRefusedError(
+            f'node {refused[0]} refused its parameters at start (exit status 2)',
+            bag_created=codes.get(RECORDER) != 2)
+
+
+def discard_unstarted_bag(bag_path: Path, error: NodeRefusedError) -> None:
+    """Remove the bag directory of a run refused before step 0: empty, it blocks a re-run."""
+    import shutil
+    if error.bag_created and bag_path is not None and Path(bag_path).is_dir():
+        shutil.rmtree(bag_path, ignore_errors=True)
+        print(f'flexjoint run: removed the empty bag {bag_path}', file=sys.stderr)
 
 
 def _watch(executor, progress, timeout_s, exit_codes) -> str:
@@ -438,6 +467,7 @@ def _run_processes(scenario_file, overrides_file, env, timeout_s) -> None:
         if killed:
             print(f'flexjoint run: killed {", ".join(killed)} after {GRACE_S:g} s; removed '
                   f'{len(removed)} shared-memory files', file=sys.stderr)
+    refuse_if_unstarted(failure, progress, {n: p.returncode for n, p in procs.items()})
     if failure:
         raise failure if isinstance(failure, RunError) else RunError(failure)
 
@@ -449,6 +479,7 @@ def _run_single_process(scenario_file, overrides_file, env, timeout_s) -> None:
     import rclpy
     from rclpy.context import Context
 
+    from ..ros.parameter_check import refuse_unknown_parameters
     from ..ros.parameters import ParameterError
     from ..ros.spin import make_executor
 
@@ -467,12 +498,14 @@ def _run_single_process(scenario_file, overrides_file, env, timeout_s) -> None:
                        if isinstance(c, type) and getattr(c, 'NODE_NAME', None) == name)
             nodes[name] = cls(context=context, use_global_arguments=False,
                               cli_args=node_arguments(name, scenario_file, overrides_file))
+            refuse_unknown_parameters(nodes[name], node_arguments(name, scenario_file,
+                                                                  overrides_file))
             executor.add_node(nodes[name])
         failure = _watch(executor, progress, timeout_s,
                          lambda: {n: getattr(node, 'exit_code', None)
                                   for n, node in nodes.items()})
     except ParameterError as error:
-        failure = str(error)
+        raise RefusedRunError(f'{name}: {error}') from None
     except KeyboardInterrupt:
         failure = RunInterruptedError(signal.SIGINT)
     except RunInterruptedError as stop:
