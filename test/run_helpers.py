@@ -27,3 +27,19 @@ def record(bag: Path, duration_s: float, *extra, timeout_s: float = 260, check=T
     if check:
         assert result.returncode == 0, result.stderr[-4000:]
     return bag, result
+
+
+_LEASES = []
+
+
+def leased_domain_id() -> int:
+    """
+    Return a DDS domain id held by this test process until it exits (a runner lease).
+
+    Ids computed from the pid collided with concurrent runs (another suite's runner
+    or test): a recorder then heard another graph's plant.
+    """
+    from flexjoint_ros.tools.runner import free_domain_id
+    lease = free_domain_id()
+    _LEASES.append(lease)
+    return lease.domain

@@ -9,7 +9,6 @@ SIGKILL after a grace period); the shared-memory files of a killed one are remov
 import fcntl
 import itertools
 import math
-import os
 from pathlib import Path
 import signal
 import subprocess
@@ -24,6 +23,7 @@ from rclpy.duration import Duration
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
+from run_helpers import leased_domain_id
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 import yaml
@@ -66,7 +66,7 @@ LATCHED = QoSProfile(depth=1, history=HistoryPolicy.KEEP_LAST,
 
 def unique_domain_id() -> int:
     # Distinct per test in this process, spread by pid across concurrent test runs.
-    return 20 + (os.getpid() * 7 + 11 * next(_domains)) % 200
+    return leased_domain_id()
 
 
 def _shm_files() -> set:

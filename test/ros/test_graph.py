@@ -15,7 +15,7 @@ import time
 
 import numpy as np
 import pytest
-from run_helpers import env as _env, record
+from run_helpers import env as _env, leased_domain_id, record
 import yaml
 
 from flexjoint_ros.bag import reader
@@ -130,7 +130,7 @@ print(len(stamps), stamps[0], stamps[-1],
 
 def test_external_subscriber_receives_every_estimate_in_order(tmp_path):
     """--wait-subscribers 1 holds step 0 until a cell controller has matched."""
-    domain = str(110 + os.getpid() % 60)
+    domain = str(leased_domain_id())
     env = dict(_env(), ROS_DOMAIN_ID=domain)
     # the cell controller keeps the middleware defaults of a ROS install (shared memory
     # and UDP, default discovery): it must find the graph without our profile

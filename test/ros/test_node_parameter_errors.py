@@ -12,8 +12,9 @@ import sys
 
 from conftest import node_cli_args, REPO
 import pytest
+from run_helpers import leased_domain_id
 
-DOMAIN_ID = str(150 + os.getpid() % 80)
+DOMAIN_ID = str(leased_domain_id())
 EXIT_TIMEOUT_S = 20.0
 
 

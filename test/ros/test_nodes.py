@@ -25,6 +25,7 @@ import numpy as np
 import pytest
 from rclpy.parameter import Parameter
 from rosgraph_msgs.msg import Clock as ClockMsg
+from run_helpers import leased_domain_id
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 import yaml
@@ -48,7 +49,7 @@ from flexjoint_ros.ros import qos, topics, transport
 from flexjoint_ros.ros.convert import joint_state, stamp_to_ns, wrench
 
 # One DDS domain per test module (read by rclpy.init), so parallel runs do not cross-talk.
-DOMAIN_ID = str(150 + os.getpid() % 80)
+DOMAIN_ID = str(leased_domain_id())
 os.environ['ROS_DOMAIN_ID'] = DOMAIN_ID
 transport.apply_to_this_process(transport.graph_environment())
 

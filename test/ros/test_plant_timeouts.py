@@ -11,6 +11,7 @@ from conftest import spin_until
 from geometry_msgs.msg import WrenchStamped
 import pytest
 from rclpy.parameter import Parameter
+from run_helpers import leased_domain_id
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 import yaml
@@ -20,7 +21,7 @@ from flexjoint_ros.nodes.plant_simulator import PlantSimulatorNode
 from flexjoint_ros.ros import qos, topics, transport
 from flexjoint_ros.ros.parameters import ParameterError
 
-os.environ['ROS_DOMAIN_ID'] = str(150 + os.getpid() % 80)
+os.environ['ROS_DOMAIN_ID'] = str(leased_domain_id())
 transport.apply_to_this_process(transport.graph_environment())
 
 BAD_VALUES = [('-1.0', 'must be >='), ('0.0', 'must be >='), ('.nan', 'finite'),

@@ -1,13 +1,12 @@
 """A node process stopped by SIGINT or SIGTERM mid-callback ends cleanly: no FATAL trace."""
 
-import os
 import signal
 import subprocess
 import sys
 import time
 
 import pytest
-from run_helpers import env, REPO
+from run_helpers import env, leased_domain_id, REPO
 
 # A node whose timer and subscription publish all the time, as the graph's nodes do mid-run,
 # so that the signal arrives while a callback is about to publish.
@@ -51,7 +50,7 @@ def test_a_node_stopped_while_its_callbacks_publish_leaves_no_trace(signum):
     for _ in range(3):   # the race is likely, not certain: three chances to lose it
         proc = subprocess.Popen([sys.executable, '-c', NODE], stdout=subprocess.PIPE,
                                 stderr=subprocess.PIPE, text=True, cwd=REPO,
-                                env=env(ROS_DOMAIN_ID=str(150 + os.getpid() % 40)))
+                                env=env(ROS_DOMAIN_ID=str(leased_domain_id())))
         assert proc.stdout.readline().strip() == 'busy'
         time.sleep(0.3)   # callbacks busy by now
         proc.send_signal(signum)
