@@ -174,6 +174,24 @@ def coriolis(model: RobotModel, q2: float, qd1: float, qd2: float) -> tuple:
     return -bs * (2.0 * qd1 * qd2 + qd2 * qd2), bs * qd1 * qd1
 
 
+def inverse_dynamics(model: RobotModel, q: tuple, qd: tuple, qdd: tuple) -> tuple:
+    """
+    Rigid link-side torque of eq. 2 without process force: D(q) qdd + H(q, qd) + f_q qd, N m.
+
+    The joint torque K (q_m - q) that moves the links along (q, qd, qdd) in free space.
+    """
+    d11, d12, d22 = inertia(model, q[1])
+    h1, h2 = coriolis(model, q[1], qd[0], qd[1])
+    return (d11 * qdd[0] + d12 * qdd[1] + h1 + model.fq1 * qd[0],
+            d12 * qdd[0] + d22 * qdd[1] + h2 + model.fq2 * qd[1])
+
+
+def jacobian_transpose_times(model: RobotModel, q: tuple, force: tuple) -> tuple:
+    """J(q)^T F of eq. 2: joint torques (N m) of a tool force F (N, base_link axes)."""
+    j11, j12, j21, j22 = jacobian(model, q[0], q[1])
+    return j11 * force[0] + j21 * force[1], j12 * force[0] + j22 * force[1]
+
+
 def forward_kinematics_array(model: RobotModel, q: np.ndarray) -> np.ndarray:
     """Eq. 1 over a history: q of shape (n, 2) in rad to tool positions (n, 2) in m."""
     q = np.asarray(q, dtype=float)

@@ -14,6 +14,7 @@ import yaml
 
 from . import validation as check
 from .controller import ControllerParams
+from .correction import CorrectionParams
 from .milling import MillingParams, Workpiece
 from .observer import ObserverParams
 from .robot import RobotParams
@@ -79,6 +80,7 @@ def read_parameter_file(path) -> dict:
 # The parameter groups that are fields of one core dataclass, in every node that declares
 # them (``declare_dataclass``): a name under such a prefix that is no field is a typo.
 GROUPS = {'robot': RobotParams, 'controller': ControllerParams, 'observer': ObserverParams,
+          'correction': CorrectionParams,
           'path': LinePath, 'workpiece': Workpiece, 'milling': MillingParams}
 
 
@@ -131,6 +133,7 @@ class Scenario:
     name: str = 'paper_milling'
     robot: RobotParams = field(default_factory=RobotParams)
     controller: ControllerParams = field(default_factory=ControllerParams)
+    correction: CorrectionParams = field(default_factory=CorrectionParams)
     observer: ObserverParams = field(default_factory=ObserverParams)
     observer_robot: RobotParams = field(default_factory=RobotParams)
     path: LinePath = field(default_factory=LinePath)
@@ -148,7 +151,8 @@ class Scenario:
         check.choice('encoder_case', self.encoder_case, tuple(ENCODER_CASES))
         check.scalar('control_period_s', self.control_period_s, positive=True)
         check.scalar('duration_s', self.duration_s, nonnegative=True)
-        for part in (self.robot, self.controller, self.observer, self.observer_robot,
+        for part in (self.robot, self.controller, self.correction, self.observer,
+                     self.observer_robot,
                      self.path, self.workpiece, self.milling):
             part.validate()
         return self
@@ -206,6 +210,7 @@ def scenario_from_parameters(params: dict, name: str = None, overrides: dict = N
         name=str(name or plant.get('scenario.name', 'scenario')),
         robot=RobotParams.from_dict(section(plant, 'robot')),
         controller=ControllerParams.from_dict(section(controller, 'controller')),
+        correction=CorrectionParams.from_dict(section(controller, 'correction')),
         observer=ObserverParams.from_dict(section(observer, 'observer')),
         observer_robot=RobotParams.from_dict(section(observer, 'robot')),
         path=LinePath.from_dict(section(controller, 'path')),

@@ -17,6 +17,7 @@ import math
 import numpy as np
 
 from .controller import CascadeController, gains_from_bandwidths
+from .correction import PathCorrection
 from .encoder import EncoderQuantizer
 from .milling import MillingModel, MillingParams, Workpiece
 from .observer import HighGainObserver, ObserverParams
@@ -113,6 +114,8 @@ def simulate(scenario: Scenario, n_steps: int = None, progress=None,
     path = scenario.path
     substeps = scenario.plant_substeps
 
+    # the tool-path correction uses the controller's model (robot.yaml, as the node does)
+    correction = PathCorrection(scenario.correction, model, path)
     x = initial_state_of_path(model, scenario.path)
     rows = []
     gamma_prev = (0.0, 0.0)
@@ -125,9 +128,15 @@ def simulate(scenario: Scenario, n_steps: int = None, progress=None,
         else:
             observer.step(q_meas, qd_meas, gamma_prev, dt_s)
         q_hat, qd_hat, f_hat = observer.estimate()
-        q_ref, qd_ref = joint_reference(model, path, t_s)
-        gamma = controller.step(q_ref, qd_ref, q_meas, qd_meas, dt_s)
         force = process(*tool_point(model, (x[0], x[1]), (x[2], x[3])))
+        if correction.active:
+            # step k's estimate (or true force): the graph's controller waits for it
+            source = correction_source(correction.params.mode, f_hat, force)
+            q_mref, qd_mref, q_ref, qd_ref = correction.references(t_s, source, dt_s)
+        else:
+            q_ref, qd_ref = joint_reference(model, path, t_s)
+            q_mref, qd_mref = q_ref, qd_ref
+        gamma = controller.step(q_mref, qd_mref, q_meas, qd_meas, dt_s)
         rows.append((stamp_ns, x, q_meas, qd_meas, gamma, force, q_ref, qd_ref,
                      q_hat, qd_hat, f_hat))
         x = plant_step(model, x, gamma, force, dt_s, substeps)
@@ -135,6 +144,15 @@ def simulate(scenario: Scenario, n_steps: int = None, progress=None,
         if progress is not None and k % 10000 == 0:
             progress(k, n_steps)
     return _to_history(rows)
+
+
+def correction_source(mode: str, estimated_force: tuple, true_force: tuple):
+    """Return the force a correction mode feeds forward: the estimate, the truth, or None."""
+    if mode == 'estimated':
+        return estimated_force
+    if mode == 'truth':
+        return true_force
+    return None
 
 
 def _to_history(rows: list) -> History:

@@ -100,3 +100,25 @@ def joint_reference(model: RobotModel, path: LinePath, t_s: float) -> tuple:
     j11, j12, j21, j22 = jacobian(model, q1, q2)
     det = j11 * j22 - j12 * j21
     return (q1, q2), ((j22 * xd - j12 * yd) / det, (j11 * yd - j21 * xd) / det)
+
+
+def joint_reference_with_acceleration(model: RobotModel, path: LinePath, t_s: float) -> tuple:
+    """
+    (q_ref, qd_ref, qdd_ref) at ``t_s``: qdd = J^-1 (a - Jdot qd), from the line's acceleration.
+
+    q_ref and qd_ref are those of :func:`joint_reference`, bit for bit.
+    """
+    q, qd = joint_reference(model, path, t_s)
+    _, _, sdd = path.arc_length(t_s)
+    ex, ey = path.line_direction
+    q1, q2 = q
+    w1, w12 = qd[0], qd[0] + qd[1]
+    c1, s1 = math.cos(q1), math.sin(q1)
+    c12, s12 = math.cos(q1 + q2), math.sin(q1 + q2)
+    # Jdot qd of eq. 1's Jacobian: the centripetal acceleration of the tool
+    jdx = -model.l1 * c1 * w1 * w1 - model.l2 * c12 * w12 * w12
+    jdy = -model.l1 * s1 * w1 * w1 - model.l2 * s12 * w12 * w12
+    ax, ay = sdd * ex - jdx, sdd * ey - jdy
+    j11, j12, j21, j22 = jacobian(model, q1, q2)
+    det = j11 * j22 - j12 * j21
+    return q, qd, ((j22 * ax - j12 * ay) / det, (j11 * ay - j21 * ax) / det)

@@ -1,17 +1,22 @@
 """
-axis_controller: both axes' cascade controllers (eqs. 37-38, Fig. 6).
+axis_controller: both axes' cascade controllers (eqs. 37-38, Fig. 6) and the path correction.
 
 Subscribes motor_encoder/joint_states; for the measurement stamped t_k it
 computes the joint references at t_k (inverse kinematics of the tool line)
 and the rotor torques, and publishes axis_controller/motor_torque stamped t_k
 (position = q_ref, velocity = qd_ref, effort = gamma_m). With
-``wait_for_estimate`` it also waits for observer/joint_states stamped t_k
-before answering (the room left for the tool-path correction).
+``correction.mode`` ``estimated`` (``truth``) it first waits for
+estimated_wrench (process_force/wrench) stamped t_k and servoes the motors to
+the corrected references of core/correction.py, so that the link, not the
+motor, follows the path. With ``wait_for_estimate`` it also waits for
+observer/joint_states stamped t_k before answering.
 """
 
+from geometry_msgs.msg import WrenchStamped
 from sensor_msgs.msg import JointState
 
 from ..core.controller import CascadeController, ControllerParams, gains_from_bandwidths
+from ..core.correction import CorrectionParams, PathCorrection
 from ..core.robot import RobotModel
 from ..core.timebase import ns_to_s
 from ..core.trajectory import joint_reference, LinePath
@@ -25,6 +30,8 @@ from .base import GraphNode
 class AxisControllerNode(GraphNode):
     NODE_NAME = 'axis_controller'
     EXPECTED_SUBSCRIBERS = {topics.MOTOR_TORQUE: 3}
+    # the force each correction mode feeds forward (core.simulation.correction_source)
+    FORCE_TOPICS = {'estimated': topics.ESTIMATED_WRENCH, 'truth': topics.PROCESS_WRENCH}
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
@@ -45,7 +52,12 @@ class AxisControllerNode(GraphNode):
         self.param_log = ParameterChangeLog(self, lambda: (
             self.pending_measurement[0] if self.pending_measurement is not None
             else self.gates[topics.ENCODER_JOINT_STATES].next_ns))
-        RuntimeUpdates(self, {'controller': (ControllerParams, self.apply_gains)},
+        self.correction = PathCorrection(
+            build('correction', CorrectionParams,
+                  declare_dataclass(self, 'correction', CorrectionParams())),
+            self.model, self.path)
+        RuntimeUpdates(self, {'controller': (ControllerParams, self.apply_gains),
+                              'correction': (CorrectionParams, self.correction.set_params)},
                        self.param_log.on_applied)
         self.pending_measurement = None
         self.estimate_stamp_ns = None
@@ -55,6 +67,16 @@ class AxisControllerNode(GraphNode):
         self.sub = self.step_subscription(JointState, topics.ENCODER_JOINT_STATES,
                                           self.on_measurement, qos.STEP)
         subs = {topics.ENCODER_JOINT_STATES: self.sub}
+        # The correction's forces, read whatever the mode (it may change at runtime) so
+        # that their gates stay in step: the estimate and the truth of each step.
+        # Ready once the mode's own force has a publisher (the other is not awaited).
+        self.forces = {}
+        for mode, topic in self.FORCE_TOPICS.items():
+            self.step_gate(topic)
+            sub = self.step_subscription(
+                WrenchStamped, topic, lambda data, t=topic: self.on_force(t, data), qos.DEEP)
+            if mode == self.correction.params.mode:
+                subs[topic] = sub
         if self.wait_for_estimate:
             self.step_gate(topics.OBSERVER_JOINT_STATES)
             self.est_sub = self.step_subscription(JointState, topics.OBSERVER_JOINT_STATES,
@@ -79,6 +101,13 @@ class AxisControllerNode(GraphNode):
         self.pending_measurement = read
         self._answer()
 
+    def on_force(self, topic: str, msg) -> None:
+        step = self.read_step_wrench(msg, topic)
+        if step is not None and step[0]:
+            # step k's force arrives once; step k+1's needs step k's torque first
+            self.forces[topic] = step[1]
+            self._answer()
+
     def on_estimate(self, msg) -> None:
         step = self.read_step_joint_state(msg, topics.OBSERVER_JOINT_STATES)
         if step is not None and step[0]:
@@ -94,9 +123,21 @@ class AxisControllerNode(GraphNode):
             # The estimate of step k is available here for a correction of the
             # references; the control law of the paper does not use it.
             return
+        correction = self.correction
+        force = None
+        if correction.params.needs_force:
+            stamp_and_force = self.forces.get(self.FORCE_TOPICS[correction.params.mode])
+            if stamp_and_force is None or stamp_and_force[0] != stamp_ns:
+                return
+            force = stamp_and_force[1]
         self.pending_measurement = None
-        q_ref, qd_ref = joint_reference(self.model, self.path, ns_to_s(stamp_ns))
-        gamma = self.controller.step(q_ref, qd_ref, q_m, qd_m, self.dt_s)
+        t_s = ns_to_s(stamp_ns)
+        if correction.active:
+            q_mref, qd_mref, q_ref, qd_ref = correction.references(t_s, force, self.dt_s)
+        else:
+            q_ref, qd_ref = joint_reference(self.model, self.path, t_s)
+            q_mref, qd_mref = q_ref, qd_ref
+        gamma = self.controller.step(q_mref, qd_mref, q_m, qd_m, self.dt_s)
         self.last_output = self.joint_state_bytes(stamp_ns, q_ref, qd_ref, gamma)
         self.pub.publish(self.last_output)
 

@@ -26,7 +26,8 @@ from .base import GraphNode
 
 class ObserverNode(GraphNode):
     NODE_NAME = 'observer'
-    EXPECTED_SUBSCRIBERS = {topics.OBSERVER_JOINT_STATES: 1, topics.ESTIMATED_WRENCH: 1}
+    # estimated_wrench: the recorder and the axis controller (its correction)
+    EXPECTED_SUBSCRIBERS = {topics.OBSERVER_JOINT_STATES: 1, topics.ESTIMATED_WRENCH: 2}
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
@@ -44,6 +45,7 @@ class ObserverNode(GraphNode):
         self.measurements = deque()
         self.torques = deque()
         self.next_stamp_ns = 0
+        self.last_estimate = None      # (stamp_ns, joint state bytes, wrench bytes)
         self.est_pub = self.create_publisher(JointState, topics.OBSERVER_JOINT_STATES,
                                              qos.DEEP)
         self.wrench_pub = self.create_publisher(WrenchStamped, topics.ESTIMATED_WRENCH,
@@ -66,11 +68,17 @@ class ObserverNode(GraphNode):
         self.core = self.core.retuned(params)
 
     def on_measurement(self, msg) -> None:
-        # a repeated step (resent) was estimated already: nothing to do
         step = self.read_step_joint_state(msg, topics.ENCODER_JOINT_STATES)
-        if step is not None and step[0]:
+        if step is None:
+            return
+        if step[0]:
             self.measurements.append(step[1])
             self._advance()
+        elif self.last_estimate is not None and self.last_estimate[0] == step[1][0]:
+            # a resent step: its estimate again from cache (a corrected controller may be
+            # waiting for it), never a second integration
+            self.est_pub.publish(self.last_estimate[1])
+            self.wrench_pub.publish(self.last_estimate[2])
 
     def on_torque(self, msg) -> None:
         step = self.read_step_joint_state(msg, topics.MOTOR_TORQUE)
@@ -97,8 +105,10 @@ class ObserverNode(GraphNode):
     def _publish(self, stamp_ns: int, q_m) -> None:
         q_hat, qd_hat, f_hat = self.core.estimate()
         torque = (self.model.k1 * (q_m[0] - q_hat[0]), self.model.k2 * (q_m[1] - q_hat[1]))
-        self.est_pub.publish(self.joint_state_bytes(stamp_ns, q_hat, qd_hat, torque))
-        self.wrench_pub.publish(self.wrench_bytes(stamp_ns, f_hat))
+        self.last_estimate = (stamp_ns, self.joint_state_bytes(stamp_ns, q_hat, qd_hat, torque),
+                              self.wrench_bytes(stamp_ns, f_hat))
+        self.est_pub.publish(self.last_estimate[1])
+        self.wrench_pub.publish(self.last_estimate[2])
 
 
 def main(args=None):

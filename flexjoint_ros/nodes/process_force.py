@@ -23,7 +23,8 @@ from .base import GraphNode
 
 class ProcessForceNode(GraphNode):
     NODE_NAME = 'process_force'
-    EXPECTED_SUBSCRIBERS = {topics.PROCESS_WRENCH: 2}
+    # the plant, the recorder and the axis controller (its truth correction)
+    EXPECTED_SUBSCRIBERS = {topics.PROCESS_WRENCH: 3}
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)

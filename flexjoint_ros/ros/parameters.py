@@ -36,6 +36,11 @@ DESCRIPTIONS = {
     'force_bound_n': 'F_m: bound on ||F|| (eq. 34)',
     'jacobian_bound_m': 'bound on ||J^T|| (eq. 34); F_s = bound * F_m',
     'substeps': 'RK4 steps per control period',
+    'mode': 'tool-path correction: none (the paper loop) | estimated (from the observer) | '
+            'truth (from the true force: an upper bound for comparison)',
+    'force_filter_rad_s': 'first-order low-pass on the fed-forward force, rad/s (eq. C2)',
+    'blend_s': 'ramp time of a correction switched on or off at runtime (bumpless), s',
+    'inverse_dynamics': 'feed the rigid-body inverse dynamics of the reference forward too',
     'line_origin_m': 'start of the tool line in base_link, m',
     'line_direction': 'unit feed direction of the tool line in base_link',
     'length_m': 'length of the tool line',

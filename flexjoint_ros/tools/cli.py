@@ -10,6 +10,9 @@ from pathlib import Path
 import sys
 import time
 
+from ..core.correction import CORRECTION_MODES
+from ..core.scenario import ENCODER_CASES
+
 
 def _progress(step: int, n_steps: int, started=[None]) -> None:  # noqa: B006 - a timer
     now = time.monotonic()
@@ -26,8 +29,14 @@ def cmd_paper_table(args) -> int:
     from ..core.simulation import simulate
     from .analysis import format_table, paper_table
 
-    overrides = {'duration_s': args.duration} if args.duration else None
-    scenario = load_scenario(args.scenario, overrides)
+    overrides = {'duration_s': args.duration} if args.duration else {}
+    if args.case:
+        overrides['encoder_case'] = args.case
+    scenario = load_scenario(args.scenario, overrides or None)
+    if args.correction:
+        from dataclasses import replace
+        scenario = replace(scenario, correction=replace(scenario.correction,
+                                                        mode=args.correction)).validate()
     history = simulate(scenario, progress=None if args.json else _progress)
     table = paper_table(history, scenario)
     if args.json:
@@ -103,7 +112,7 @@ def cmd_run(args) -> int:
     bag.parent.mkdir(parents=True, exist_ok=True)
     try:
         run_graph(args.scenario, bag, args.duration, args.single_process, args.domain_id,
-                  args.wait_subscribers, args.timeout)
+                  args.wait_subscribers, args.timeout, correction=args.correction)
     except RunError as error:
         print(f'flexjoint run: {error}', file=sys.stderr)
         return error.exit_status
@@ -210,6 +219,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument('--json', action='store_true', help='print the table as JSON')
     p.add_argument('--duration', type=float, default=None, help='simulated seconds')
     p.add_argument('--plots', type=Path, default=None, help='directory for the PNG figures')
+    p.add_argument('--correction', choices=CORRECTION_MODES, default=None,
+                   help="tool-path correction of the closed loop (default: the scenario's, none)")
+    p.add_argument('--case', choices=ENCODER_CASES, default=None,
+                   help="measurements of the closed loop (default: the scenario's, "
+                   "quantized_exact_speed); the other cases are observer passes")
     p.set_defaults(func=cmd_paper_table)
 
     p = sub.add_parser('run', help='run the node graph, record a bag, print the table')
@@ -224,6 +238,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument('--wait-subscribers', type=int, default=0, metavar='N',
                    help='hold step 0 until N external subscribers match /estimated_wrench')
     p.add_argument('--timeout', type=float, default=None, help='wall-clock limit, s')
+    p.add_argument('--correction', choices=CORRECTION_MODES, default=None,
+                   help='tool-path correction: none (the paper loop), estimated (from the '
+                   'observer), truth (from the true force: a bound); default none')
     p.add_argument('--json', action='store_true', help='print the table as JSON')
     p.add_argument('--no-report', action='store_true', help='write no figures')
     p.set_defaults(func=cmd_run)

@@ -164,16 +164,19 @@ def recorded_topics() -> list:
             for name, msgtype in topics.RECORDED]
 
 
-def build_run(scenario_file, bag_path: Path, duration_s, wait_subscribers: int) -> tuple:
+def build_run(scenario_file, bag_path: Path, duration_s, wait_subscribers: int,
+              correction: str = None) -> tuple:
     """Write the runner's parameter overrides; return (overrides file, run_info YAML)."""
     overrides = {}
+    if correction is not None:
+        overrides['axis_controller'] = {'correction.mode': str(correction)}
     plant = {'run_info_yaml': ''}
     if duration_s:
         plant['scenario.duration_s'] = float(duration_s)
     overrides['plant_simulator'] = plant
     overrides['observer'] = {'expected_subscribers': [
         f'{topics.OBSERVER_JOINT_STATES}=1',
-        f'{topics.ESTIMATED_WRENCH}={1 + int(wait_subscribers)}']}
+        f'{topics.ESTIMATED_WRENCH}={2 + int(wait_subscribers)}']}
     tmp = Path(tempfile.mkdtemp(prefix='flexjoint_run_'))
     path = tmp / 'runner.yaml'
 
@@ -190,6 +193,7 @@ def build_run(scenario_file, bag_path: Path, duration_s, wait_subscribers: int) 
         'scenario_file': str(scenario_file or 'config/scenario_paper.yaml'),
         'package_version': __version__,
         'node_parameters': params,
+        'correction': correction_note(params['axis_controller'].get('correction.mode', 'none')),
     }, sort_keys=True)
     plant['run_info_yaml'] = info
     overrides[RECORDER] = {
@@ -199,6 +203,15 @@ def build_run(scenario_file, bag_path: Path, duration_s, wait_subscribers: int) 
                                             'flexjoint_ros.version': __version__})}
     write()
     return path, info
+
+
+def correction_note(mode: str) -> dict:
+    """Return the run's tool-path correction as run_info states it (``truth`` as a bound)."""
+    note = {'mode': mode}
+    if mode == 'truth':
+        note['upper_bound'] = ('corrected from the true process force, which a real cell does '
+                               'not have: a bound to measure the estimate against')
+    return note
 
 
 def node_arguments(node: str, scenario_file, overrides_file: Path) -> list:
@@ -319,9 +332,11 @@ def terminate_children(procs: dict) -> list:
 
 def run_graph(scenario_file=None, bag_path: Path = None, duration_s=None,
               single_process: bool = False, domain_id: int = None,
-              wait_subscribers: int = 0, timeout_s: float = None) -> Path:
+              wait_subscribers: int = 0, timeout_s: float = None,
+              correction: str = None) -> Path:
     """Run the graph and return the bag directory; RunError names what failed."""
-    overrides_file, _ = build_run(scenario_file, bag_path, duration_s, wait_subscribers)
+    overrides_file, _ = build_run(scenario_file, bag_path, duration_s, wait_subscribers,
+                                  correction)
     if domain_id is None:
         lease = free_domain_id()
     else:
