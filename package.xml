@@ -23,6 +23,7 @@
   <exec_depend>rcl_interfaces</exec_depend>
   <!-- From pip, not rosdep: rosbags, mcap, mcap-ros2-support (README). -->
   <exec_depend>python3-numpy</exec_depend>
+  <exec_depend>python3-scipy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
 

@@ -91,6 +91,64 @@ def tool_point(model: RobotModel, q: tuple, qd: tuple) -> tuple:
             model.l1 * c1 * qd1 + model.l2 * c12 * w12)
 
 
+class ClosedLoop:
+    """
+    The closed loop's parts and state at step k; :meth:`step` runs step k (module docstring).
+
+    State is explicit so that a run can be stopped, copied and perturbed at a step
+    (core/linearization.py): the plant state ``x``, the controller's integrators,
+    the observer, the correction's filter, the torque of step k-1.
+    """
+
+    def __init__(self, scenario: Scenario, observer_params: ObserverParams = None):
+        scenario.validate()
+        self.scenario = scenario
+        self.model = model = RobotModel(scenario.robot)
+        self.dt_ns = period_ns(scenario.control_period_s)
+        self.dt_s = ns_to_s(self.dt_ns)
+        self.encoder = make_encoder(scenario)
+        self.controller = CascadeController(
+            gains_from_bandwidths(scenario.controller, scenario.robot),
+            scenario.robot.gear_ratios, scenario.robot.torque_constants_nm_per_v)
+        self.process = make_process_force(scenario.process_model, scenario.milling,
+                                          scenario.workpiece)
+        self.observer = HighGainObserver(observer_params or scenario.observer,
+                                         RobotModel(scenario.observer_robot))
+        # the tool-path correction uses the controller's model (robot.yaml, as the node does)
+        self.correction = PathCorrection(scenario.correction, model, scenario.path)
+        self.x = initial_state_of_path(model, scenario.path)
+        self.gamma_prev = (0.0, 0.0)
+        self.k = 0
+
+    def step(self) -> tuple:
+        """Run step k; return its row (stamp_ns, x, q_meas, qd_meas, gamma, F, q_ref, ...)."""
+        model, dt_s, x, k = self.model, self.dt_s, self.x, self.k
+        stamp_ns = k * self.dt_ns
+        t_s = ns_to_s(stamp_ns)
+        q_meas, qd_meas = self.encoder.step((x[4], x[5]), (x[6], x[7]), dt_s)
+        observer = self.observer
+        if k == 0:
+            observer.reset(q_meas, qd_meas)
+        else:
+            observer.step(q_meas, qd_meas, self.gamma_prev, dt_s)
+        q_hat, qd_hat, f_hat = observer.estimate()
+        force = self.process(*tool_point(model, (x[0], x[1]), (x[2], x[3])))
+        correction = self.correction
+        if correction.active:
+            # step k's estimate (or true force): the graph's controller waits for it
+            source = correction_source(correction.params.mode, f_hat, force)
+            q_mref, qd_mref, q_ref, qd_ref = correction.references(t_s, source, dt_s)
+        else:
+            q_ref, qd_ref = joint_reference(model, self.scenario.path, t_s)
+            q_mref, qd_mref = q_ref, qd_ref
+        gamma = self.controller.step(q_mref, qd_mref, q_meas, qd_meas, dt_s)
+        self.x = plant_step(model, x, gamma, force, dt_s, self.scenario.plant_substeps)
+        self.gamma_prev = gamma
+        self.k = k + 1
+        return (stamp_ns, x, q_meas, qd_meas, gamma, force, q_ref, qd_ref,
+                q_hat, qd_hat, f_hat)
+
+
 def simulate(scenario: Scenario, n_steps: int = None, progress=None,
              observer_params: ObserverParams = None) -> History:
     """
@@ -98,49 +156,13 @@ def simulate(scenario: Scenario, n_steps: int = None, progress=None,
 
     ``progress(step, n_steps)`` is called every 10,000 steps if given.
     """
-    scenario.validate()
-    model = RobotModel(scenario.robot)
-    observer_model = RobotModel(scenario.observer_robot)
-    dt_ns = period_ns(scenario.control_period_s)
-    dt_s = ns_to_s(dt_ns)
+    loop = ClosedLoop(scenario, observer_params)
     if n_steps is None:
-        n_steps = int(round(scenario.run_duration_s / dt_s)) + 1
-    encoder = make_encoder(scenario)
-    controller = CascadeController(gains_from_bandwidths(scenario.controller, scenario.robot),
-                                   scenario.robot.gear_ratios,
-                                   scenario.robot.torque_constants_nm_per_v)
-    process = make_process_force(scenario.process_model, scenario.milling, scenario.workpiece)
-    observer = HighGainObserver(observer_params or scenario.observer, observer_model)
-    path = scenario.path
-    substeps = scenario.plant_substeps
-
-    # the tool-path correction uses the controller's model (robot.yaml, as the node does)
-    correction = PathCorrection(scenario.correction, model, path)
-    x = initial_state_of_path(model, scenario.path)
+        n_steps = int(round(scenario.run_duration_s / loop.dt_s)) + 1
     rows = []
-    gamma_prev = (0.0, 0.0)
+    step = loop.step
     for k in range(n_steps):
-        stamp_ns = k * dt_ns
-        t_s = ns_to_s(stamp_ns)
-        q_meas, qd_meas = encoder.step((x[4], x[5]), (x[6], x[7]), dt_s)
-        if k == 0:
-            observer.reset(q_meas, qd_meas)
-        else:
-            observer.step(q_meas, qd_meas, gamma_prev, dt_s)
-        q_hat, qd_hat, f_hat = observer.estimate()
-        force = process(*tool_point(model, (x[0], x[1]), (x[2], x[3])))
-        if correction.active:
-            # step k's estimate (or true force): the graph's controller waits for it
-            source = correction_source(correction.params.mode, f_hat, force)
-            q_mref, qd_mref, q_ref, qd_ref = correction.references(t_s, source, dt_s)
-        else:
-            q_ref, qd_ref = joint_reference(model, path, t_s)
-            q_mref, qd_mref = q_ref, qd_ref
-        gamma = controller.step(q_mref, qd_mref, q_meas, qd_meas, dt_s)
-        rows.append((stamp_ns, x, q_meas, qd_meas, gamma, force, q_ref, qd_ref,
-                     q_hat, qd_hat, f_hat))
-        x = plant_step(model, x, gamma, force, dt_s, substeps)
-        gamma_prev = gamma
+        rows.append(step())
         if progress is not None and k % 10000 == 0:
             progress(k, n_steps)
     return _to_history(rows)
