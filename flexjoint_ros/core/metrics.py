@@ -80,6 +80,10 @@ def tracking_metrics(t_s, q_true, q_ref, along, across, window) -> dict:
         'q_track_err_max_rad': np.abs(q_ref[m] - q_true[m]).max(axis=0).tolist(),
         'tool_err_along_max_m': float(np.abs(along[m]).max()),
         'tool_err_across_max_m': float(np.abs(across[m]).max()),
+        'tool_err_along_rms_m': float(np.sqrt(np.mean(along[m] ** 2))),
+        'tool_err_across_rms_m': float(np.sqrt(np.mean(across[m] ** 2))),
+        'tool_err_along_mean_m': float(np.mean(along[m])),
+        'tool_err_across_mean_m': float(np.mean(across[m])),
     }
 
 

@@ -74,6 +74,7 @@ def paper_table(history: History, scenario: Scenario, cases=CASES, changes=()) -
     x = history.state
     along, across = metrics.tool_errors(model, x[:, :2], scenario.path, t_s)
     out = {'scenario': scenario.name, 'closed_loop_case': scenario.encoder_case,
+           'correction': scenario.correction.mode,
            'windows': windows, 'cases': {}, 'sources': {}}
     if changes:
         out['parameter_changes'] = list(changes)
@@ -111,8 +112,12 @@ def _fmt(value) -> str:
 
 def format_table(table: dict) -> str:
     """Human-readable table: ours beside each figure the paper states."""
+    correction = table.get('correction', 'none')
+    loop = {'none': "the paper's loop (no tool-path correction)",
+            'estimated': 'tool-path correction from the estimates',
+            'truth': 'tool-path correction from the TRUE force (an upper bound)'}[correction]
     lines = [f"scenario {table['scenario']}, closed loop with {table['closed_loop_case']} "
-             'measurements; per-axis values as axis1 / axis2']
+             f'measurements, {loop}; per-axis values as axis1 / axis2']
     if 'steady_force_n' in table:
         f = table['steady_force_n']
         lines.append(f"steady cut force  F_x {f['x']:8.2f} N   F_y {f['y']:8.2f} N   "
@@ -133,11 +138,13 @@ def format_table(table: dict) -> str:
                          f"{_fmt(row['qd_err_max_rad_s']):>19s} "
                          f"{row['force_err_max_n']:11.3g} {row['force_err_rms_n']:11.3g}  {ref}")
     first = next(iter(table['cases'].values()))
-    lines += ['', 'tracking (closed loop; identical for every observer case)']
+    lines += ['', f'tracking (closed loop, correction {correction}; identical for every '
+              'observer case)']
     for name, row in first.items():
         lines.append(
             f"  {name:11s} joint {_fmt(row['q_track_err_max_rad'])} rad   tool along "
-            f"{row['tool_err_along_max_m']:.2e} m  across {row['tool_err_across_max_m']:.2e} m"
+            f"{row['tool_err_along_max_m']:.2e} m (rms {row['tool_err_along_rms_m']:.1e})  "
+            f"across {row['tool_err_across_max_m']:.2e} m (rms {row['tool_err_across_rms_m']:.1e})"
             f"   (paper: {PAPER['tool_err_along']:.0e} along, {PAPER['tool_err_across']:.0e} "
             'across, rad in text / m in Fig. 8)')
     return '\n'.join(lines)

@@ -1,0 +1,124 @@
+"""
+The tool-path correction in the axis controller node and through the graph (issue 9).
+
+The node against the core's correction and cascade, fed by a probe; a bad mode
+refused by name at start and at runtime; the graph's bag with the correction on
+equal to the core loop bit for bit, and run_info marking the truth bound.
+"""
+
+from dataclasses import replace
+import os
+import signal
+import subprocess
+import sys
+
+from conftest import node_cli_args, REPO, spin_for, spin_until
+from geometry_msgs.msg import WrenchStamped
+import numpy as np
+import pytest
+from rclpy.parameter import Parameter
+from run_helpers import record
+from test_nodes import _controller_io, DOMAIN_ID, DT_NS, DT_S, MODEL, NAMES, SCENARIO
+
+from flexjoint_ros.core.controller import CascadeController, gains_from_bandwidths
+from flexjoint_ros.core.correction import PathCorrection
+from flexjoint_ros.core.metrics import tool_errors
+from flexjoint_ros.core.simulation import simulate
+from flexjoint_ros.core.timebase import ns_to_s
+from flexjoint_ros.core.trajectory import joint_reference
+from flexjoint_ros.ros import qos, topics
+from flexjoint_ros.ros.convert import joint_state, stamp_to_ns, wrench
+from flexjoint_ros.tools.analysis import windows_of
+from flexjoint_ros.tools.bagdata import history_of, run_info, scenario_of
+
+FIELDS = ('stamp_ns', 'state', 'measured_q_m', 'measured_qd_m', 'gamma_m', 'force', 'q_ref',
+          'qd_ref', 'est_q', 'est_qd', 'est_force')
+
+
+@pytest.mark.parametrize('mode, topic', [('estimated', topics.ESTIMATED_WRENCH),
+                                         ('truth', topics.PROCESS_WRENCH)])
+def test_controller_waits_for_the_force_of_the_step_and_corrects_like_the_core(
+        make_node, probe, executor, mode, topic):
+    forces = probe.publisher(WrenchStamped, topic, qos.DEEP)
+    node, measurements, torques, _ = _controller_io(make_node, probe, executor,
+                                                    f'correction.mode:={mode}')
+    robot = SCENARIO.robot
+    core = CascadeController(gains_from_bandwidths(SCENARIO.controller, robot),
+                             robot.gear_ratios, robot.torque_constants_nm_per_v)
+    correction = PathCorrection(replace(SCENARIO.correction, mode=mode), MODEL,
+                                SCENARIO.path)
+    for k in range(5):
+        t_s = ns_to_s(k * DT_NS)
+        q_ref, _ = joint_reference(MODEL, SCENARIO.path, t_s)
+        q_m, qd_m = (q_ref[0] + 2e-4, q_ref[1] - 1e-4), (0.01, -0.02)
+        force = (-20.0 - k, 55.0 + 2 * k)
+        measurements.publish(joint_state(k * DT_NS, NAMES, q_m, qd_m, (0.0, 0.0)))
+        spin_for(executor, 0.15)
+        assert len(torques) == k, f'step {k} answered before its force'
+        forces.publish(wrench(k * DT_NS, force, 'tool0'))
+        assert spin_until(executor, lambda: len(torques) == k + 1), f'no torque for {k}'
+        q_mref, qd_mref, q_ref, qd_ref = correction.references(t_s, force, DT_S)
+        msg = torques[-1]
+        assert stamp_to_ns(msg.header.stamp) == k * DT_NS
+        assert tuple(msg.effort) == core.step(q_mref, qd_mref, q_m, qd_m, DT_S)
+        # the message carries the link references, as without the correction
+        assert tuple(msg.position) == q_ref and tuple(msg.velocity) == qd_ref
+    assert q_mref != q_ref, 'the correction moved the motor reference'
+
+
+def test_a_bad_correction_at_runtime_is_refused_and_a_good_one_taken(
+        make_node, probe, executor):
+    node, _, _, _ = _controller_io(make_node, probe, executor)
+    result = node.set_parameters([Parameter('correction.mode', value='estimate')])[0]
+    assert not result.successful and 'mode' in result.reason
+    result = node.set_parameters([Parameter('correction.force_filter_rad_s', value=-5.0)])[0]
+    assert not result.successful and 'force_filter_rad_s' in result.reason
+    assert node.correction.params.mode == 'none'
+    result = node.set_parameters([Parameter('correction.mode', value='estimated')])[0]
+    assert result.successful, result.reason
+    assert node.correction.params.mode == 'estimated'
+
+
+@pytest.mark.parametrize('override, words', [
+    ('correction.mode:=estimate', ("'correction'", 'mode')),
+    ('correction.blend_s:=0.0', ("'correction'", 'blend_s')),
+])
+def test_a_bad_correction_stops_the_controller_naming_it(override, words):
+    env = dict(os.environ, ROS_DOMAIN_ID=DOMAIN_ID,
+               PYTHONPATH=os.pathsep.join([str(REPO)] + [
+                   p for p in os.environ.get('PYTHONPATH', '').split(os.pathsep) if p]))
+    command = [sys.executable, '-m', 'flexjoint_ros.nodes.axis_controller'] + node_cli_args(
+        'axis_controller', override)
+    proc = subprocess.Popen(command, cwd=REPO, env=env, stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True, start_new_session=True)
+    try:
+        _, stderr = proc.communicate(timeout=20.0)
+    except subprocess.TimeoutExpired:
+        os.killpg(proc.pid, signal.SIGKILL)
+        proc.communicate()
+        pytest.fail(f'axis_controller with {override} still running')
+    assert proc.returncode == 2, stderr
+    for word in words:
+        assert word in stderr, stderr
+
+
+@pytest.mark.parametrize('mode', ['estimated', 'truth'])
+def test_the_corrected_graph_records_the_core_loop_bit_for_bit(tmp_path, mode):
+    """With the correction on, the observer (or the force model) is on the critical path."""
+    bag, result = record(tmp_path / 'bag', 0.62, '--correction', mode)
+    history = history_of(bag)
+    scenario = scenario_of(bag)
+    assert scenario.correction.mode == mode
+    core = simulate(scenario)
+    for field in FIELDS:
+        assert np.array_equal(getattr(history, field), getattr(core, field)), field
+    note = run_info(bag)['correction']
+    assert note['mode'] == mode
+    assert ('upper_bound' in note) == (mode == 'truth')
+    # and it corrects: at the entry the tool stays within 1e-4 m of the path, where the
+    # paper's loop lags by the joint deflection, 6.9e-4 m
+    along, across = tool_errors(MODEL, history.state[:, :2], scenario.path, history.t_s)
+    entry = windows_of(scenario, history.t_s)['entry']
+    m = (history.t_s >= entry[0]) & (history.t_s <= entry[1])
+    assert np.abs(along[m]).max() < 1e-4 and np.abs(across[m]).max() < 1e-4
+    assert f'correction {mode}' in result.stdout
