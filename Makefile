@@ -44,6 +44,7 @@ $(PKG_STAMP): $(PKG_SOURCES) $(REQ_STAMP)
 
 run: $(PKG_STAMP)
 	$(VENV)/bin/flexjoint run
+	@echo 'The tool-path correction from the estimates (the paper title): $(VENV)/bin/flexjoint run --correction estimated'
 
 lint: $(REQ_STAMP)
 	$(VENV)/bin/ruff check .

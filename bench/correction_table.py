@@ -56,7 +56,10 @@ def main(argv=None) -> int:
     for case in ENCODER_CASES:
         for mode in MODES:
             started = time.monotonic()
-            results[f'{case}/{mode}'] = measure(case, mode, args.duration)
+            try:
+                results[f'{case}/{mode}'] = measure(case, mode, args.duration)
+            except (ValueError, FloatingPointError, OverflowError) as error:
+                results[f'{case}/{mode}'] = {'diverged': str(error)}
             print(f'  {case:22s} {mode:9s} {time.monotonic() - started:5.1f} s',
                   file=sys.stderr, flush=True)
     print('| measurements | correction | entry along max / rms | entry across max / rms '
@@ -64,6 +67,9 @@ def main(argv=None) -> int:
     print('|---|---|---|---|---|---|')
     for key, row in results.items():
         case, mode = key.split('/')
+        if 'diverged' in row:
+            print(f"| {case} | {mode} | diverged: {row['diverged']} | | | |")
+            continue
         cells = [f"{row[w][f'{d}_max_m']:.1e} / {row[w][f'{d}_rms_m']:.1e}"
                  for w in WINDOWS for d in ('along', 'across')]
         print(f'| {case} | {mode} | ' + ' | '.join(cells) + ' |')

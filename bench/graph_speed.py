@@ -274,7 +274,7 @@ def parse_plant_log(text: str):
 
 def run_graph(steps, work: Path, single: bool = False, tag: str = 'graph',
               hook_out: Path = None, cprofile: str = '',
-              keep_bag: bool = False, init_env: dict = None) -> dict:
+              keep_bag: bool = False, init_env: dict = None, extra: tuple = ()) -> dict:
     """``flexjoint run`` for ``steps`` steps (all of the scenario if None); steps/s and wall."""
     bag = work / f'{tag}_bag'
     shutil.rmtree(bag, ignore_errors=True)
@@ -286,6 +286,7 @@ def run_graph(steps, work: Path, single: bool = False, tag: str = 'graph',
     cmd += ['--timeout', f'{120 + (steps or FULL_STEPS) / 100:.0f}']
     if single:
         cmd.append('--single-process')
+    cmd += list(extra)
     err_path = work / f'{tag}.err'
     started = time.monotonic()
     with open(work / f'{tag}.out', 'w') as out, open(err_path, 'w') as err:
@@ -571,6 +572,11 @@ def main(argv=None) -> int:
                         'variables set at every rclpy.init (the hook), e.g. UDP only, and '
                         'checks that it records the same run')
     parser.add_argument('--ring-only', action='store_true', help='measure the ring only')
+    parser.add_argument('--correction', default='estimated',
+                        choices=('estimated', 'truth', 'off'),
+                        help='each round also runs the graph with this tool-path correction '
+                        '(the observer, or the force model, on the critical path) and '
+                        'reports its rate against the plain graph of the same round'),
     parser.add_argument('--stall-stacks', action='store_true',
                         help='on a ring stall also save native stacks (gdb)')
     parser.add_argument('--keep', action='store_true', help='keep the work directory')
@@ -585,6 +591,7 @@ def main(argv=None) -> int:
         f'{work}, {os.cpu_count()} CPUs, load average {os.getloadavg()[0]:.2f}'
         + (f', ring env {ring_env}' if ring_env else ''))
     rings, graphs, singles, ratios, variants = [], [], [], [], []
+    corrected = []
     graph_env = parse_env(args.graph_variant)
     trials = []   # (name, run_graph arguments): the graph experiments of every round
     if graph_env:
@@ -620,6 +627,12 @@ def main(argv=None) -> int:
             log(f'  round {i + 1}: graph         {graph["rate"]:7.0f} steps/s '
                 f'({graph["elapsed_s"]:.2f} s, {graph["resends"]} resends, command '
                 f'{graph["wall_s"]:.1f} s): {ratios[-1]:.3f} of the ring')
+            if args.correction != 'off':
+                on = graph_until_done(args.steps, work, failures, tag=f'corrected{i}',
+                                      extra=('--correction', args.correction))
+                corrected.append(on['rate'] / graph['rate'])
+                log(f'  round {i + 1}: corrected     {on["rate"]:7.0f} steps/s '
+                    f'({args.correction}): {corrected[-1]:.3f} of the graph')
             single = graph_until_done(args.steps, work, failures, single=True,
                                       tag=f'single{i}')
             singles.append(single['rate'])
@@ -699,6 +712,9 @@ def main(argv=None) -> int:
     ratio = statistics.median(ratios)
     print(f'graph_steps_per_s: {graph_rate:.0f} steps/s')
     print(f'single_process_steps_per_s: {single_rate:.0f} steps/s')
+    if corrected:
+        print(f'corrected_graph_ratio: {statistics.median(corrected):.3f} of the uncorrected '
+              f'graph ({args.correction}; {" ".join(f"{r:.3f}" for r in corrected)})')
     print(f'stalls and resends: ring stalled {len(stalls)} runs, resent {sum(ring_resends)} '
           f'steps; graph resent {sum(graph_resends)} steps; {len(failures)} graph runs failed'
           + (': ' + '; '.join(f.split(':')[0] for f in failures) if failures else ''))

@@ -50,12 +50,14 @@ class CorrectionParams:
     force_filter_rad_s: float = 200.0
     blend_s: float = 0.05
     inverse_dynamics: bool = True
+    force_limit_n: float = 1000.0
 
     def validate(self) -> 'CorrectionParams':
         """Raise ValueError naming the first bad field."""
         check.choice('mode', self.mode, CORRECTION_MODES)
         check.scalar('force_filter_rad_s', self.force_filter_rad_s, positive=True)
         check.scalar('blend_s', self.blend_s, positive=True)
+        check.scalar('force_limit_n', self.force_limit_n, positive=True)
         if not isinstance(self.inverse_dynamics, bool):
             raise ValueError(f'inverse_dynamics must be true or false, got '
                              f'{self.inverse_dynamics!r}')
@@ -65,7 +67,7 @@ class CorrectionParams:
     def from_dict(cls, values: dict) -> 'CorrectionParams':
         names = {f.name for f in fields(cls)}
         kwargs = {k: v for k, v in values.items() if k in names}
-        for key in ('force_filter_rad_s', 'blend_s'):
+        for key in ('force_filter_rad_s', 'blend_s', 'force_limit_n'):
             if key in kwargs and isinstance(kwargs[key], (int, float)) \
                     and not isinstance(kwargs[key], bool):
                 kwargs[key] = float(kwargs[key])
@@ -123,7 +125,16 @@ class PathCorrection:
         return self.blend > 0.0 or self.params.needs_force
 
     def filter_force(self, force: tuple, dt_s: float) -> tuple:
-        """(C2) one step of the first-order filter; return its increment per second."""
+        """
+        (C2) one step of the first-order filter; return its increment per second.
+
+        The input is first limited in norm to ``force_limit_n`` (as eq. 32 bounds the
+        observer's force by F_m): an estimate gone wild cannot drive the motors away.
+        """
+        norm = math.hypot(force[0], force[1])
+        if norm > self.params.force_limit_n:
+            scale = self.params.force_limit_n / norm
+            force = (force[0] * scale, force[1] * scale)
         if self.force_filtered is None:
             self.force_filtered = (float(force[0]), float(force[1]))
             return 0.0, 0.0

@@ -41,6 +41,7 @@ DESCRIPTIONS = {
     'force_filter_rad_s': 'first-order low-pass on the fed-forward force, rad/s (eq. C2)',
     'blend_s': 'ramp time of a correction switched on or off at runtime (bumpless), s',
     'inverse_dynamics': 'feed the rigid-body inverse dynamics of the reference forward too',
+    'force_limit_n': 'the fed-forward force is limited to this norm, N (as F_m bounds eq. 32)',
     'line_origin_m': 'start of the tool line in base_link, m',
     'line_direction': 'unit feed direction of the tool line in base_link',
     'length_m': 'length of the tool line',

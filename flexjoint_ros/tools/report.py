@@ -8,6 +8,7 @@ ours) into the output directory, default ``<BAG>/report/``.
 
 from pathlib import Path
 
+from . import correction_report
 from .analysis import case_estimates, CASES, changes_lines, format_table, PAPER, paper_table
 from .bagdata import history_of, scenario_of
 from .param_changes import parameter_changes
@@ -60,7 +61,18 @@ def write_report(bag, out_dir=None) -> dict:
     table = paper_table(history, scenario, changes=changes)
     estimates = {case: case_estimates(history, scenario, case, changes) for case in CASES}
     figures = write_figures(history, scenario, estimates, table['windows'], out_dir)
+    text = summary_markdown(table, bag)
+    if 'entry' in table['windows']:
+        # the recorded loop beside its counterpart (corrected or the paper's) from the core
+        runs = correction_report.loops(history, scenario)
+        figures += correction_report.write_figures(runs, table['windows'], out_dir)
+        text += '\n'.join(['', '## Tool-path correction', '',
+                           f'This run: {correction_report.LABELS[scenario.correction.mode]}; '
+                           'beside it the other loop through the core (equal to the graph).',
+                           ''] + correction_report.comparison_rows(runs, table['windows'])
+                          + [''] + [f'- [{name}]({name}): {what}' for name, what
+                                    in correction_report.FIGURES.items()] + [''])
     summary = out_dir / 'summary.md'
-    summary.write_text(summary_markdown(table, bag), encoding='utf-8')
+    summary.write_text(text, encoding='utf-8')
     return {'table': table, 'figures': [str(p) for p in figures], 'summary': str(summary),
             'end_s': float(history.t_s[-1])}
