@@ -9,6 +9,11 @@ publishes step k+1. Sim time stands still while it waits, so the reply
 timeout runs on the steady clock and names the silent topic. Step 0 waits for
 discovery: every node in ``wait_for_nodes`` ready and its own publishers
 matched. After the last step it publishes run_state ``finished``.
+
+``real_time_factor`` R > 0 paces the lockstep to wall time (``flexjoint run
+--rate R``): step k is published no earlier than k dt / R after step 0 (steady
+clock), so a cell controller sees the estimates at R x real time. A graph that
+cannot keep up runs as fast as it can, and the plant warns how far behind it is.
 """
 
 from geometry_msgs.msg import WrenchStamped
@@ -72,10 +77,17 @@ class PlantSimulatorNode(GraphNode):
             'steady-clock wait before the current step is published again, s: '
             'every node answers a repeated stamp from its cache, so a message or '
             'executor event lost under load cannot stall the lockstep')
+        self.real_time_factor = declare(
+            self, 'real_time_factor', 0.0,
+            'pace step k to k dt / R of steady-clock time after step 0 (R x real time); '
+            '0: as fast as the lockstep goes', read_only=True)
         self.resend_every = declare(
             self, 'test_resend_every_n_steps', 0,
             'testing only: publish every n-th step twice, as a resend does (0: never)',
             read_only=True)
+        if not self.real_time_factor >= 0.0:
+            raise ParameterError("parameter 'real_time_factor': must be >= 0, "
+                                 f'got {self.real_time_factor}')
         if self.resend_every < 0:
             raise ParameterError("parameter 'test_resend_every_n_steps': must be >= 0, "
                                  f'got {self.resend_every}')
@@ -103,6 +115,9 @@ class PlantSimulatorNode(GraphNode):
         self.resent_ns = None
         self.resends = 0
         self.duplicate_replies = 0
+        self.paced_start_ns = None   # steady time of step 0 (real_time_factor > 0)
+        self.pending_step = False    # a paced step waiting for its due time
+        self.behind_warned_ns = 0
 
         self.joint_pub = self.step_publisher(JointState, topics.PLANT_JOINT_STATES)
         self.motor_pub = self.step_publisher(JointState, topics.PLANT_MOTOR_STATES)
@@ -119,6 +134,8 @@ class PlantSimulatorNode(GraphNode):
         self.ready_sub = self.create_subscription(String, topics.READY, self.on_ready,
                                                   qos.READY)
         self.watchdog = self.create_timer(0.02, self.on_watchdog, clock=self.steady)
+        if self.real_time_factor > 0.0:
+            self.pacer = self.create_timer(0.0005, self.on_pace, clock=self.steady)
 
     # -- start ---------------------------------------------------------------------------
     def on_ready(self, msg) -> None:
@@ -151,6 +168,7 @@ class PlantSimulatorNode(GraphNode):
             gate.start(0)
         self.get_logger().info(f'all nodes ready: running {self.n_steps} steps of '
                                f'{self.dt_s * 1e3:g} ms')
+        self.paced_start_ns = self.steady.now().nanoseconds
         self.publish_step()
 
     def publish_run_state(self, state: str, reason: str = '') -> None:
@@ -219,7 +237,33 @@ class PlantSimulatorNode(GraphNode):
         self.gamma_applied = self.gamma
         self.gamma = self.force = None
         self.step_index += 1
+        if self.real_time_factor > 0.0 and not self._due():
+            # the reply watchdog counts from now: the step is held on purpose
+            self.published_ns = self.resent_ns = self.steady.now().nanoseconds
+            self.pending_step = True
+            return
         self.publish_step()
+
+    # -- pacing (real_time_factor) ---------------------------------------------------------
+    def _due(self) -> bool:
+        """Return True if the current step's paced wall time has come; warn when behind."""
+        now = self.steady.now().nanoseconds
+        if self.paced_start_ns is None:
+            self.paced_start_ns = now
+        due = self.paced_start_ns + self.step_index * self.dt_ns / self.real_time_factor
+        behind_s = (now - due) * 1e-9
+        if behind_s > 0.1 and now - self.behind_warned_ns > 2e9:
+            self.behind_warned_ns = now
+            speed = self.step_index * self.dt_ns / max(now - self.paced_start_ns, 1)
+            self.get_logger().warning(
+                f'falling behind --rate {self.real_time_factor:g}: step {self.step_index} is '
+                f'{behind_s:.2f} s late; the graph runs at {speed:.3g} x real time')
+        return now >= due
+
+    def on_pace(self) -> None:
+        if self.pending_step and self._due():
+            self.pending_step = False
+            self.publish_step()
 
     def on_watchdog(self) -> None:
         now = self.steady.now().nanoseconds
