@@ -103,10 +103,14 @@ def cmd_run(args) -> int:
     bag.parent.mkdir(parents=True, exist_ok=True)
     try:
         run_graph(args.scenario, bag, args.duration, args.single_process, args.domain_id,
-                  args.wait_subscribers, args.timeout)
+                  args.wait_subscribers, args.timeout, **_cell_options(args))
     except RunError as error:
         print(f'flexjoint run: {error}', file=sys.stderr)
         return error.exit_status
+    if args.nodes and 'bag_recorder' not in args.nodes.split(','):
+        print('flexjoint run: finished; the bag is on the host of bag_recorder',
+              file=sys.stderr)
+        return 0
     if args.no_report:
         from .param_changes import parameter_changes
         history = history_of(bag)
@@ -122,6 +126,16 @@ def cmd_run(args) -> int:
     print(json.dumps(table, indent=2) if args.json else format_table(table))
     print(f'bag: {bag}', file=sys.stderr)
     return 0
+
+
+def _cell_options(args) -> dict:
+    """Return the options for other hosts and pacing as run_graph keywords."""
+    if args.nodes and args.domain_id is None:
+        raise ValueError('--nodes needs a fixed --domain-id: the other part of the graph '
+                         'must join the same domain')
+    return {'discovery': args.discovery, 'peers': tuple(args.peer), 'rate': args.rate,
+            'nodes': args.nodes.split(',') if args.nodes else None,
+            'wait_timeout_s': args.wait_timeout}
 
 
 def _print_tuning_changes(bag, result, changes) -> None:
@@ -226,6 +240,21 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument('--timeout', type=float, default=None, help='wall-clock limit, s')
     p.add_argument('--json', action='store_true', help='print the table as JSON')
     p.add_argument('--no-report', action='store_true', help='write no figures')
+    p.add_argument('--discovery', choices=('localhost', 'subnet'), default='localhost',
+                   help='localhost (default): loopback UDP, discovery on this machine only; '
+                   "subnet: UDP on the host's interfaces, reachable from a cell PC on the "
+                   'same --domain-id (no shared memory either way)')
+    p.add_argument('--peer', action='append', default=[], metavar='HOST',
+                   help='static unicast discovery peer (ROS_STATIC_PEERS), with --discovery '
+                   'subnet; repeatable')
+    p.add_argument('--wait-timeout', type=float, default=None, metavar='S',
+                   help='steady-clock wait for discovery and --wait-subscribers before the '
+                   'run gives up (and writes no bag), s (default 30)')
+    p.add_argument('--rate', type=float, default=None, metavar='R',
+                   help='pace the run to R x real time (warns when the graph falls behind)')
+    p.add_argument('--nodes', default=None, metavar='N1,N2,...',
+                   help='start only these nodes here (the rest on another host, same fixed '
+                   '--domain-id); the part without bag_recorder writes no bag')
     p.set_defaults(func=cmd_run)
 
     p = sub.add_parser('replay', help='re-estimate a recorded bag with a new observer tuning')

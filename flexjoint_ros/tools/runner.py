@@ -163,12 +163,17 @@ def recorded_topics() -> list:
             for name, msgtype in topics.RECORDED]
 
 
-def build_run(scenario_file, bag_path: Path, duration_s, wait_subscribers: int) -> tuple:
+def build_run(scenario_file, bag_path: Path, duration_s, wait_subscribers: int,
+              rate: float = None, wait_timeout_s: float = None) -> tuple:
     """Write the runner's parameter overrides; return (overrides file, run_info YAML)."""
     overrides = {}
     plant = {'run_info_yaml': ''}
     if duration_s:
         plant['scenario.duration_s'] = float(duration_s)
+    if rate:
+        plant['real_time_factor'] = float(rate)
+    if wait_timeout_s:
+        plant['start_timeout_s'] = float(wait_timeout_s)
     overrides['plant_simulator'] = plant
     overrides['observer'] = {'expected_subscribers': [
         f'{topics.OBSERVER_JOINT_STATES}=1',
@@ -318,25 +323,48 @@ def terminate_children(procs: dict) -> list:
 
 def run_graph(scenario_file=None, bag_path: Path = None, duration_s=None,
               single_process: bool = False, domain_id: int = None,
-              wait_subscribers: int = 0, timeout_s: float = None) -> Path:
-    """Run the graph and return the bag directory; RunError names what failed."""
-    overrides_file, _ = build_run(scenario_file, bag_path, duration_s, wait_subscribers)
+              wait_subscribers: int = 0, timeout_s: float = None,
+              discovery: str = 'localhost', peers=(), nodes=None, rate: float = None,
+              wait_timeout_s: float = None) -> Path:
+    """
+    Run the graph and return the bag directory; RunError names what failed.
+
+    ``discovery`` 'subnet' and ``peers`` make the graph reachable from other hosts
+    (ros/transport.py); ``nodes`` starts only those nodes (the rest run elsewhere, on
+    the same fixed ``domain_id``); ``rate`` paces the run to R x real time;
+    ``wait_timeout_s`` bounds the wait for discovery and ``wait_subscribers``.
+    """
+    nodes = check_nodes(nodes)
+    if rate is not None and not rate > 0.0:
+        raise ValueError(f'--rate must be > 0, got {rate}')
+    overrides_file, _ = build_run(scenario_file, bag_path, duration_s, wait_subscribers,
+                                  rate, wait_timeout_s)
     if domain_id is None:
         lease = free_domain_id()
     else:
         # a fixed id is the user's choice; hold its lock if we can, so runners avoid it
         lease = DomainLease.try_acquire(domain_id) or DomainLease(domain_id, None)
     # loopback UDP only, discovery on this machine (ros/transport.py says why)
-    env = transport.graph_environment(domain_id=lease.domain)
+    env = transport.graph_environment(domain_id=lease.domain, discovery=discovery,
+                                      peers=peers)
     # this process's own rclpy node (progress) joins the same domain
     transport.apply_to_this_process(env)
     print(f'flexjoint run: ROS_DOMAIN_ID={lease.domain}, bag {bag_path}', file=sys.stderr)
+    if discovery != 'localhost' or len(nodes) < len(NODE_NAMES):
+        print(f'flexjoint run: discovery {discovery}'
+              + (f', static peers {env["ROS_STATIC_PEERS"]}' if env.get('ROS_STATIC_PEERS')
+                 else '') + f'; nodes here: {", ".join(nodes)}', file=sys.stderr)
+    waits = WaitReport(wait_subscribers, RECORDER in nodes)
     try:
         if single_process:
             _run_single_process(scenario_file, overrides_file, env, timeout_s)
         else:
-            _run_processes(scenario_file, overrides_file, env, timeout_s)
+            _run_processes(scenario_file, overrides_file, env, timeout_s, nodes, waits, rate)
     except RunError as error:
+        if waits.gave_up(error):
+            # nothing was run: a bag of no steps would only be mistaken for a run
+            shutil.rmtree(bag_path, ignore_errors=True)
+            raise RunError(f'{error}; {waits.describe()}; no bag written') from None
         missing = _incomplete_bag(bag_path)
         if missing and not isinstance(error, RunInterruptedError):
             raise RunError(f'{error}{missing}') from None
@@ -360,7 +388,7 @@ def _incomplete_bag(bag_path: Path) -> str:
                    for name, m in missing.items())
 
 
-def _watch(executor, progress, timeout_s, exit_codes) -> str:
+def _watch(executor, progress, timeout_s, exit_codes, waits=None, rate=None) -> str:
     """
     Spin the runner's node until the run ends; return the failure, or None.
 
@@ -374,17 +402,32 @@ def _watch(executor, progress, timeout_s, exit_codes) -> str:
     started = time.monotonic()
     failure = None
     plant_left = None
+    pace = RateWatch(rate)
     while executor.context.ok():
         spin_for(executor)
         _Stop.check()
         progress.report()
+        if waits is not None:
+            waits.report(progress)
+        pace.check(progress)
         codes = exit_codes()
         dead = [n for n, c in codes.items() if c not in (None, 0)]
         if dead:
             failure = f'node {dead[0]} {exit_status_text(codes[dead[0]])}' + _reason(progress)
             break
+        if RECORDER not in codes:
+            # part of a graph: done when the run ended and its recorder, elsewhere, left
+            done, failure = _remote_end(progress, codes)
+            if done:
+                break
+            if timeout_s and time.monotonic() - started > timeout_s:
+                failure = f'run did not finish within {timeout_s:g} s'
+                break
+            continue
         if codes[RECORDER] == 0:
             break
+        if PLANT not in codes:
+            continue
         # The plant leaves once its readers hold every sample; a recorder that then
         # still waits would wait for ever (it never heard the end of the run).
         if codes[PLANT] == 0 and plant_left is None:
@@ -400,7 +443,8 @@ def _watch(executor, progress, timeout_s, exit_codes) -> str:
     return failure
 
 
-def _run_processes(scenario_file, overrides_file, env, timeout_s) -> None:
+def _run_processes(scenario_file, overrides_file, env, timeout_s, nodes=NODE_NAMES,
+                   waits=None, rate=None) -> None:
     import rclpy
     from rclpy.context import Context
 
@@ -408,7 +452,7 @@ def _run_processes(scenario_file, overrides_file, env, timeout_s) -> None:
     procs = {}
     # a SIGTERM to the runner tears the graph down like Ctrl-C: no orphans
     previous_signals = _Stop.install()
-    order = [RECORDER] + [n for n in NODE_NAMES if n != RECORDER]
+    order = [n for n in [RECORDER] + [n for n in NODE_NAMES if n != RECORDER] if n in nodes]
     context = Context()
     rclpy.init(context=context)
     progress = Progress(context)
@@ -423,7 +467,7 @@ def _run_processes(scenario_file, overrides_file, env, timeout_s) -> None:
             procs[node] = subprocess.Popen(cmd, env=env, start_new_session=True,
                                            preexec_fn=_die_with_parent)
         failure = _watch(executor, progress, timeout_s,
-                         lambda: {n: p.poll() for n, p in procs.items()})
+                         lambda: {n: p.poll() for n, p in procs.items()}, waits, rate)
     except KeyboardInterrupt:
         failure = RunInterruptedError(signal.SIGINT)
     except RunInterruptedError as stop:
@@ -489,3 +533,96 @@ def _run_single_process(scenario_file, overrides_file, env, timeout_s) -> None:
         rclpy.try_shutdown(context=context)
     if failure:
         raise failure if isinstance(failure, RunError) else RunError(failure)
+
+
+def check_nodes(nodes) -> list:
+    """Return the nodes to start here (default all), in NODE_NAMES order; ValueError if bad."""
+    if not nodes:
+        return list(NODE_NAMES)
+    unknown = sorted(set(nodes) - set(NODE_NAMES))
+    if unknown:
+        raise ValueError(f'--nodes: unknown {", ".join(unknown)}; the graph\'s nodes are '
+                         + ', '.join(NODE_NAMES))
+    return [n for n in NODE_NAMES if n in nodes]
+
+
+def _remote_end(progress, codes) -> tuple:
+    """
+    Return (done, failure) of a run whose recorder runs elsewhere.
+
+    Done once run_state said finished (or failed) and the ``bag_recorder``, seen in the
+    graph before, has left it: until then it may still be repairing samples of our
+    writers.
+    """
+    present = RECORDER in progress.node.get_node_names()
+    progress.recorder_seen = getattr(progress, 'recorder_seen', False) or present
+    state = progress.state.get('state')
+    if state not in ('finished', 'failed') or present or not progress.recorder_seen:
+        return False, None
+    print(f'flexjoint run: run {state} and {RECORDER} left the graph: stopping the nodes here',
+          file=sys.stderr)
+    if state == 'failed':
+        return True, f'{PLANT} failed' + _reason(progress)
+    return True, None
+
+
+class WaitReport:
+    """What ``--wait-subscribers`` waits for: the topic and how many have matched."""
+
+    def __init__(self, wanted: int, recorder_here: bool):
+        self.wanted = int(wanted or 0)
+        self.recorder_here = recorder_here
+        self.matched = 0
+        self.started = False
+        self.last_print = time.monotonic()
+
+    def report(self, progress) -> None:
+        if self.started or not self.wanted:
+            return
+        if progress.state.get('state') in ('running', 'finished'):
+            self.started = True
+            print(f'flexjoint run: {self.describe()}; starting', file=sys.stderr, flush=True)
+            return
+        count = progress.node.count_subscribers('/' + topics.ESTIMATED_WRENCH)
+        self.matched = max(0, count - (1 if self.recorder_here else 0))
+        now = time.monotonic()
+        if now - self.last_print >= PROGRESS_PERIOD_S:
+            self.last_print = now
+            print(f'flexjoint run: waiting: {self.describe()}', file=sys.stderr, flush=True)
+
+    def describe(self) -> str:
+        return (f'--wait-subscribers {self.wanted}: {self.matched} of {self.wanted} external '
+                f'subscribers of /{topics.ESTIMATED_WRENCH} matched')
+
+    def gave_up(self, error) -> bool:
+        """Return True if the run failed waiting for the subscribers, before step 0."""
+        return bool(self.wanted) and not self.started and 'start timeout' in str(error)
+
+
+class RateWatch:
+    """``--rate R``: warn on stderr when the graph runs slower than R x real time."""
+
+    PERIOD_S = 2.0
+
+    def __init__(self, rate):
+        self.rate = rate
+        self.last = None
+        self.warned = False
+
+    def check(self, progress) -> None:
+        if not self.rate or progress.state.get('state') != 'running':
+            return
+        now = time.monotonic()
+        if self.last is None:
+            self.last = (now, progress.sim_ns)
+            return
+        wall, sim_ns = now - self.last[0], progress.sim_ns - self.last[1]
+        if wall < self.PERIOD_S:
+            return
+        speed = sim_ns * 1e-9 / wall
+        self.last = (now, progress.sim_ns)
+        if speed < 0.95 * self.rate:
+            print(f'flexjoint run: warning: falling behind --rate {self.rate:g}: the graph ran '
+                  f'at {speed:.3g} x real time over the last {wall:.1f} s '
+                  '(bench/rate_hold.py measures the rate it holds)', file=sys.stderr,
+                  flush=True)
