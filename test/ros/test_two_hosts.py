@@ -1,0 +1,182 @@
+"""
+A cell controller on another host (issue 11): two network namespaces, one veth pair.
+
+The graph runs in namespace A (127.0.100.1); a plain rclpy subscriber of
+``/estimated_wrench`` with a ROS install's default middleware settings runs in
+namespace B (127.0.100.2), with a correct QoS (reliable, KEEP_LAST 10000).
+
+- ``--discovery subnet --wait-subscribers 1``: B receives every sample (one per step);
+- the default (``localhost``): B receives nothing, and the run is complete;
+- the graph split over A (plant, recorder) and B (encoder, controller, process force,
+  observer), ``--nodes`` on each side: the bag equals the one-host run's.
+"""
+
+import os
+from pathlib import Path
+import subprocess
+import sys
+import time
+
+from netns_helpers import in_namespace, two_hosts
+import pytest
+from run_helpers import env as graph_env, record
+
+from flexjoint_ros.bag import reader
+from flexjoint_ros.ros import topics
+from flexjoint_ros.tools.runner import free_domain_id
+
+REPO = Path(__file__).resolve().parents[2]
+DURATION_S = 0.05
+N_STEPS = int(round(DURATION_S / 1e-4)) + 1
+
+# The cell PC's side: nothing of flexjoint_ros, only rclpy and a ROS install's defaults.
+SUBSCRIBER = """
+import sys, time
+import rclpy
+from geometry_msgs.msg import WrenchStamped
+from rclpy.qos import QoSProfile, ReliabilityPolicy, HistoryPolicy
+want, listen_s = int(sys.argv[1]), float(sys.argv[2])
+rclpy.init()
+node = rclpy.create_node('cell_controller')
+stamps = []
+qos = QoSProfile(depth=10000, reliability=ReliabilityPolicy.RELIABLE,
+                 history=HistoryPolicy.KEEP_LAST)
+node.create_subscription(WrenchStamped, '/estimated_wrench',
+                         lambda m: stamps.append(m.header.stamp.sec * 10**9
+                                                 + m.header.stamp.nanosec), qos)
+print('subscribed', flush=True)
+deadline = time.monotonic() + listen_s
+while time.monotonic() < deadline and len(stamps) < want:
+    rclpy.spin_once(node, timeout_sec=0.05)
+print('received', len(stamps), 'in_order', stamps == sorted(set(stamps)), flush=True)
+"""
+
+
+def cell_env(domain: int) -> dict:
+    """Return a cell PC's environment: the domain, Fast DDS, no flexjoint settings."""
+    env = {k: v for k, v in os.environ.items()
+           if k not in ('FASTRTPS_DEFAULT_PROFILES_FILE', 'ROS_STATIC_PEERS',
+                        'ROS_AUTOMATIC_DISCOVERY_RANGE', 'FASTDDS_BUILTIN_TRANSPORTS',
+                        'ROS_LOCALHOST_ONLY')}
+    env.update(ROS_DOMAIN_ID=str(domain), RMW_IMPLEMENTATION='rmw_fastrtps_cpp')
+    return env
+
+
+def start_subscriber(namespace: str, domain: int, want: int, listen_s: float):
+    proc = subprocess.Popen(in_namespace(namespace, [sys.executable, '-c', SUBSCRIBER,
+                                                      str(want), str(listen_s)]),
+                            env=cell_env(domain), stdout=subprocess.PIPE, text=True)
+    assert proc.stdout.readline().strip() == 'subscribed'
+    return proc
+
+
+def received(proc, timeout_s: float = 120) -> tuple:
+    """Return (count, in order) printed by the subscriber."""
+    try:
+        out, _ = proc.communicate(timeout=timeout_s)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        out, _ = proc.communicate()
+    words = out.split()
+    assert 'received' in words, out
+    i = words.index('received')
+    return int(words[i + 1]), words[i + 3] == 'True'
+
+
+def run_in(namespace: str, bag: Path, domain: int, *extra, timeout_s: float = 240):
+    cmd = in_namespace(namespace, [
+        sys.executable, '-m', 'flexjoint_ros.tools.cli', 'run', '--bag', str(bag),
+        '--duration', str(DURATION_S), '--no-report', '--timeout', '200',
+        '--domain-id', str(domain), *extra])
+    return subprocess.Popen(cmd, env=graph_env(), cwd=REPO, stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True)
+
+
+def finish(proc, timeout_s: float = 240):
+    try:
+        out, err = proc.communicate(timeout=timeout_s)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        out, err = proc.communicate()
+    return proc.returncode, err
+
+
+def step_messages(bag: Path) -> dict:
+    """Every per-step topic's messages, as bytes, in file order."""
+    opened = reader.open_bag(bag)
+    out = {}
+    for name in topics.PER_STEP:
+        raw = opened.raw_messages('/' + name)
+        out[name] = [bytes(raw.message(i)) for i in range(len(raw.length))]
+    return out
+
+
+@pytest.fixture
+def hosts():
+    with two_hosts() as names:
+        yield names
+
+
+@pytest.fixture
+def domain():
+    lease = free_domain_id()
+    yield lease.domain
+    lease.release()
+
+
+def test_subnet_run_reaches_a_subscriber_on_the_other_host(hosts, domain, tmp_path):
+    far = start_subscriber(hosts[1], domain, N_STEPS, 150.0)
+    try:
+        code, err = finish(run_in(hosts[0], tmp_path / 'bag', domain, '--discovery', 'subnet',
+                                  '--wait-subscribers', '1'))
+        assert code == 0, err[-3000:]
+        assert '--wait-subscribers 1: 1 of 1 external subscribers of /estimated_wrench' in err
+        count, in_order = received(far)
+    finally:
+        far.kill()
+    assert (count, in_order) == (N_STEPS, True)
+
+
+def test_default_run_stays_on_its_host(hosts, domain, tmp_path):
+    far = start_subscriber(hosts[1], domain, 1, 60.0)
+    try:
+        started = time.monotonic()
+        code, err = finish(run_in(hosts[0], tmp_path / 'bag', domain))
+        assert code == 0, err[-3000:]
+        assert time.monotonic() - started < 60.0
+    finally:
+        far.kill()   # still listening: it prints and exits as soon as one sample comes
+    out, _ = far.communicate(timeout=30)
+    assert 'received' not in out, out
+    counts = {name: len(msgs) for name, msgs in step_messages(tmp_path / 'bag').items()}
+    assert set(counts.values()) == {N_STEPS}, counts
+
+
+def test_default_run_waiting_for_a_far_subscriber_gives_up_without_a_bag(hosts, domain,
+                                                                        tmp_path):
+    far = start_subscriber(hosts[1], domain, 1, 60.0)
+    try:
+        code, err = finish(run_in(hosts[0], tmp_path / 'bag', domain,
+                                  '--wait-subscribers', '1', '--wait-timeout', '3'))
+    finally:
+        far.kill()
+    assert code == 1
+    assert '--wait-subscribers 1: 0 of 1 external subscribers of /estimated_wrench' in err
+    assert 'no bag written' in err
+    assert not (tmp_path / 'bag').exists()
+
+
+def test_graph_split_over_two_hosts_records_the_one_host_bag(hosts, domain, tmp_path):
+    one_host, _ = record(tmp_path / 'one_host', DURATION_S)
+    recorder_side = run_in(hosts[0], tmp_path / 'split', domain, '--discovery', 'subnet',
+                           '--nodes', 'plant_simulator,bag_recorder')
+    other_side = run_in(hosts[1], tmp_path / 'unused', domain, '--discovery', 'subnet',
+                        '--nodes', 'encoder_quantizer,axis_controller,process_force,observer')
+    code_a, err_a = finish(recorder_side)
+    code_b, err_b = finish(other_side, 60)
+    assert code_a == 0, err_a[-3000:] + '\n-- other side:\n' + err_b[-2000:]
+    assert code_b == 0, err_b[-3000:]
+    assert not (tmp_path / 'unused').exists()
+    split, expected = step_messages(tmp_path / 'split'), step_messages(one_host)
+    assert {n: len(m) for n, m in split.items()} == {n: N_STEPS for n in topics.PER_STEP}
+    assert split == expected
