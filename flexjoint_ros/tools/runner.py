@@ -31,6 +31,8 @@ RECORDER = 'bag_recorder'
 PLANT = 'plant_simulator'
 # the recorder's drain timeout (10 s) and a margin for closing a large bag
 RECORDER_AFTER_PLANT_S = 30.0
+# --rate R is held while the sim time reaches this fraction of R x the wall time
+HELD_FRACTION = 0.95
 
 
 class RunError(RuntimeError):
@@ -604,25 +606,27 @@ class RateWatch:
 
     PERIOD_S = 2.0
 
-    def __init__(self, rate):
+    def __init__(self, rate, dt_ns: int = 100_000):
         self.rate = rate
-        self.last = None
-        self.warned = False
+        self.dt_ns = dt_ns
+        self.started = None
+        self.last_print = 0.0
 
     def check(self, progress) -> None:
         if not self.rate or progress.state.get('state') != 'running':
             return
         now = time.monotonic()
-        if self.last is None:
-            self.last = (now, progress.sim_ns)
+        if self.started is None:
+            self.started = now
             return
-        wall, sim_ns = now - self.last[0], progress.sim_ns - self.last[1]
-        if wall < self.PERIOD_S:
+        wall = now - self.started
+        if wall < self.PERIOD_S or now - self.last_print < self.PERIOD_S:
             return
-        speed = sim_ns * 1e-9 / wall
-        self.last = (now, progress.sim_ns)
-        if speed < 0.95 * self.rate:
-            print(f'flexjoint run: warning: falling behind --rate {self.rate:g}: the graph ran '
-                  f'at {speed:.3g} x real time over the last {wall:.1f} s '
+        # /clock comes every clock_every steps: allow one period of it
+        sim_s = (progress.sim_ns + progress.state.get('clock_every', 10) * self.dt_ns) * 1e-9
+        if sim_s < HELD_FRACTION * self.rate * wall:
+            self.last_print = now
+            print(f'flexjoint run: warning: falling behind --rate {self.rate:g}: the graph runs '
+                  f'at {progress.sim_ns * 1e-9 / wall:.3g} x real time '
                   '(bench/rate_hold.py measures the rate it holds)', file=sys.stderr,
                   flush=True)
