@@ -92,9 +92,15 @@ def parse_expected(entries) -> dict:
 
 
 class Readiness:
-    """Watch matching of a node's endpoints; publish the ready flag once all match."""
+    """
+    Watch matching of a node's endpoints; publish the ready flag once all match.
+
+    A node still waiting after ``SAY_AFTER_S`` says once what it waits for: a node
+    started by hand would otherwise wait in silence.
+    """
 
     CHECK_PERIOD_S = 0.02
+    SAY_AFTER_S = 3.0
 
     def __init__(self, node, publishers: dict, subscriptions: dict, on_ready=None):
         """Watch ``publishers`` {topic: (pub, expected count)} and subscriptions {topic: sub}."""
@@ -104,8 +110,10 @@ class Readiness:
         self.on_ready = on_ready
         self.ready = False
         self.flag = node.create_publisher(String, topics.READY, qos.READY)
-        self._timer = node.create_timer(self.CHECK_PERIOD_S, self.check,
-                                        clock=Clock(clock_type=ClockType.STEADY_TIME))
+        self._steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self._created_ns = self._steady.now().nanoseconds
+        self._said = False
+        self._timer = node.create_timer(self.CHECK_PERIOD_S, self.check, clock=self._steady)
 
     def missing(self) -> list:
         """List what is not matched yet, as readable strings."""
@@ -120,7 +128,14 @@ class Readiness:
         return out
 
     def check(self) -> None:
-        if self.ready or self.missing():
+        if self.ready:
+            return
+        missing = self.missing()
+        if missing:
+            if not self._said and (self._steady.now().nanoseconds - self._created_ns
+                                   > self.SAY_AFTER_S * 1e9):
+                self._said = True
+                self.node.get_logger().info('waiting before ready: ' + '; '.join(missing))
             return
         self.ready = True
         self._timer.cancel()

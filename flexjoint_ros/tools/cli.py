@@ -193,7 +193,8 @@ def cmd_play(args) -> int:
     from .play import play, PlayError
 
     try:
-        result = play(args.bag, args.topics, args.rate, args.domain_id, args.timeout)
+        result = play(args.bag, args.topics, args.rate, args.domain_id, args.timeout,
+                      out=args.out)
     except PlayError as error:
         print(f'flexjoint play: {error}', file=sys.stderr)
         return 1
@@ -204,6 +205,10 @@ def cmd_play(args) -> int:
     print(f"flexjoint play: played {result['steps']} steps, "
           f"{sum(result['messages'].values())} messages in {result['play_s']:.3f} s{nominal}; "
           f"{len(result['estimates'])} estimates received", file=sys.stderr)
+    if args.out:
+        print(f"wrote {args.out}: {sum(result['out'].values())} messages (live estimates on "
+              '/observer/joint_states, /estimated_wrench; the played ones under /recorded/)',
+              file=sys.stderr)
     return 0
 
 
@@ -292,6 +297,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="ROS_DOMAIN_ID (default: the environment's)")
     p.add_argument('--timeout', type=float, default=10.0, metavar='S',
                    help='steady-clock wait for the observer and for each estimate, s')
+    p.add_argument('--out', type=Path, default=None, metavar='NEW_BAG',
+                   help='write a new bag with the live estimates (the played ones under '
+                   '/recorded/), to compare with replay')
     p.set_defaults(func=cmd_play)
 
     p = sub.add_parser('report', help='figures and a summary of a recorded run')

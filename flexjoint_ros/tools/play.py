@@ -20,14 +20,19 @@ lost to discovery.
 - ``rate``: pace the steps to ``rate`` x real time from the stamps, like
   ``ros2 bag play --clock -r RATE``, without waiting for estimates.
 
-The observer's ``expected_subscribers`` should count the player's reader of
-``observer/joint_states`` beside any recorder's (``observer/joint_states=2``
-with one recorder): its ready flag then means every reader is matched.
+The player reads both outputs of the observer, ``observer/joint_states`` and
+``estimated_wrench``: an observer started by hand with its defaults
+(``expected_subscribers`` one reader of each) is then ready as soon as the
+player has matched. With a recorder beside the player, count both
+(``observer/joint_states=2``, ``estimated_wrench=2``). ``out`` writes a new bag
+(``flexjoint play --out``): the played bag's topics, its estimates under
+``/recorded/...``, and the live estimates as received, to compare with ``replay``.
 """
 
 from dataclasses import dataclass, field
 import importlib
 import math
+from pathlib import Path
 import struct
 import sys
 import time
@@ -50,6 +55,7 @@ from ..ros.spin import make_executor
 DEFAULT_TOPICS = ('/' + topics.ENCODER_JOINT_STATES, '/' + topics.MOTOR_TORQUE)
 MEASUREMENT = '/' + topics.ENCODER_JOINT_STATES
 ESTIMATE = '/' + topics.OBSERVER_JOINT_STATES
+WRENCH = '/' + topics.ESTIMATED_WRENCH
 OBSERVER = 'observer'
 DEFAULT_TIMEOUT_S = 10.0
 PROGRESS_PERIOD_S = 2.0
@@ -153,10 +159,14 @@ class Player:
         self.observer_ready = False
         self.estimates = []
         self.received = set()
+        self.raw_estimates = {ESTIMATE: {}, WRENCH: {}}   # topic -> {stamp: CDR bytes}
         # Created before the ready reader: discovery announces a participant's endpoints
         # in order, so the observer has matched this reader once the ready flag comes in.
         self.estimate_sub = self.node.create_subscription(
             JointState, ESTIMATE, self._on_estimate, qos.DEEP, raw=True)
+        from geometry_msgs.msg import WrenchStamped
+        self.wrench_sub = self.node.create_subscription(
+            WrenchStamped, WRENCH, self._on_wrench, qos.DEEP, raw=True)
         self.publishers = {}
         self.raw = {}
         for name, type_name in types.items():
@@ -175,6 +185,10 @@ class Player:
         stamp = cdr_stamp_ns(data)
         self.estimates.append(stamp)
         self.received.add(stamp)
+        self.raw_estimates[ESTIMATE].setdefault(stamp, bytes(data))
+
+    def _on_wrench(self, data: bytes) -> None:
+        self.raw_estimates[WRENCH].setdefault(cdr_stamp_ns(data), bytes(data))
 
     def missing(self) -> list:
         """List what the start waits for, as readable strings."""
@@ -185,8 +199,9 @@ class Player:
         for name, pub in self.publishers.items():
             if pub.get_subscription_count() < 1:
                 out.append(f'{name}: no subscriber')
-        if self.estimate_sub.get_publisher_count() < 1:
-            out.append(f'{ESTIMATE}: no publisher')
+        for name, sub in ((ESTIMATE, self.estimate_sub), (WRENCH, self.wrench_sub)):
+            if sub.get_publisher_count() < 1:
+                out.append(f'{name}: no publisher')
         return out
 
     def publish_step(self, stamp_ns: int, messages) -> None:
@@ -293,9 +308,51 @@ class _Pacer:
                 return
 
 
+def _wait_last_estimates(player: Player, executor, steps: Steps, timeout_s: float) -> None:
+    """Spin until both outputs hold the estimate of the last measured step, or timeout."""
+    measured = [stamp for stamp, m in zip(steps.stamp_ns, steps.measured) if m]
+    if not measured:
+        return
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline and not all(
+            measured[-1] in by_stamp for by_stamp in player.raw_estimates.values()):
+        _spin(executor, _SPIN_S)
+
+
+def write_play_bag(src, dst, player: Player, rate) -> dict:
+    """Write ``dst``: ``src``'s topics, its estimates under /recorded/..., the live ones."""
+    import yaml
+
+    from ..bag import BagWriter
+    from .replay import RECORDED_PREFIX
+
+    src_bag = reader.open_bag(src)
+    custom = dict(src_bag.custom_data)
+    custom['flexjoint_ros.play'] = yaml.safe_dump({
+        'source': str(src), 'mode': 'lockstep' if rate is None else f'rate {rate:g}',
+        'estimates': 'live observer (its tuning is not in this bag)'})
+    counts = {}
+    with BagWriter(dst, custom) as out:
+        for name, msgtype in src_bag.topics.items():
+            target = RECORDED_PREFIX + name if name in player.raw_estimates else name
+            conn = out.add_topic(target, msgtype)
+            raw = src_bag.raw_messages(name)
+            for i in np.argsort(raw.log_time_ns, kind='stable'):
+                out.write_raw(conn, int(raw.log_time_ns[i]), raw.message(i))
+            counts[target] = len(raw.length)
+        for name, by_stamp in player.raw_estimates.items():
+            conn = out.add_topic(name, src_bag.topics.get(name) or (
+                'sensor_msgs/msg/JointState' if name == ESTIMATE
+                else 'geometry_msgs/msg/WrenchStamped'))
+            for stamp in sorted(by_stamp):
+                out.write_raw(conn, stamp, by_stamp[stamp])
+            counts[name] = len(by_stamp)
+    return counts
+
+
 def play(bag, names=None, rate: float = None, domain_id: int = None,
          timeout_s: float = DEFAULT_TIMEOUT_S, stream=sys.stderr,
-         observer: str = OBSERVER) -> dict:
+         observer: str = OBSERVER, out=None) -> dict:
     """
     Play ``bag`` to a live observer; return what was played.
 
@@ -306,8 +363,11 @@ def play(bag, names=None, rate: float = None, domain_id: int = None,
     ``steps``, ``messages`` ({topic: count}), ``estimates`` (stamps received
     on observer/joint_states, in arrival order), ``ready_s``, ``play_s`` (wall
     time of the steps), ``nominal_s`` (sim time span / rate, or None), ``unacked``
-    (topics with samples not acknowledged at the end, rate mode).
+    (topics with samples not acknowledged at the end, rate mode), ``out`` (the
+    new bag's {topic: count}, if ``out`` was given).
     """
+    if out is not None and Path(out).exists():
+        raise ValueError(f'--out {out} exists; choose another --out')
     if rate is not None and not (math.isfinite(rate) and rate > 0.0):
         raise ValueError(f'--rate must be a positive number, got {rate!r}')
     if not timeout_s > 0.0:
@@ -354,7 +414,11 @@ def play(bag, names=None, rate: float = None, domain_id: int = None,
             print(f'flexjoint play: warning: {", ".join(unacked)}: not every sample '
                   f'acknowledged within {timeout_s:g} s', file=stream, flush=True)
         span_s = ns_to_s(steps.stamp_ns[-1] - t0_ns)
-        return {'steps': len(steps), 'messages': dict(steps.counts),
+        if out is not None:
+            # the last estimates (the wrench after the joint state) may still be on their way
+            _wait_last_estimates(player, executor, steps, timeout_s)
+        written = write_play_bag(bag, out, player, rate) if out is not None else None
+        return {'out': written, 'steps': len(steps), 'messages': dict(steps.counts),
                 'estimates': list(player.estimates), 'ready_s': ready_s, 'play_s': play_s,
                 'nominal_s': span_s / rate if rate is not None else None,
                 'unacked': unacked}
