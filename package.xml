@@ -21,10 +21,21 @@
   <exec_depend>ament_index_python</exec_depend>
   <exec_depend>builtin_interfaces</exec_depend>
   <exec_depend>rcl_interfaces</exec_depend>
-  <!-- From pip, not rosdep: rosbags, mcap, mcap-ros2-support (README). -->
+  <exec_depend>rmw_fastrtps_cpp</exec_depend>
+  <!-- launch/flexjoint.launch.py only (not needed by `flexjoint run`) -->
+  <exec_depend>launch</exec_depend>
+  <exec_depend>launch_ros</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
+  <!-- bag/_mcap.py: the MCAP chunk codecs (mcap's own dependencies) -->
+  <exec_depend>python3-zstandard</exec_depend>
+  <exec_depend>python3-lz4</exec_depend>
+  <!-- No rosdep key for these: pip-installed keys (rosdep's "-pip" convention), or
+       `pip install rosbags mcap mcap-ros2-support` as the README says. -->
+  <exec_depend>python3-rosbags-pip</exec_depend>
+  <exec_depend>python3-mcap-pip</exec_depend>
+  <exec_depend>python3-mcap-ros2-support-pip</exec_depend>
 
   <!-- The linters are run through ruff, configured like ament_flake8 and ament_pep257. -->
   <test_depend>ament_flake8</test_depend>

@@ -33,6 +33,9 @@ def main():
             # the parameter files and the Fast DDS profile of a graph run
             ('share/' + package_name + '/config',
              sorted(glob('config/*.yaml') + glob('config/*.xml'))),
+            # for full ROS installs: the launch file and the robot description
+            ('share/' + package_name + '/launch', sorted(glob('launch/*.launch.py'))),
+            ('share/' + package_name + '/urdf', sorted(glob('urdf/*.urdf'))),
         ],
         install_requires=['setuptools'],
         zip_safe=True,
