@@ -47,7 +47,7 @@ class ObserverParams:
     form: str = 'corrected'
     speed_bound_rad_s: float = 5.0          # M_s: ||qd|| < M_s
     deflection_bound_rad: float = 0.05      # N_s: ||q - q_m|| < N_s
-    force_bound_n: float = 1000.0           # F_m: ||F|| < F_m
+    force_bound_n: float = 1000.0           # F_m: ||F|| < F_m (literal form only)
     jacobian_bound_m: float = 1.0           # bound on ||J^T||; F_s = J_m F_m (literal form)
     substeps: int = 1
 
