@@ -221,6 +221,12 @@ def cmd_bag_recover(args) -> int:
     return 0
 
 
+def _case_names() -> str:
+    """Return the measurement cases --case takes, for its help."""
+    from ..core.scenario import ENCODER_CASES
+    return ' | '.join(ENCODER_CASES)
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog='flexjoint', description=__doc__.splitlines()[1])
     sub = parser.add_subparsers(dest='command', required=True)
@@ -268,8 +274,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="ROS parameter file with the observer's new tuning")
     p.add_argument('-p', action='append', default=[], metavar='NAME:=VALUE',
                    help='one observer parameter (a, G, ..., robot.<field>); repeatable')
-    p.add_argument('--case', default=None,
-                   help='re-derive the measurements of another case from the truth')
+    p.add_argument('--case', default=None, metavar='CASE',
+                   help='re-derive the measurements of another case from the truth: '
+                   + _case_names())
     p.add_argument('--out', type=Path, default=None, help='write a new bag with the estimates')
     p.add_argument('--json', action='store_true', help='print the result as JSON')
     p.set_defaults(func=cmd_replay)
@@ -280,8 +287,9 @@ def build_parser() -> argparse.ArgumentParser:
                    metavar='NAME=START:STOP:COUNT|NAME=v1,v2,...',
                    help='one swept parameter (names as replay -p): COUNT log-spaced values '
                    'from START to STOP inclusive, or a list; repeatable (every combination)')
-    p.add_argument('--case', default=None,
-                   help='re-derive the measurements of another case from the truth')
+    p.add_argument('--case', default=None, metavar='CASE',
+                   help='re-derive the measurements of another case from the truth: '
+                   + _case_names())
     p.add_argument('--out', type=Path, default=None,
                    help='directory for sweep.csv, sweep.json, sweep.png (default BAG/sweep)')
     p.set_defaults(func=cmd_sweep)
