@@ -550,21 +550,25 @@ def check_nodes(nodes) -> list:
 
 def _remote_end(progress, codes) -> tuple:
     """
-    Return (done, failure) of a run whose recorder runs elsewhere.
+    Return (done, failure) of a run whose plant and recorder run elsewhere.
 
-    Done once run_state said finished (or failed) and the ``bag_recorder``, seen in the
-    graph before, has left it: until then it may still be repairing samples of our
-    writers.
+    Done once the plant's and the recorder's endpoints, seen before, have both left
+    the graph (until then the recorder may still be repairing samples of our
+    writers), judged from discovery rather than from run_state, which this
+    process's reader may not get across hosts; a failed run_state ends it at once.
     """
-    present = RECORDER in progress.node.get_node_names()
-    progress.recorder_seen = getattr(progress, 'recorder_seen', False) or present
+    node = progress.node
+    present = (node.count_publishers('/' + topics.PLANT_MOTOR_STATES)
+               + node.count_subscribers('/' + topics.PROCESS_WRENCH)) > 0 \
+        or RECORDER in node.get_node_names()
+    progress.remote_seen = getattr(progress, 'remote_seen', False) or present
     state = progress.state.get('state')
-    if state not in ('finished', 'failed') or present or not progress.recorder_seen:
-        return False, None
-    print(f'flexjoint run: run {state} and {RECORDER} left the graph: stopping the nodes here',
-          file=sys.stderr)
     if state == 'failed':
         return True, f'{PLANT} failed' + _reason(progress)
+    if present or not progress.remote_seen:
+        return False, None
+    print(f'flexjoint run: {PLANT} and {RECORDER} left the graph (run {state or "ended"}): '
+          'stopping the nodes here', file=sys.stderr)
     return True, None
 
 
