@@ -26,8 +26,10 @@ from .base import GraphNode
 
 class ObserverNode(GraphNode):
     NODE_NAME = 'observer'
-    # estimated_wrench: the recorder and the axis controller (its correction)
-    EXPECTED_SUBSCRIBERS = {topics.OBSERVER_JOINT_STATES: 1, topics.ESTIMATED_WRENCH: 2}
+    # One of each when started by hand (flexjoint play, a cell controller); the runner
+    # counts the graph's own (recorder and axis controller) for estimated_wrench. Were a
+    # corrected controller to miss the first estimate, the plant's resend brings it again.
+    EXPECTED_SUBSCRIBERS = {topics.OBSERVER_JOINT_STATES: 1, topics.ESTIMATED_WRENCH: 1}
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)

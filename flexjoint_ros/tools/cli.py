@@ -112,10 +112,15 @@ def cmd_run(args) -> int:
     bag.parent.mkdir(parents=True, exist_ok=True)
     try:
         run_graph(args.scenario, bag, args.duration, args.single_process, args.domain_id,
-                  args.wait_subscribers, args.timeout, correction=args.correction)
+                  args.wait_subscribers, args.timeout, correction=args.correction,
+                  **_cell_options(args))
     except RunError as error:
         print(f'flexjoint run: {error}', file=sys.stderr)
         return error.exit_status
+    if args.nodes and 'bag_recorder' not in args.nodes.split(','):
+        print('flexjoint run: finished; the bag is on the host of bag_recorder',
+              file=sys.stderr)
+        return 0
     if args.no_report:
         from .param_changes import parameter_changes
         history = history_of(bag)
@@ -131,6 +136,16 @@ def cmd_run(args) -> int:
     print(json.dumps(table, indent=2) if args.json else format_table(table))
     print(f'bag: {bag}', file=sys.stderr)
     return 0
+
+
+def _cell_options(args) -> dict:
+    """Return the options for other hosts and pacing as run_graph keywords."""
+    if args.nodes and args.domain_id is None:
+        raise ValueError('--nodes needs a fixed --domain-id: the other part of the graph '
+                         'must join the same domain')
+    return {'discovery': args.discovery, 'peers': tuple(args.peer), 'rate': args.rate,
+            'nodes': args.nodes.split(',') if args.nodes else None,
+            'wait_timeout_s': args.wait_timeout}
 
 
 def _print_tuning_changes(bag, result, changes) -> None:
@@ -188,7 +203,8 @@ def cmd_play(args) -> int:
     from .play import play, PlayError
 
     try:
-        result = play(args.bag, args.topics, args.rate, args.domain_id, args.timeout)
+        result = play(args.bag, args.topics, args.rate, args.domain_id, args.timeout,
+                      out=args.out)
     except PlayError as error:
         print(f'flexjoint play: {error}', file=sys.stderr)
         return 1
@@ -199,6 +215,10 @@ def cmd_play(args) -> int:
     print(f"flexjoint play: played {result['steps']} steps, "
           f"{sum(result['messages'].values())} messages in {result['play_s']:.3f} s{nominal}; "
           f"{len(result['estimates'])} estimates received", file=sys.stderr)
+    if args.out:
+        print(f"wrote {args.out}: {sum(result['out'].values())} messages (live estimates on "
+              '/observer/joint_states, /estimated_wrench; the played ones under /recorded/)',
+              file=sys.stderr)
     return 0
 
 
@@ -209,6 +229,12 @@ def cmd_bag_recover(args) -> int:
     print(f'recovered {sum(counts.values())} messages into {args.dst}: ' + ', '.join(
         f'{t} {n}' for t, n in sorted(counts.items())))
     return 0
+
+
+def _case_names() -> str:
+    """Return the measurement cases --case takes, for its help."""
+    from ..core.scenario import ENCODER_CASES
+    return ' | '.join(ENCODER_CASES)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -243,6 +269,21 @@ def build_parser() -> argparse.ArgumentParser:
                    'observer), truth (from the true force: a bound); default none')
     p.add_argument('--json', action='store_true', help='print the table as JSON')
     p.add_argument('--no-report', action='store_true', help='write no figures')
+    p.add_argument('--discovery', choices=('localhost', 'subnet'), default='localhost',
+                   help='localhost (default): loopback UDP, discovery on this machine only; '
+                   "subnet: UDP on the host's interfaces, reachable from a cell PC on the "
+                   'same --domain-id (no shared memory either way)')
+    p.add_argument('--peer', action='append', default=[], metavar='HOST',
+                   help='static unicast discovery peer (ROS_STATIC_PEERS), with --discovery '
+                   'subnet; repeatable')
+    p.add_argument('--wait-timeout', type=float, default=None, metavar='S',
+                   help='steady-clock wait for discovery and --wait-subscribers before the '
+                   'run gives up (and writes no bag), s (default 30)')
+    p.add_argument('--rate', type=float, default=None, metavar='R',
+                   help='pace the run to R x real time (warns when the graph falls behind)')
+    p.add_argument('--nodes', default=None, metavar='N1,N2,...',
+                   help='start only these nodes here (the rest on another host, same fixed '
+                   '--domain-id); the part without bag_recorder writes no bag')
     p.set_defaults(func=cmd_run)
 
     p = sub.add_parser('replay', help='re-estimate a recorded bag with a new observer tuning')
@@ -251,8 +292,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="ROS parameter file with the observer's new tuning")
     p.add_argument('-p', action='append', default=[], metavar='NAME:=VALUE',
                    help='one observer parameter (a, G, ..., robot.<field>); repeatable')
-    p.add_argument('--case', default=None,
-                   help='re-derive the measurements of another case from the truth')
+    p.add_argument('--case', default=None, metavar='CASE',
+                   help='re-derive the measurements of another case from the truth: '
+                   + _case_names())
     p.add_argument('--out', type=Path, default=None, help='write a new bag with the estimates')
     p.add_argument('--json', action='store_true', help='print the result as JSON')
     p.set_defaults(func=cmd_replay)
@@ -263,8 +305,9 @@ def build_parser() -> argparse.ArgumentParser:
                    metavar='NAME=START:STOP:COUNT|NAME=v1,v2,...',
                    help='one swept parameter (names as replay -p): COUNT log-spaced values '
                    'from START to STOP inclusive, or a list; repeatable (every combination)')
-    p.add_argument('--case', default=None,
-                   help='re-derive the measurements of another case from the truth')
+    p.add_argument('--case', default=None, metavar='CASE',
+                   help='re-derive the measurements of another case from the truth: '
+                   + _case_names())
     p.add_argument('--out', type=Path, default=None,
                    help='directory for sweep.csv, sweep.json, sweep.png (default BAG/sweep)')
     p.set_defaults(func=cmd_sweep)
@@ -280,6 +323,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="ROS_DOMAIN_ID (default: the environment's)")
     p.add_argument('--timeout', type=float, default=10.0, metavar='S',
                    help='steady-clock wait for the observer and for each estimate, s')
+    p.add_argument('--out', type=Path, default=None, metavar='NEW_BAG',
+                   help='write a new bag with the live estimates (the played ones under '
+                   '/recorded/), to compare with replay')
     p.set_defaults(func=cmd_play)
 
     p = sub.add_parser('report', help='figures and a summary of a recorded run')

@@ -32,6 +32,8 @@ RECORDER = 'bag_recorder'
 PLANT = 'plant_simulator'
 # the recorder's drain timeout (10 s) and a margin for closing a large bag
 RECORDER_AFTER_PLANT_S = 30.0
+# --rate R is held while the sim time reaches this fraction of R x the wall time
+HELD_FRACTION = 0.95
 
 
 class RunError(RuntimeError):
@@ -165,6 +167,7 @@ def recorded_topics() -> list:
 
 
 def build_run(scenario_file, bag_path: Path, duration_s, wait_subscribers: int,
+              rate: float = None, wait_timeout_s: float = None,
               correction: str = None) -> tuple:
     """Write the runner's parameter overrides; return (overrides file, run_info YAML)."""
     overrides = {}
@@ -173,6 +176,10 @@ def build_run(scenario_file, bag_path: Path, duration_s, wait_subscribers: int,
     plant = {'run_info_yaml': ''}
     if duration_s:
         plant['scenario.duration_s'] = float(duration_s)
+    if rate:
+        plant['real_time_factor'] = float(rate)
+    if wait_timeout_s:
+        plant['start_timeout_s'] = float(wait_timeout_s)
     overrides['plant_simulator'] = plant
     overrides['observer'] = {'expected_subscribers': [
         f'{topics.OBSERVER_JOINT_STATES}=1',
@@ -333,19 +340,37 @@ def terminate_children(procs: dict) -> list:
 def run_graph(scenario_file=None, bag_path: Path = None, duration_s=None,
               single_process: bool = False, domain_id: int = None,
               wait_subscribers: int = 0, timeout_s: float = None,
-              correction: str = None) -> Path:
-    """Run the graph and return the bag directory; RunError names what failed."""
+              discovery: str = 'localhost', peers=(), nodes=None, rate: float = None,
+              wait_timeout_s: float = None, correction: str = None) -> Path:
+    """
+    Run the graph and return the bag directory; RunError names what failed.
+
+    ``discovery`` 'subnet' and ``peers`` make the graph reachable from other hosts
+    (ros/transport.py); ``nodes`` starts only those nodes (the rest run elsewhere, on
+    the same fixed ``domain_id``); ``rate`` paces the run to R x real time;
+    ``wait_timeout_s`` bounds the wait for discovery and ``wait_subscribers``;
+    ``correction`` sets the axis controller's tool-path correction mode.
+    """
+    nodes = check_nodes(nodes)
+    if rate is not None and not rate > 0.0:
+        raise ValueError(f'--rate must be > 0, got {rate}')
     overrides_file, _ = build_run(scenario_file, bag_path, duration_s, wait_subscribers,
-                                  correction)
+                                  rate, wait_timeout_s, correction)
     if domain_id is None:
         lease = free_domain_id()
     else:
         # a fixed id is the user's choice; hold its lock if we can, so runners avoid it
         lease = DomainLease.try_acquire(domain_id) or DomainLease(domain_id, None)
     # loopback UDP only, discovery on this machine (ros/transport.py says why)
-    env = transport.graph_environment(domain_id=lease.domain)
+    env = transport.graph_environment(domain_id=lease.domain, discovery=discovery,
+                                      peers=peers)
     # this process's own rclpy node (progress) joins the same domain
     transport.apply_to_this_process(env)
+    if discovery != 'localhost' or len(nodes) < len(NODE_NAMES):
+        print(f'flexjoint run: discovery {discovery}'
+              + (f', static peers {env["ROS_STATIC_PEERS"]}' if env.get('ROS_STATIC_PEERS')
+                 else '') + f'; nodes here: {", ".join(nodes)}', file=sys.stderr)
+    waits = WaitReport(wait_subscribers, (RECORDER in nodes) + ('axis_controller' in nodes))
     try:
         # in the run's domain, before any process: a refusal is the only line printed
         check_run(lambda node: node_arguments(node, scenario_file, overrides_file), bag_path)
@@ -353,11 +378,15 @@ def run_graph(scenario_file=None, bag_path: Path = None, duration_s=None,
         if single_process:
             _run_single_process(scenario_file, overrides_file, env, timeout_s)
         else:
-            _run_processes(scenario_file, overrides_file, env, timeout_s)
+            _run_processes(scenario_file, overrides_file, env, timeout_s, nodes, waits, rate)
     except NodeRefusedError as error:
         discard_unstarted_bag(bag_path, error)
         raise
     except RunError as error:
+        if waits.gave_up(error):
+            # nothing was run: a bag of no steps would only be mistaken for a run
+            shutil.rmtree(bag_path, ignore_errors=True)
+            raise RunError(f'{error}; {waits.describe()}; no bag written') from None
         missing = _incomplete_bag(bag_path)
         if missing and not isinstance(error, RunInterruptedError):
             raise RunError(f'{error}{missing}') from None
@@ -404,7 +433,7 @@ def discard_unstarted_bag(bag_path: Path, error: NodeRefusedError) -> None:
         print(f'flexjoint run: removed the empty bag {bag_path}', file=sys.stderr)
 
 
-def _watch(executor, progress, timeout_s, exit_codes) -> str:
+def _watch(executor, progress, timeout_s, exit_codes, waits=None, rate=None) -> str:
     """
     Spin the runner's node until the run ends; return the failure, or None.
 
@@ -418,17 +447,32 @@ def _watch(executor, progress, timeout_s, exit_codes) -> str:
     started = time.monotonic()
     failure = None
     plant_left = None
+    pace = RateWatch(rate)
     while executor.context.ok():
         spin_for(executor)
         _Stop.check()
         progress.report()
+        if waits is not None:
+            waits.report(progress)
+        pace.check(progress)
         codes = exit_codes()
         dead = [n for n, c in codes.items() if c not in (None, 0)]
         if dead:
             failure = f'node {dead[0]} {exit_status_text(codes[dead[0]])}' + _reason(progress)
             break
+        if RECORDER not in codes:
+            # part of a graph: done when the run ended and its recorder, elsewhere, left
+            done, failure = _remote_end(progress, codes)
+            if done:
+                break
+            if timeout_s and time.monotonic() - started > timeout_s:
+                failure = f'run did not finish within {timeout_s:g} s'
+                break
+            continue
         if codes[RECORDER] == 0:
             break
+        if PLANT not in codes:
+            continue
         # The plant leaves once its readers hold every sample; a recorder that then
         # still waits would wait for ever (it never heard the end of the run).
         if codes[PLANT] == 0 and plant_left is None:
@@ -444,7 +488,8 @@ def _watch(executor, progress, timeout_s, exit_codes) -> str:
     return failure
 
 
-def _run_processes(scenario_file, overrides_file, env, timeout_s) -> None:
+def _run_processes(scenario_file, overrides_file, env, timeout_s, nodes=NODE_NAMES,
+                   waits=None, rate=None) -> None:
     import rclpy
     from rclpy.context import Context
 
@@ -452,7 +497,7 @@ def _run_processes(scenario_file, overrides_file, env, timeout_s) -> None:
     procs = {}
     # a SIGTERM to the runner tears the graph down like Ctrl-C: no orphans
     previous_signals = _Stop.install()
-    order = [RECORDER] + [n for n in NODE_NAMES if n != RECORDER]
+    order = [n for n in [RECORDER] + [n for n in NODE_NAMES if n != RECORDER] if n in nodes]
     context = Context()
     rclpy.init(context=context)
     progress = Progress(context)
@@ -467,7 +512,7 @@ def _run_processes(scenario_file, overrides_file, env, timeout_s) -> None:
             procs[node] = subprocess.Popen(cmd, env=env, start_new_session=True,
                                            preexec_fn=_die_with_parent)
         failure = _watch(executor, progress, timeout_s,
-                         lambda: {n: p.poll() for n, p in procs.items()})
+                         lambda: {n: p.poll() for n, p in procs.items()}, waits, rate)
     except KeyboardInterrupt:
         failure = RunInterruptedError(signal.SIGINT)
     except RunInterruptedError as stop:
@@ -537,3 +582,103 @@ def _run_single_process(scenario_file, overrides_file, env, timeout_s) -> None:
         rclpy.try_shutdown(context=context)
     if failure:
         raise failure if isinstance(failure, RunError) else RunError(failure)
+
+
+def check_nodes(nodes) -> list:
+    """Return the nodes to start here (default all), in NODE_NAMES order; ValueError if bad."""
+    if not nodes:
+        return list(NODE_NAMES)
+    unknown = sorted(set(nodes) - set(NODE_NAMES))
+    if unknown:
+        raise ValueError(f'--nodes: unknown {", ".join(unknown)}; the graph\'s nodes are '
+                         + ', '.join(NODE_NAMES))
+    return [n for n in NODE_NAMES if n in nodes]
+
+
+def _remote_end(progress, codes) -> tuple:
+    """
+    Return (done, failure) of a run whose plant and recorder run elsewhere.
+
+    Done once the plant's and the recorder's endpoints, seen before, have both left
+    the graph (until then the recorder may still be repairing samples of our
+    writers), judged from discovery rather than from run_state, which this
+    process's reader may not get across hosts; a failed run_state ends it at once.
+    """
+    node = progress.node
+    present = (node.count_publishers('/' + topics.PLANT_MOTOR_STATES)
+               + node.count_subscribers('/' + topics.PROCESS_WRENCH)) > 0 \
+        or RECORDER in node.get_node_names()
+    progress.remote_seen = getattr(progress, 'remote_seen', False) or present
+    state = progress.state.get('state')
+    if state == 'failed':
+        return True, f'{PLANT} failed' + _reason(progress)
+    if present or not progress.remote_seen:
+        return False, None
+    print(f'flexjoint run: {PLANT} and {RECORDER} left the graph (run {state or "ended"}): '
+          'stopping the nodes here', file=sys.stderr)
+    return True, None
+
+
+class WaitReport:
+    """What ``--wait-subscribers`` waits for: the topic and how many have matched."""
+
+    def __init__(self, wanted: int, internal: int):
+        self.wanted = int(wanted or 0)
+        # the graph's own subscribers started here: the recorder, the axis controller
+        self.internal = int(internal)
+        self.matched = 0
+        self.started = False
+        self.last_print = time.monotonic()
+
+    def report(self, progress) -> None:
+        if self.started or not self.wanted:
+            return
+        if progress.state.get('state') in ('running', 'finished'):
+            self.started = True
+            print(f'flexjoint run: {self.describe()}; starting', file=sys.stderr, flush=True)
+            return
+        count = progress.node.count_subscribers('/' + topics.ESTIMATED_WRENCH)
+        self.matched = max(0, count - self.internal)
+        now = time.monotonic()
+        if now - self.last_print >= PROGRESS_PERIOD_S:
+            self.last_print = now
+            print(f'flexjoint run: waiting: {self.describe()}', file=sys.stderr, flush=True)
+
+    def describe(self) -> str:
+        return (f'--wait-subscribers {self.wanted}: {self.matched} of {self.wanted} external '
+                f'subscribers of /{topics.ESTIMATED_WRENCH} matched')
+
+    def gave_up(self, error) -> bool:
+        """Return True if the run failed waiting for the subscribers, before step 0."""
+        return bool(self.wanted) and not self.started and 'start timeout' in str(error)
+
+
+class RateWatch:
+    """``--rate R``: warn on stderr when the graph runs slower than R x real time."""
+
+    PERIOD_S = 2.0
+
+    def __init__(self, rate, dt_ns: int = 100_000):
+        self.rate = rate
+        self.dt_ns = dt_ns
+        self.started = None
+        self.last_print = 0.0
+
+    def check(self, progress) -> None:
+        if not self.rate or progress.state.get('state') != 'running':
+            return
+        now = time.monotonic()
+        if self.started is None:
+            self.started = now
+            return
+        wall = now - self.started
+        if wall < self.PERIOD_S or now - self.last_print < self.PERIOD_S:
+            return
+        # /clock comes every clock_every steps: allow one period of it
+        sim_s = (progress.sim_ns + progress.state.get('clock_every', 10) * self.dt_ns) * 1e-9
+        if sim_s < HELD_FRACTION * self.rate * wall:
+            self.last_print = now
+            print(f'flexjoint run: warning: falling behind --rate {self.rate:g}: the graph runs '
+                  f'at {progress.sim_ns * 1e-9 / wall:.3g} x real time '
+                  '(bench/rate_hold.py measures the rate it holds)', file=sys.stderr,
+                  flush=True)
