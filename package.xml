@@ -21,7 +21,8 @@
   <exec_depend>ament_index_python</exec_depend>
   <exec_depend>builtin_interfaces</exec_depend>
   <exec_depend>rcl_interfaces</exec_depend>
-  <!-- From pip, not rosdep: rosbags, mcap, mcap-ros2-support (README). -->
+  <!-- From pip, not rosdep: rosbags, mcap, mcap-ros2-support (README), and zstandard, which
+       mcap's writer needs for the bags' zstd chunks (python3-zstandard on Ubuntu). -->
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>

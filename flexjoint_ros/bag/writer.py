@@ -1,16 +1,21 @@
 """
 Writing rosbag2 bags (metadata version 9, MCAP storage, CDR) from serialized messages.
 
-:class:`BagWriter` wraps ``rosbags.rosbag2.Writer``. What it adds:
+:class:`BagWriter` writes the MCAP file through ``mcap.writer.Writer`` and metadata.yaml
+itself, in the layout rosbag2 Jazzy (and rosbags' writer) gives it. What it adds:
 
 - every topic's full message definition (with its dependencies, from rosbags' ROS 2 Jazzy
-  typestore) goes into the MCAP schema, so that a reader needs nothing but the file;
-- ``custom_data`` (str -> str) goes into metadata.yaml;
-- chunks are closed at ``chunk_size_bytes`` (rosbags' own limit is 1 MiB) and the file is
-  flushed after each one, so a writer that is killed loses at most its open chunk and
+  typestore) goes into the MCAP schema, so that a reader needs nothing but the file; the
+  channel carries rosbag2's ``offered_qos_profiles`` and ``topic_type_hash``;
+- chunks are zstd-compressed with their CRC (of the uncompressed records) stored, and the
+  data section's CRC goes into Data End;
+- a chunk is closed once it holds ``chunk_size_bytes`` of (uncompressed) records, and the
+  file is flushed to the OS after each one (the writer's output is a write-through
+  stream), so a writer that is killed loses at most its open chunk and
   ``flexjoint_ros.bag.recover`` can salvage the rest;
-- leaving the ``with`` block on an exception still closes the bag (rosbags' own context
-  manager aborts and drops the open chunk and the summary);
+- ``custom_data`` (str -> str) goes into metadata.yaml, which also goes into the MCAP file
+  as rosbag2's ``rosbag2`` metadata record;
+- leaving the ``with`` block on an exception still closes the bag;
 - bad input raises :class:`~flexjoint_ros.bag.errors.BagError`, ValueError or TypeError
   naming the argument.
 
@@ -18,22 +23,30 @@ Log times are integer nanoseconds (``log_time_ns``); for our bags, the header st
 time (see the design's Interfaces).
 """
 
+from dataclasses import dataclass
 import functools
 import operator
+import os
 from pathlib import Path
 
+from mcap.writer import CompressionType, LIBRARY_IDENTIFIER, Writer
 from rosbags.interfaces import Qos
-from rosbags.rosbag2 import StoragePlugin, Writer, WriterError
-from rosbags.rosbag2.metadata import parse_qos
+from rosbags.rosbag2.metadata import dump_qos_v9, parse_qos
 from rosbags.typesys import get_types_from_msg, get_typestore, Stores
+import yaml
 
 from .errors import BagError
 
 BAG_VERSION = 9
+ROS_DISTRO = 'jazzy'
+PROFILE = 'ros2'
+LIBRARY = f'flexjoint_ros, {LIBRARY_IDENTIFIER}'
 DEFAULT_CHUNK_SIZE_BYTES = 256 * 1024
-# rosbags' MCAP writer closes a chunk by itself past 1 MiB, without flushing the file.
+# A crash loses at most one open chunk: the chunk size bounds what is lost (and what the
+# recorder holds in memory); 1 MiB was rosbags' own limit and stays ours.
 MAX_CHUNK_SIZE_BYTES = 2**20
 _MAX_LOG_TIME_NS = 2**64 - 1
+_NO_MESSAGE_START_NS = 2**63 - 1   # rosbag2's starting time of a bag without messages
 _MSGDEF_SEPARATOR = '=' * 80 + '\n'
 
 
@@ -120,6 +133,49 @@ def _typestore_with(msgtype: str, msgdef: str):
     return store
 
 
+def _yaml_text(data) -> str:
+    return yaml.safe_dump(data, default_flow_style=False, sort_keys=False)
+
+
+@dataclass(frozen=True)
+class Connection:
+    """One topic of a bag being written: what ``add_topic`` returns, ``write_raw`` takes."""
+
+    id: int
+    topic: str
+    msgtype: str
+    msgdef: str
+    digest: str             # the type's RIHS01 hash (rosbag2's type_description_hash)
+    offered_qos_profiles: tuple
+    serialization_format: str = 'cdr'
+
+
+class _WriteThrough:
+    """
+    The output stream of the MCAP writer: every write reaches the OS before it returns.
+
+    The writer writes only whole records outside a chunk (header, each closed chunk and its
+    message indexes, the summary), so what is on disk is always a clean prefix of the file.
+    """
+
+    def __init__(self, fileobj):
+        self._file = fileobj
+
+    def write(self, data) -> int:
+        written = self._file.write(data)
+        self._file.flush()
+        return written
+
+    def tell(self) -> int:
+        return self._file.tell()
+
+    def flush(self) -> None:
+        self._file.flush()
+
+    def close(self) -> None:
+        self._file.close()
+
+
 class BagWriter:
     """
     A new rosbag2 bag directory ``path`` (MCAP storage), open for writing on construction.
@@ -131,8 +187,8 @@ class BagWriter:
     custom_data : dict of str to str, optional
         Written into metadata.yaml's ``custom_data``.
     chunk_size_bytes : int
-        An MCAP chunk is closed and flushed to disk once it holds this many bytes
-        (at most 1 MiB); it bounds what a crash loses.
+        An MCAP chunk is closed and flushed to disk once it holds this many bytes of
+        records, before compression (at most 1 MiB); it bounds what a crash loses.
 
     """
 
@@ -142,33 +198,31 @@ class BagWriter:
                 or not 0 < chunk_size_bytes <= MAX_CHUNK_SIZE_BYTES:
             raise ValueError(f'chunk_size_bytes must be an integer in (0, '
                              f'{MAX_CHUNK_SIZE_BYTES}], got {chunk_size_bytes!r}')
-        custom = _check_custom_data(custom_data)
+        self._custom = _check_custom_data(custom_data)
         self.path = Path(path)
         self.chunk_size_bytes = chunk_size_bytes
-        if self.path.exists():
-            raise BagError(f'{self.path} exists already: a bag is never overwritten')
+        self.mcap_path = self.path / f'{self.path.name}.mcap'
         try:
-            self._writer = Writer(self.path, version=BAG_VERSION,
-                                  storage_plugin=StoragePlugin.MCAP)
-            for key, value in custom.items():
-                self._writer.set_custom_data(key, value)
-            self._writer.open()
-        except WriterError as err:
+            self.path.mkdir(mode=0o755, parents=True)
+        except FileExistsError:
+            raise BagError(f'{self.path} exists already: a bag is never overwritten') from None
+        except OSError as err:
             raise BagError(f'cannot create bag {self.path}: {err}') from None
-        storage = self._writer.storage
-        # Chunk control reaches into rosbags' MCAP writer (tested with rosbags 0.11.x).
-        if not (hasattr(storage, 'close_chunk') and hasattr(storage, 'bio')
-                and hasattr(getattr(storage, 'chunk', None), 'bio')):
-            self._writer.abort()
-            raise RuntimeError('this rosbags version has an MCAP writer without the chunk '
-                               'internals BagWriter uses (tested with rosbags 0.11.x)')
-        self._storage = storage
+        self._stream = _WriteThrough(self.mcap_path.open('xb'))
+        self._mcap = Writer(self._stream, chunk_size=chunk_size_bytes,
+                            compression=CompressionType.ZSTD, enable_crcs=True,
+                            enable_data_crcs=True)
+        self._mcap.start(profile=PROFILE, library=LIBRARY)
+        self._schemas = {}          # msgtype -> schema id
         self._connections = {}
         self._counts = {}
+        self._min_ns = _NO_MESSAGE_START_NS
+        self._max_ns = 0
+        self._open = True
 
     @property
     def closed(self) -> bool:
-        return self._storage is None
+        return not self._open
 
     @property
     def message_counts(self) -> dict:
@@ -180,7 +234,8 @@ class BagWriter:
         """The connection of each added topic."""
         return dict(self._connections)
 
-    def add_topic(self, name: str, msgtype: str, offered_qos=None, *, msgdef: str = None):
+    def add_topic(self, name: str, msgtype: str, offered_qos=None, *,
+                  msgdef: str = None) -> Connection:
         """
         Add topic ``name`` of ``msgtype`` ('sensor_msgs/msg/JointState'); return its connection.
 
@@ -200,9 +255,16 @@ class BagWriter:
                 raise BagError(f'topic {name}: message type {msgtype!r} is not known to '
                                'the ROS 2 Jazzy typestore and no msgdef was given')
             store = _typestore_with(msgtype, msgdef)
-        connection = self._writer.add_connection(
-            name, msgtype, typestore=store, serialization_format='cdr',
-            offered_qos_profiles=profiles)
+        text, _ = store.generate_msgdef(msgtype, ros_version=2)
+        digest = store.hash_rihs01(msgtype)
+        if msgtype not in self._schemas:
+            self._schemas[msgtype] = self._mcap.register_schema(
+                msgtype, 'ros2msg', text.encode('utf-8'))
+        dumped = dump_qos_v9(profiles)
+        channel_id = self._mcap.register_channel(
+            name, 'cdr', self._schemas[msgtype],
+            {'offered_qos_profiles': _yaml_text(dumped).strip(), 'topic_type_hash': digest})
+        connection = Connection(channel_id, name, msgtype, text, digest, tuple(profiles))
         self._connections[name] = connection
         self._counts[name] = 0
         return connection
@@ -211,9 +273,9 @@ class BagWriter:
         """Set one custom metadata entry (written with metadata.yaml when the bag closes)."""
         self._check_open()
         _check_custom_data({key: value})
-        self._writer.set_custom_data(key, value)
+        self._custom[key] = value
 
-    def write_raw(self, connection, log_time_ns: int, cdr_bytes) -> None:
+    def write_raw(self, connection: Connection, log_time_ns: int, cdr_bytes) -> None:
         """Write one serialized (CDR, with its encapsulation header) message."""
         self._check_open()
         try:
@@ -224,37 +286,78 @@ class BagWriter:
             raise TypeError(f'log_time_ns must be an integer, got {log_time_ns!r}') from None
         if not 0 <= log_time_ns <= _MAX_LOG_TIME_NS:
             raise ValueError(f'log_time_ns must be in [0, 2**64), got {log_time_ns}')
-        try:
-            self._writer.write(connection, log_time_ns, cdr_bytes)
-        except WriterError as err:
-            raise BagError(f'bag {self.path}: {err}') from None
+        if self._connections.get(getattr(connection, 'topic', None)) is not connection:
+            raise BagError(f'bag {self.path}: {connection!r} is not a topic of this bag')
+        # the chunk that fills up is written (and flushed) by the MCAP writer
+        self._mcap.add_message(connection.id, log_time_ns, bytes(cdr_bytes), log_time_ns)
         self._counts[connection.topic] += 1
-        if self._storage.chunk.bio.tell() >= self.chunk_size_bytes:
-            self._close_chunk()
+        if log_time_ns < self._min_ns:
+            self._min_ns = log_time_ns
+        if log_time_ns > self._max_ns:
+            self._max_ns = log_time_ns
 
     def flush(self) -> None:
         """Close the open chunk (if it holds a message) and flush the file to the OS."""
         self._check_open()
-        if self._storage.chunk.msgs:
-            self._close_chunk()
+        self._mcap.flush()
 
-    def _close_chunk(self) -> None:
-        self._storage.close_chunk()
-        self._storage.bio.flush()
+    def metadata(self) -> dict:
+        """Return metadata.yaml's ``rosbag2_bagfile_information`` for what is written so far."""
+        count = sum(self._counts.values())
+        start = self._min_ns
+        duration = max(0, self._max_ns - self._min_ns)
+        return {
+            'version': BAG_VERSION,
+            'storage_identifier': 'mcap',
+            'duration': {'nanoseconds': duration},
+            'starting_time': {'nanoseconds_since_epoch': start},
+            'message_count': count,
+            'topics_with_message_count': [
+                {
+                    'topic_metadata': {
+                        'name': c.topic,
+                        'type': c.msgtype,
+                        'serialization_format': c.serialization_format,
+                        'offered_qos_profiles': dump_qos_v9(list(c.offered_qos_profiles)),
+                        'type_description_hash': c.digest,
+                    },
+                    'message_count': self._counts[c.topic],
+                }
+                for c in self._connections.values()
+            ],
+            # chunk compression is the storage's: rosbag2 leaves both empty for it
+            'compression_format': '',
+            'compression_mode': '',
+            'relative_file_paths': [self.mcap_path.name],
+            'files': [{
+                'path': self.mcap_path.name,
+                'starting_time': {'nanoseconds_since_epoch': start},
+                'duration': {'nanoseconds': duration},
+                'message_count': count,
+            }],
+            'custom_data': dict(self._custom) or None,
+            'ros_distro': ROS_DISTRO,
+        }
 
     def close(self) -> None:
         """Write the open chunk, the MCAP summary and metadata.yaml; a second call does nothing."""
-        if self._storage is None:
+        if not self._open:
             return
-        self._storage = None
+        self._open = False
         try:
-            self._writer.close()
-        except BaseException:
-            self._writer.abort()
-            raise
+            info = self.metadata()
+            # rosbag2's MCAP storage keeps the metadata in the file too (for `ros2 bag reindex`)
+            self._mcap.add_metadata('rosbag2', {'serialized_metadata': _yaml_text(info)})
+            self._mcap.finish()
+        finally:
+            self._stream.close()
+        text = _yaml_text({'rosbag2_bagfile_information': info})
+        tmp = self.path / 'metadata.yaml.tmp'
+        tmp.write_text(text, 'utf-8')
+        os.replace(tmp, self.path / 'metadata.yaml')
 
     def _check_open(self) -> None:
-        if self._storage is None:
+        if not self._open:
             raise BagError(f'bag {self.path} is closed')
 
     def __enter__(self):

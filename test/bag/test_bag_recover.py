@@ -1,13 +1,11 @@
 """recover() salvages every complete chunk of a bag whose writer died."""
 
-import io
 import shutil
 
 from bag_helpers import cdr, CLOCK, clock, JOINT_STATE, joint_state, STRING, string
-from mcap.exceptions import EndOfFile
 from mcap.reader import make_reader
 from mcap.records import Channel, Chunk, Message
-from mcap.stream_reader import StreamReader
+from mcap.stream_reader import breakup_chunk, StreamReader
 import numpy as np
 import pytest
 import yaml
@@ -60,15 +58,11 @@ def messages_by_chunk(mcap_path):
         if not isinstance(record, Chunk):
             continue
         messages = []
-        inner_records = StreamReader(io.BytesIO(record.data), skip_magic=True).records
-        try:
-            for inner in inner_records:
-                if isinstance(inner, Channel):
-                    topics[inner.id] = inner.topic
-                elif isinstance(inner, Message):
-                    messages.append((topics[inner.channel_id], inner.log_time, inner.data))
-        except EndOfFile:  # a chunk's records end without a footer
-            pass
+        for inner in breakup_chunk(record, validate_crc=True):
+            if isinstance(inner, Channel):
+                topics[inner.id] = inner.topic
+            elif isinstance(inner, Message):
+                messages.append((topics[inner.channel_id], inner.log_time, inner.data))
         chunks.append(messages)
     return chunks
 

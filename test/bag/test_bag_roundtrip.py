@@ -244,3 +244,87 @@ def test_the_bag_package_imports_no_rclpy():
     result = subprocess.run([sys.executable, '-c', code], cwd=REPO, capture_output=True,
                             text=True, timeout=60)
     assert result.returncode == 0, result.stdout + result.stderr
+
+
+def _rosbags_reference(src: Path, path: Path) -> None:
+    """Write the messages of bag ``src``, with its topics, with rosbags' rosbag2 writer."""
+    from rosbags.rosbag2 import StoragePlugin, Writer
+
+    from flexjoint_ros.bag.writer import qos_profiles, typestore
+
+    writer = Writer(path, version=9, storage_plugin=StoragePlugin.MCAP)
+    for key, value in CUSTOM.items():
+        writer.set_custom_data(key, value)
+    with writer:
+        conns = {}
+        for topic, msgtype, qos in (('/flexjoint/run_info', STRING, QOS), ('/clock', CLOCK, []),
+                                    ('/plant/joint_states', JOINT_STATE, []),
+                                    ('/estimated_wrench', WRENCH_STAMPED, QOS)):
+            conns[topic] = writer.add_connection(topic, msgtype, typestore=typestore(),
+                                                 offered_qos_profiles=qos_profiles(qos))
+        with open(src / f'{src.name}.mcap', 'rb') as stream:
+            for _, channel, message in make_reader(stream).iter_messages(log_time_order=False):
+                writer.write(conns[channel.topic], message.log_time, message.data)
+
+
+def _keys(tree):
+    """Return the nested key structure of a YAML tree (lists by their first item)."""
+    if isinstance(tree, dict):
+        return {key: _keys(value) for key, value in tree.items()}
+    if isinstance(tree, list):
+        return [_keys(tree[0])] if tree else []
+    return type(tree).__name__
+
+
+def test_metadata_yaml_is_rosbag2_s_layout(tmp_path):
+    # rosbags' writer makes rosbag2's metadata.yaml (version 9, rosbag2 Jazzy): ours must
+    # have the same fields and, but for ros_distro, the same values for the same messages.
+    write_sample_bag(tmp_path / 'ours')
+    _rosbags_reference(tmp_path / 'ours', tmp_path / 'reference' / 'ours')
+
+    def info(path):
+        return yaml.safe_load((path / 'metadata.yaml').read_text())[
+            'rosbag2_bagfile_information']
+
+    ours, reference = info(tmp_path / 'ours'), info(tmp_path / 'reference' / 'ours')
+    assert _keys(ours) == _keys(reference)
+    assert (ours.pop('ros_distro'), reference.pop('ros_distro')) == ('jazzy', 'rosbags')
+    assert ours == reference
+    # and the MCAP records rosbag2 readers use: schemas, channel metadata, rosbag2 metadata
+    with open(tmp_path / 'ours' / 'ours.mcap', 'rb') as a, \
+            open(tmp_path / 'reference' / 'ours' / 'ours.mcap', 'rb') as b:
+        mine, theirs = make_reader(a), make_reader(b)
+        assert mine.get_header().profile == theirs.get_header().profile == 'ros2'
+        s_mine, s_theirs = mine.get_summary(), theirs.get_summary()
+        assert [(s.name, s.encoding, s.data) for s in s_mine.schemas.values()] == \
+            [(s.name, s.encoding, s.data) for s in s_theirs.schemas.values()]
+        for c_mine, c_theirs in zip(s_mine.channels.values(), s_theirs.channels.values()):
+            assert (c_mine.topic, c_mine.message_encoding) == \
+                (c_theirs.topic, c_theirs.message_encoding)
+            assert yaml.safe_load(c_mine.metadata['offered_qos_profiles']) == \
+                yaml.safe_load(c_theirs.metadata['offered_qos_profiles'])
+            # rosbag2 Jazzy also stores the type hash on the channel
+            topic = next(t for t in ours['topics_with_message_count']
+                         if t['topic_metadata']['name'] == c_mine.topic)
+            assert c_mine.metadata['topic_type_hash'] == \
+                topic['topic_metadata']['type_description_hash']
+        [record] = [m for m in mine.iter_metadata() if m.name == 'rosbag2']
+        embedded = yaml.safe_load(record.metadata['serialized_metadata'])
+        embedded.pop('ros_distro')
+        assert embedded == ours
+
+
+def test_chunks_are_zstd_with_crcs_that_validate(sample_bag):
+    from mcap.reader import NonSeekingReader
+    from mcap.records import Chunk, DataEnd
+    from mcap.stream_reader import StreamReader
+
+    with open(sample_bag / 'run.mcap', 'rb') as stream:
+        records = list(StreamReader(stream, emit_chunks=True, validate_crcs=True).records)
+    chunks = [r for r in records if isinstance(r, Chunk)]
+    assert len(chunks) > 10 and all(c.compression == 'zstd' for c in chunks)
+    assert all(c.uncompressed_crc != 0 for c in chunks)
+    assert [r for r in records if isinstance(r, DataEnd)][0].data_section_crc != 0
+    with open(sample_bag / 'run.mcap', 'rb') as stream:   # every chunk and the data section
+        count = sum(1 for _ in NonSeekingReader(stream, validate_crcs=True).iter_messages())
+    assert count == 1 + N // 10 + 2 * N
