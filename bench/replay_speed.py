@@ -6,8 +6,12 @@ Usage: ``bench/replay_speed.py [BAG]``. Without BAG it records one first
 about 15 s). Times ``replay.replay(bag, {'observer.a': 1500})`` end to end,
 bag reading included and no bag written, best of three; prints where the
 time goes (bag reading, the scalar observer, windows and metrics) and, for
-comparison, the same replay through ``observer_batch`` with T = 1. The figure
-on the last line is ``replay_speed: value samples/s``. Target >= 50000.
+comparison, the same replay through ``observer_batch`` with T = 1, and the
+library baseline: the five topics a replay reads, into the same arrays, through
+rosbags' AnyReader and through the mcap library's reader (each with rosbags'
+CDR deserializer), against ours (``history_of``), on the same bag in the same
+run. The figure on the last line is ``replay_speed: value samples/s``. Target
+>= 50000.
 """
 
 import os
@@ -16,6 +20,8 @@ import subprocess
 import sys
 import tempfile
 import time
+
+import numpy as np
 
 from flexjoint_ros.core import metrics
 from flexjoint_ros.core.observer_batch import observe_batch_metrics
@@ -26,6 +32,8 @@ from flexjoint_ros.tools.bagdata import history_of, scenario_of
 from flexjoint_ros.tools.replay import recorded_tuning, replay, resolve_tuning
 
 REPO = Path(__file__).resolve().parents[1]
+REPLAY_TOPICS = ('/plant/joint_states', '/plant/motor_states', '/motor_encoder/joint_states',
+                 '/axis_controller/motor_torque', '/process_force/wrench')
 CHANGES = {'observer.a': 1500}
 REPEATS = 3
 TARGET = 50_000
@@ -61,6 +69,42 @@ def batch_replay(bag) -> int:
     return len(t_s)
 
 
+def _arrays(msg) -> list:
+    if hasattr(msg, 'wrench'):
+        f = msg.wrench.force
+        return [f.x, f.y, f.z]
+    return [*msg.position, *msg.velocity, *msg.effort]
+
+
+def read_with_rosbags(bag) -> int:
+    """Read the replay's topics into arrays with rosbags' AnyReader and deserializer."""
+    from rosbags.highlevel import AnyReader
+
+    rows = {}
+    with AnyReader([Path(bag)]) as reader:
+        connections = [c for c in reader.connections if c.topic in REPLAY_TOPICS]
+        for connection, _, raw in reader.messages(connections=connections):
+            msg = reader.deserialize(raw, connection.msgtype)
+            rows.setdefault(connection.topic, []).append(_arrays(msg))
+    return sum(len(np.array(r)) for r in rows.values())
+
+
+def read_with_mcap(bag) -> int:
+    """Read the replay's topics into arrays with mcap's reader, rosbags' deserializer."""
+    from mcap.reader import make_reader
+
+    from flexjoint_ros.bag.writer import typestore
+
+    store = typestore()
+    rows = {}
+    with open(next(Path(bag).glob('*.mcap')), 'rb') as stream:
+        reader = make_reader(stream)
+        for schema, channel, message in reader.iter_messages(topics=list(REPLAY_TOPICS)):
+            msg = store.deserialize_cdr(message.data, schema.name)
+            rows.setdefault(channel.topic, []).append(_arrays(msg))
+    return sum(len(np.array(r)) for r in rows.values())
+
+
 def main(argv) -> int:
     with tempfile.TemporaryDirectory() as tmp:
         bag = Path(argv[1]) if len(argv) > 1 else Path(tmp) / 'bag'
@@ -91,6 +135,9 @@ def main(argv) -> int:
         batch, _ = _best(lambda: batch_replay(bag))
         batch_observer, _ = _best(lambda: observe_batch_metrics(
             *args, [params], robot, dt_s, t_s, x[:, :2], x[:, 2:4], history.force, windows))
+        ours, _ = _best(lambda: history_of(bag, with_estimates=False))
+        with_rosbags, _ = _best(lambda: read_with_rosbags(bag))
+        with_mcap, _ = _best(lambda: read_with_mcap(bag))
     rate = n / seconds
     print(f'bag {bag}: {n} samples; replay of observer.a = 1500, best of {REPEATS}')
     print(f'  replay end to end      {seconds:7.3f} s  {rate:10.0f} samples/s')
@@ -100,6 +147,11 @@ def main(argv) -> int:
     print(f'    windows and metrics  {rest:7.3f} s')
     print(f'  BatchObserver T = 1    {batch:7.3f} s  {n / batch:10.0f} samples/s end to end, '
           f'{n / batch_observer:.0f} samples/s observer and metrics alone')
+    print(f'  the {len(REPLAY_TOPICS)} replay topics into arrays (library baseline, same bag):')
+    for name, seconds_read in (('ours (history_of)', ours),
+                               ("rosbags' AnyReader + deserialize_cdr", with_rosbags),
+                               ("mcap's make_reader + deserialize_cdr", with_mcap)):
+        print(f'    {name:38s} {seconds_read:7.3f} s  {n / seconds_read:10.0f} samples/s')
     verdict = 'meets' if rate >= TARGET else 'misses'
     print(f'  {verdict} the target of {TARGET} samples/s')
     print(f'replay_speed: {rate:.0f} samples/s')

@@ -1,286 +1,51 @@
 """
-Just enough of the MCAP format (https://mcap.dev/spec) for our bags, fast and lenient.
+The MCAP side of the reader and of recovery: the ``mcap`` library, and numpy where it is slow.
 
-The reader needs it to be fast, and recovery to salvage the bags whose writer died.
+The library reads the summary (``make_reader(...).get_summary()``: schemas, channels,
+chunk indexes, statistics), each chunk record (``Chunk.read``), decompresses it and checks
+its CRC (``get_chunk_data_stream``), and walks a file whose writer died
+(``StreamReader(emit_chunks=True)`` and ``breakup_chunk``). Two parts are ours, because
+the library does them one Python object per message (docs/decisions.md has the figures):
 
-A file is the 8-byte magic, then records (opcode uint8, body length uint64, body), then the
-magic again. Integers are little-endian; a string is a uint32 byte length and UTF-8 bytes;
-a map or array is a uint32 byte length and its entries. The data section (header, chunks,
-each followed by its message indexes, ...) ends with a Data End record; the summary
-section (schemas, channels, chunk indexes, statistics, ...) and a Footer that points to it
-follow. A writer that dies leaves only part of the data section, perhaps a cut record.
+- the message index entries of a chunk, read as one numpy array (``_index_entries``);
+- the gather of every message's bytes of a channel into one array (``_gather``), which the
+  reader then decodes in batches of one byte layout.
 
-Two ways through a file are offered: :class:`IndexedMcap` follows the summary and the
-message indexes (fast: numpy does the per-message work), and :func:`scan` walks the data
-section record by record and stops cleanly at the first incomplete one (for recovery).
+A damaged chunk (CRC, decompression, size, an index pointing off a message) raises
+:class:`McapFormatError` naming the chunk (its number and byte offset) in one line.
 """
 
-from binascii import crc32
 from dataclasses import dataclass, field
+import io
 from pathlib import Path
 import struct
 
+from mcap.data_stream import ReadDataStream
+from mcap.exceptions import McapError
+from mcap.opcode import Opcode
+from mcap.reader import make_reader
+from mcap.records import Channel, Chunk, DataEnd, Footer, Header, Message, Schema
+from mcap.stream_reader import (
+    breakup_chunk,
+    CRCValidationError,
+    get_chunk_data_stream,
+    StreamReader,
+)
 import numpy as np
 
 MAGIC = b'\x89MCAP0\r\n'
-
-OP_HEADER = 0x01
-OP_FOOTER = 0x02
-OP_SCHEMA = 0x03
-OP_CHANNEL = 0x04
-OP_MESSAGE = 0x05
-OP_CHUNK = 0x06
-OP_MESSAGE_INDEX = 0x07
-OP_CHUNK_INDEX = 0x08
-OP_STATISTICS = 0x0B
-OP_METADATA = 0x0C
-OP_DATA_END = 0x0F
-
-_RECORD_HEAD = struct.Struct('<BQ')  # opcode, body length
-_FOOTER_SIZE = _RECORD_HEAD.size + 8 + 8 + 4
-_U16 = struct.Struct('<H')
-_U32 = struct.Struct('<I')
-_U64 = struct.Struct('<Q')
-_MESSAGE_HEAD = struct.Struct('<HIQQ')  # channel id, sequence, log time, publish time
-# From a message record's first byte to its data: opcode, length, then _MESSAGE_HEAD.
-MESSAGE_DATA_OFFSET = _RECORD_HEAD.size + _MESSAGE_HEAD.size
-_CHUNK_HEAD = struct.Struct('<QQQI')  # start time, end time, uncompressed size, crc
+_RECORD_HEAD = 1 + 8                # opcode, body length
+_MESSAGE_HEAD = 2 + 4 + 8 + 8       # channel id, sequence, log time, publish time
+# From a message record's first byte to its data.
+MESSAGE_DATA_OFFSET = _RECORD_HEAD + _MESSAGE_HEAD
+_INDEX_HEAD = _RECORD_HEAD + 2 + 4  # a message index's record head, channel id, byte length
+# What the library raises on bytes that are not what the spec says.
+_FORMAT_ERRORS = (McapError, struct.error, ValueError, UnicodeDecodeError, EOFError,
+                  KeyError, OSError)
 
 
 class McapFormatError(ValueError):
-    """A record that is cut, too long for its container, or not what the spec says."""
-
-
-@dataclass(frozen=True)
-class Schema:
-    id: int
-    name: str
-    encoding: str
-    data: bytes
-
-
-@dataclass(frozen=True)
-class Channel:
-    id: int
-    schema_id: int
-    topic: str
-    message_encoding: str
-    metadata: dict
-
-
-@dataclass(frozen=True)
-class ChunkIndex:
-    message_start_time: int
-    message_end_time: int
-    chunk_start_offset: int
-    chunk_length: int
-    message_index_offsets: dict
-    message_index_length: int
-    compression: str
-
-
-@dataclass
-class Summary:
-    schemas: dict = field(default_factory=dict)
-    channels: dict = field(default_factory=dict)
-    chunk_indexes: list = field(default_factory=list)
-    channel_message_counts: dict = field(default_factory=dict)
-    message_count: int = 0
-    has_statistics: bool = False
-
-
-class _Body:
-    """Sequential reads inside one record body, bounds-checked against its end."""
-
-    __slots__ = ('buf', 'pos', 'end')
-
-    def __init__(self, buf, pos: int, end: int):
-        self.buf, self.pos, self.end = buf, pos, end
-
-    def take(self, nbytes: int):
-        if nbytes < 0 or self.pos + nbytes > self.end:
-            raise McapFormatError(f'field of {nbytes} bytes overruns its record at {self.pos}')
-        start = self.pos
-        self.pos += nbytes
-        return self.buf[start:self.pos]
-
-    def unpack(self, fmt: struct.Struct):
-        values = fmt.unpack_from(self.buf, self.pos) if self.pos + fmt.size <= self.end else None
-        if values is None:
-            raise McapFormatError(f'record field overruns its record at {self.pos}')
-        self.pos += fmt.size
-        return values
-
-    def u16(self) -> int:
-        return self.unpack(_U16)[0]
-
-    def u32(self) -> int:
-        return self.unpack(_U32)[0]
-
-    def u64(self) -> int:
-        return self.unpack(_U64)[0]
-
-    def sub(self):
-        """Return the map or array that starts here (uint32 byte length); step past it."""
-        length = self.u32()
-        if self.pos + length > self.end:
-            raise McapFormatError(f'map or array overruns its record at {self.pos}')
-        inner = _Body(self.buf, self.pos, self.pos + length)
-        self.pos += length
-        return inner
-
-    def string(self) -> str:
-        return bytes(self.take(self.u32())).decode('utf-8')
-
-    def string_map(self) -> dict:
-        inner = self.sub()
-        result = {}
-        while inner.pos < inner.end:
-            key = inner.string()
-            result[key] = inner.string()
-        return result
-
-
-def parse_schema(buf, start: int, end: int) -> Schema:
-    body = _Body(buf, start, end)
-    schema_id = body.u16()
-    name = body.string()
-    encoding = body.string()
-    data = bytes(body.take(body.u32()))
-    return Schema(schema_id, name, encoding, data)
-
-
-def parse_channel(buf, start: int, end: int) -> Channel:
-    body = _Body(buf, start, end)
-    channel_id = body.u16()
-    schema_id = body.u16()
-    topic = body.string()
-    encoding = body.string()
-    return Channel(channel_id, schema_id, topic, encoding, body.string_map())
-
-
-def _decompress(compression: str, data, size: int) -> bytes:
-    if compression == '':
-        return data
-    if compression == 'zstd':
-        import zstandard  # a dependency of mcap
-
-        return zstandard.ZstdDecompressor().decompress(bytes(data), max_output_size=size)
-    if compression == 'lz4':
-        import lz4.frame  # a dependency of mcap and rosbags
-
-        return lz4.frame.decompress(bytes(data))
-    raise McapFormatError(f'unsupported chunk compression {compression!r}')
-
-
-def chunk_records(buf, start: int, end: int):
-    """
-    Return the uncompressed records of the Chunk record body ``buf[start:end]``.
-
-    Raises McapFormatError when the chunk is cut, does not decompress to its stated size,
-    or fails its CRC (when the writer stored one).
-    """
-    body = _Body(buf, start, end)
-    _, _, uncompressed_size, crc = body.unpack(_CHUNK_HEAD)
-    compression = body.string()
-    records = _decompress(compression, body.take(body.u64()), uncompressed_size)
-    if len(records) != uncompressed_size:
-        raise McapFormatError(
-            f'chunk at {start} holds {len(records)} bytes, its header says {uncompressed_size}')
-    if crc and crc32(records) != crc:
-        raise McapFormatError(f'chunk at {start} fails its CRC')
-    return records
-
-
-def iter_records(buf, start: int, end: int):
-    """
-    Yield ``(opcode, body_start, body_end)`` for the records in ``buf[start:end]``.
-
-    Raises McapFormatError at a record that does not fit; the records before it are
-    yielded first.
-    """
-    pos = start
-    head = _RECORD_HEAD.size
-    while pos < end:
-        if pos + head > end:
-            raise McapFormatError(f'record header cut at offset {pos}')
-        opcode, length = _RECORD_HEAD.unpack_from(buf, pos)
-        body_start = pos + head
-        body_end = body_start + length
-        if body_end > end:
-            raise McapFormatError(
-                f'record 0x{opcode:02x} at offset {pos} needs {length} bytes, '
-                f'{end - body_start} remain')
-        yield opcode, body_start, body_end
-        pos = body_end
-
-
-def message_head(buf, body_start: int):
-    """``(channel_id, sequence, log_time, publish_time)`` of a Message record body."""
-    return _MESSAGE_HEAD.unpack_from(buf, body_start)
-
-
-def read_footer(fileobj, size: int):
-    """
-    ``(summary_start, summary_offset_start)`` from the file's Footer.
-
-    Raises McapFormatError naming what is missing when the file does not end in a Footer
-    and the closing magic (a writer that died, or a cut file).
-    """
-    if size < len(MAGIC) * 2 + _FOOTER_SIZE:
-        raise McapFormatError(f'file of {size} bytes is too short for an MCAP footer')
-    fileobj.seek(size - len(MAGIC) - _FOOTER_SIZE)
-    tail = fileobj.read(_FOOTER_SIZE + len(MAGIC))
-    if tail[-len(MAGIC):] != MAGIC:
-        raise McapFormatError('the file does not end with the MCAP magic')
-    opcode, length = _RECORD_HEAD.unpack_from(tail, 0)
-    if opcode != OP_FOOTER or length != _FOOTER_SIZE - _RECORD_HEAD.size:
-        raise McapFormatError('the file has no MCAP footer record')
-    summary_start, summary_offset_start = struct.unpack_from('<QQ', tail, _RECORD_HEAD.size)
-    return summary_start, summary_offset_start
-
-
-def _take_definition(buf, opcode: int, start: int, end: int, into) -> bool:
-    """Add a schema or channel record to ``into.schemas``/``channels``; False if neither."""
-    if opcode == OP_SCHEMA:
-        schema = parse_schema(buf, start, end)
-        into.schemas[schema.id] = schema
-    elif opcode == OP_CHANNEL:
-        channel = parse_channel(buf, start, end)
-        into.channels[channel.id] = channel
-    else:
-        return False
-    return True
-
-
-def _parse_summary(buf) -> Summary:
-    summary = Summary()
-    for opcode, start, end in iter_records(buf, 0, len(buf)):
-        if _take_definition(buf, opcode, start, end, summary):
-            continue
-        if opcode == OP_CHUNK_INDEX:
-            body = _Body(buf, start, end)
-            t0, t1, offset, length = body.u64(), body.u64(), body.u64(), body.u64()
-            inner = body.sub()
-            offsets = {}
-            while inner.pos < inner.end:
-                channel_id = inner.u16()
-                offsets[channel_id] = inner.u64()
-            index_length = body.u64()
-            summary.chunk_indexes.append(
-                ChunkIndex(t0, t1, offset, length, offsets, index_length, body.string()))
-        elif opcode == OP_STATISTICS:
-            body = _Body(buf, start, end)
-            summary.message_count = body.u64()
-            body.take(2 + 4 + 4 + 4 + 4 + 8 + 8)
-            inner = body.sub()
-            while inner.pos < inner.end:
-                channel_id = inner.u16()
-                summary.channel_message_counts[channel_id] = inner.u64()
-            summary.has_statistics = True
-        elif opcode == OP_FOOTER:
-            break
-    return summary
+    """A record that is cut, damaged, or not what the spec says; one line."""
 
 
 @dataclass
@@ -311,11 +76,53 @@ def _gather(records: np.ndarray, data_start: np.ndarray, lengths: np.ndarray) ->
     return records[index]
 
 
+def _le_u64(records: np.ndarray, at: np.ndarray) -> np.ndarray:
+    """Read the little-endian uint64 at each byte offset ``at`` of ``records``, as int64."""
+    raw = records[at[:, None] + np.arange(8)]
+    return np.ascontiguousarray(raw).view('<u8').reshape(-1).astype(np.int64)
+
+
+def _index_entries(raw: bytes, pos: int):
+    """``(log_times, offsets)`` of the Message Index record at ``raw[pos:]``, as int64."""
+    if len(raw) < pos + _INDEX_HEAD or raw[pos] != Opcode.MESSAGE_INDEX:
+        raise McapFormatError('its message index is not where the chunk index says')
+    (nbytes,) = struct.unpack_from('<I', raw, pos + _INDEX_HEAD - 4)
+    if nbytes % 16 or pos + _INDEX_HEAD + nbytes > len(raw):
+        raise McapFormatError('its message index is cut')
+    entries = np.frombuffer(raw, dtype='<u8', count=nbytes // 8,
+                            offset=pos + _INDEX_HEAD).reshape(-1, 2)
+    return entries[:, 0].astype(np.int64), entries[:, 1].astype(np.int64)
+
+
+def chunk_records(chunk: Chunk) -> bytes:
+    """
+    Return the uncompressed records of ``chunk`` (mcap: decompression and the CRC check).
+
+    Raises McapFormatError when they do not decompress, fail the chunk's CRC (a chunk
+    without one, CRC 0, is not checked) or do not have the size the chunk states.
+    """
+    try:
+        stream, size = get_chunk_data_stream(chunk, validate_crc=True)
+    except CRCValidationError as err:
+        raise McapFormatError(f'its CRC does not match its records (stored 0x{err.expected:08x}, '
+                              f'computed 0x{err.actual:08x})') from None
+    except Exception as err:   # zstandard.ZstdError, lz4's RuntimeError, ...
+        reason = str(err).replace('\n', ' ') or type(err).__name__
+        raise McapFormatError(f'its {chunk.compression or "records"} do not decompress '
+                              f'({reason})') from None
+    if size != chunk.uncompressed_size:
+        raise McapFormatError(f'it holds {size} bytes of records, its header says '
+                              f'{chunk.uncompressed_size}')
+    return stream.read(size)
+
+
 class IndexedMcap:
     """
     A complete MCAP file (with its summary), read through its indexes.
 
-    Raises McapFormatError when the file has no footer or summary.
+    ``summary`` is the mcap library's Summary. The chunks read are kept, decompressed
+    and checked, for the next topic (a run's chunks hold every topic). Raises
+    McapFormatError when the file has no footer or summary.
     """
 
     def __init__(self, path):
@@ -325,96 +132,111 @@ class IndexedMcap:
             fileobj.seek(0)
             if fileobj.read(len(MAGIC)) != MAGIC:
                 raise McapFormatError('the file does not start with the MCAP magic')
-            summary_start, _ = read_footer(fileobj, size)
-            if summary_start == 0:
-                raise McapFormatError('the file has no MCAP summary section')
-            fileobj.seek(summary_start)
-            summary_end = size - len(MAGIC) - _FOOTER_SIZE
-            self.summary = _parse_summary(fileobj.read(summary_end - summary_start))
+            fileobj.seek(max(0, size - len(MAGIC)))
+            if size < 2 * len(MAGIC) or fileobj.read(len(MAGIC)) != MAGIC:
+                raise McapFormatError('the file does not end with the MCAP magic')
+            fileobj.seek(0)
+            try:
+                summary = make_reader(fileobj).get_summary()
+            except _FORMAT_ERRORS as err:
+                raise McapFormatError(f'its footer or summary does not parse '
+                                      f'({type(err).__name__}: {err})'.replace('\n', ' ')) \
+                    from None
+        if summary is None:
+            raise McapFormatError('the file has no MCAP summary section')
+        self.summary = summary
+        self.chunk_indexes = sorted(summary.chunk_indexes, key=lambda c: c.chunk_start_offset)
+        self._chunks = {}   # chunk number -> (records as uint8, {channel: (times, offsets)})
 
     def topic_channels(self, topic: str) -> list:
         return [c for c in self.summary.channels.values() if c.topic == topic]
+
+    def describe_chunk(self, number: int) -> str:
+        chunk = self.chunk_indexes[number]
+        return (f'chunk {number + 1} of {len(self.chunk_indexes)} (at byte '
+                f'{chunk.chunk_start_offset}, log times {chunk.message_start_time * 1e-9:.4f}-'
+                f'{chunk.message_end_time * 1e-9:.4f} s)')
+
+    def _chunk(self, fileobj, number: int):
+        cached = self._chunks.get(number)
+        if cached is not None:
+            return cached
+        index = self.chunk_indexes[number]
+        fileobj.seek(index.chunk_start_offset)
+        raw = fileobj.read(index.chunk_length + index.message_index_length)
+        try:
+            if len(raw) < index.chunk_length or raw[0] != Opcode.CHUNK:
+                raise McapFormatError('it is not where the chunk index says')
+            try:
+                chunk = Chunk.read(ReadDataStream(io.BytesIO(raw[_RECORD_HEAD:
+                                                                 index.chunk_length])))
+            except _FORMAT_ERRORS as err:
+                raise McapFormatError(f'its header does not parse ({err})') from None
+            records = np.frombuffer(chunk_records(chunk), dtype=np.uint8)
+            entries = {cid: _index_entries(raw, offset - index.chunk_start_offset)
+                       for cid, offset in index.message_index_offsets.items()}
+        except McapFormatError as err:
+            raise McapFormatError(f'{self.describe_chunk(number)} is damaged: {err}') from None
+        self._chunks[number] = records, entries, chunk
+        return self._chunks[number]
 
     def messages(self, channel_ids) -> ChannelMessages:
         """
         Every message of the channels ``channel_ids`` (file order; chunks in file order).
 
-        Uses each chunk's message index; a chunk without one is walked record by record.
+        Uses each chunk's message index; a chunk without one is walked by mcap.
         """
         channel_ids = set(channel_ids)
         times, starts, lengths, pieces = [], [], [], []
         offset = 0
         with self.path.open('rb') as fileobj:
-            chunks = sorted(self.summary.chunk_indexes, key=lambda c: c.chunk_start_offset)
-            for chunk in chunks:
-                indexed = channel_ids & chunk.message_index_offsets.keys()
-                if chunk.message_index_offsets and not indexed:
+            for number, index in enumerate(self.chunk_indexes):
+                indexed = channel_ids & index.message_index_offsets.keys()
+                if index.message_index_offsets and not indexed:
                     continue
-                fileobj.seek(chunk.chunk_start_offset)
-                raw = fileobj.read(chunk.chunk_length + chunk.message_index_length)
-                records = np.frombuffer(
-                    chunk_records(raw, _RECORD_HEAD.size, chunk.chunk_length), dtype=np.uint8)
-                if chunk.message_index_offsets:
-                    t, s = self._indexed(raw, chunk, indexed)
+                records, entries, chunk = self._chunk(fileobj, number)
+                if index.message_index_offsets:
+                    t, n, piece = self._indexed(number, records, entries, indexed)
                 else:
-                    t, s = self._walked(records, channel_ids)
+                    t, n, piece = self._walked(chunk, channel_ids)
                 if not len(t):
                     continue
-                if np.any(records[s] != OP_MESSAGE):
-                    raise McapFormatError(f'a message index of chunk at '
-                                          f'{chunk.chunk_start_offset} points off a message')
-                body_length = _le_u64(records, s + 1)
-                n = body_length - _MESSAGE_HEAD.size
-                data_start = s + MESSAGE_DATA_OFFSET
-                if np.any(data_start + n > len(records)):
-                    raise McapFormatError(
-                        f'a message of chunk at {chunk.chunk_start_offset} overruns it')
                 times.append(t)
                 starts.append(offset + np.concatenate(([0], np.cumsum(n)[:-1])))
                 lengths.append(n)
-                pieces.append(_gather(records, data_start, n))
+                pieces.append(piece)
                 offset += int(n.sum())
         if not times:
             empty = np.zeros(0, dtype=np.int64)
             return ChannelMessages(empty, empty, empty, np.zeros(0, dtype=np.uint8))
-        return ChannelMessages(np.concatenate(times).astype(np.int64), np.concatenate(starts),
+        return ChannelMessages(np.concatenate(times), np.concatenate(starts),
                                np.concatenate(lengths), np.concatenate(pieces))
 
-    @staticmethod
-    def _indexed(raw: bytes, chunk: ChunkIndex, channel_ids):
-        times, offsets = [], []
-        for channel_id in sorted(channel_ids):
-            pos = chunk.message_index_offsets[channel_id] - chunk.chunk_start_offset
-            opcode, length = _RECORD_HEAD.unpack_from(raw, pos)
-            if opcode != OP_MESSAGE_INDEX:
-                raise McapFormatError(f'no message index at {pos + chunk.chunk_start_offset}')
-            body = _Body(raw, pos + _RECORD_HEAD.size, pos + _RECORD_HEAD.size + length)
-            body.u16()
-            entries = np.frombuffer(body.take(body.u32()), dtype='<u8').reshape(-1, 2)
-            times.append(entries[:, 0])
-            offsets.append(entries[:, 1])
-        t = np.concatenate(times).astype(np.int64)
-        s = np.concatenate(offsets).astype(np.int64)
+    def _indexed(self, number: int, records: np.ndarray, entries: dict, channel_ids):
+        picked = [entries[cid] for cid in sorted(channel_ids)]
+        t = np.concatenate([p[0] for p in picked])
+        s = np.concatenate([p[1] for p in picked])
         order = np.argsort(s, kind='stable')  # file order across channels
-        return t[order], s[order]
+        t, s = t[order], s[order]
+        if np.any(s < 0) or np.any(s + MESSAGE_DATA_OFFSET > len(records)) \
+                or np.any(records[s] != Opcode.MESSAGE):
+            raise McapFormatError(f'{self.describe_chunk(number)} is damaged: a message '
+                                  'index entry points off a message')
+        n = _le_u64(records, s + 1) - _MESSAGE_HEAD
+        data_start = s + MESSAGE_DATA_OFFSET
+        if np.any(n < 0) or np.any(data_start + n > len(records)):
+            raise McapFormatError(f'{self.describe_chunk(number)} is damaged: a message '
+                                  'overruns it')
+        return t, n, _gather(records, data_start, n)
 
     @staticmethod
-    def _walked(records: np.ndarray, channel_ids):
-        buf = records.tobytes()
-        times, offsets = [], []
-        for opcode, start, _ in iter_records(buf, 0, len(buf)):
-            if opcode == OP_MESSAGE:
-                channel_id, _, log_time, _ = _MESSAGE_HEAD.unpack_from(buf, start)
-                if channel_id in channel_ids:
-                    times.append(log_time)
-                    offsets.append(start - _RECORD_HEAD.size)
-        return np.array(times, dtype=np.int64), np.array(offsets, dtype=np.int64)
-
-
-def _le_u64(records: np.ndarray, at: np.ndarray) -> np.ndarray:
-    """Read the little-endian uint64 at each byte offset ``at`` of ``records``, as int64."""
-    raw = records[at[:, None] + np.arange(8)]
-    return np.ascontiguousarray(raw).view('<u8').reshape(-1).astype(np.int64)
+    def _walked(chunk: Chunk, channel_ids):
+        messages = [r for r in breakup_chunk(chunk) if isinstance(r, Message)
+                    and r.channel_id in channel_ids]
+        t = np.array([m.log_time for m in messages], dtype=np.int64)
+        n = np.array([len(m.data) for m in messages], dtype=np.int64)
+        piece = np.frombuffer(b''.join(m.data for m in messages), dtype=np.uint8)
+        return t, n, piece
 
 
 @dataclass
@@ -434,48 +256,52 @@ class ScanResult:
 
 def scan(buf) -> ScanResult:
     """
-    Walk an MCAP file's data section; keep every complete chunk, stop at the first cut one.
+    Walk an MCAP file's data section (mcap's StreamReader); keep every whole chunk.
 
-    A chunk counts only when it is whole (its records decompress and parse to the end):
-    the messages of a cut or corrupt chunk are dropped, never half-taken.
+    A chunk counts only when it is whole (it decompresses to its size, passes its CRC when
+    it has one, and its records parse): the walk stops at the first chunk or record that
+    is cut or damaged, whose messages are dropped, never half-taken.
     """
     result = ScanResult()
     if bytes(buf[:len(MAGIC)]) != MAGIC:
         raise McapFormatError('the file does not start with the MCAP magic')
-    try:
-        for opcode, start, end in iter_records(buf, len(MAGIC), len(buf)):
-            if opcode == OP_HEADER:
-                result.profile = _Body(buf, start, end).string()
-            elif opcode in (OP_SCHEMA, OP_CHANNEL, OP_MESSAGE):
-                _take_records(buf, [(opcode, start, end)], result)
-            elif opcode == OP_CHUNK:
-                try:
-                    records = chunk_records(buf, start, end)
-                    inner = list(iter_records(records, 0, len(records)))
-                    staged = ScanResult()
-                    _take_records(records, inner, staged)
-                except (McapFormatError, struct.error, UnicodeDecodeError) as err:
-                    result.stopped, result.stopped_at = f'corrupt chunk: {err}', start
-                    return result
-                result.schemas.update(staged.schemas)
-                result.channels.update(staged.channels)
-                result.messages.extend(staged.messages)
-                result.complete_chunks += 1
-            elif opcode in (OP_DATA_END, OP_FOOTER):
+    stream = io.BytesIO(buf)
+    records = StreamReader(stream, emit_chunks=True, record_size_limit=len(buf)).records
+    while True:
+        at = stream.tell()
+        try:
+            record = next(records)
+        except StopIteration:
+            return result
+        except _FORMAT_ERRORS as err:
+            if at == len(buf):   # ends between records: a writer that never closed the file
                 return result
-    except McapFormatError as err:
-        result.stopped = str(err)
-        result.stopped_at = len(buf)
-    return result
+            result.stopped = f'record cut or damaged at byte {at} ({type(err).__name__}: {err})'
+            result.stopped_at = at
+            return result
+        if isinstance(record, Header):
+            result.profile = record.profile
+        elif isinstance(record, Chunk):
+            try:
+                chunk_records(record)   # its size and CRC
+                inner = breakup_chunk(record)
+            except (McapFormatError, *_FORMAT_ERRORS) as err:
+                result.stopped = f'chunk at byte {at} is damaged: {err}'
+                result.stopped_at = at
+                return result
+            _take(inner, result)
+            result.complete_chunks += 1
+        elif isinstance(record, (Schema, Channel, Message)):
+            _take([record], result)
+        elif isinstance(record, (DataEnd, Footer)):
+            return result
 
 
-def _take_records(buf, records, result: ScanResult) -> None:
-    for opcode, start, end in records:
-        if _take_definition(buf, opcode, start, end, result):
-            continue
-        if opcode == OP_MESSAGE:
-            if end - start < _MESSAGE_HEAD.size:
-                raise McapFormatError(f'message record at {start} is too short')
-            channel_id, _, log_time, _ = _MESSAGE_HEAD.unpack_from(buf, start)
-            data = bytes(buf[start + _MESSAGE_HEAD.size:end])
-            result.messages.append((channel_id, log_time, data))
+def _take(records, result: ScanResult) -> None:
+    for record in records:
+        if isinstance(record, Schema):
+            result.schemas[record.id] = record
+        elif isinstance(record, Channel):
+            result.channels[record.id] = record
+        elif isinstance(record, Message):
+            result.messages.append((record.channel_id, record.log_time, record.data))

@@ -134,13 +134,14 @@ def open_bag(path, *, allow_empty: bool = False) -> Bag:
         raise BagError(f'bag {path}: {mcap_path.name} is not a complete MCAP file ({err}); '
                        + _RECOVER_HINT.format(src=path)) from None
     summary = indexed.summary
+    stats = summary.statistics
     topics, counts = {}, {}
     for channel in summary.channels.values():
         schema = summary.schemas.get(channel.schema_id)
         topics[channel.topic] = schema.name if schema else ''
         counts[channel.topic] = counts.get(channel.topic, 0) \
-            + summary.channel_message_counts.get(channel.id, 0)
-    if not summary.has_statistics:
+            + (stats.channel_message_counts.get(channel.id, 0) if stats else 0)
+    if stats is None:
         counts = {t['topic_metadata']['name']: int(t['message_count'])
                   for t in info.get('topics_with_message_count') or []}
     bag = Bag(path, mcap_path, metadata, topics, counts, dict(info.get('custom_data') or {}),

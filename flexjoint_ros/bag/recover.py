@@ -1,7 +1,8 @@
 """
 Salvaging a bag whose recorder died (no MCAP summary or footer, perhaps a cut last chunk).
 
-The MCAP data section is walked record by record (``_mcap.scan``): every complete chunk,
+The MCAP data section is walked record by record (``_mcap.scan``, mcap's StreamReader): every
+complete chunk (whole, decompressed to its size, its CRC checked when it has one),
 with the schemas and channels it holds, is kept; the walk stops at the first record that
 is cut or does not decode, and what follows it is lost (with our writer, at most the chunk
 that was open). The messages are written unchanged, with their log times, to a new bag by

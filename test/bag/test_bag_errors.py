@@ -97,3 +97,60 @@ def test_joint_names_that_change(tmp_path):
         writer.write_raw(topic, 1, cdr(joint_state(1, ['a', 'b'], [1, 2], [], [])))
         writer.write_raw(topic, 2, cdr(joint_state(2, ['b', 'a'], [1, 2], [], [])))
     assert_bag_error(lambda: read_joint_states(path, '/j'), 'joint names change')
+
+
+def _chunk_payload_flip_only_the_crc_sees(data: bytes, chunk) -> int:
+    """Return a byte of ``chunk``'s zstd payload whose flip still decompresses, wrongly."""
+    import zstandard
+
+    # record head 9, times 16, uncompressed size 8, crc 4, compression 4 + 4, data size 8
+    start = chunk.chunk_start_offset + 9 + 16 + 8 + 4 + 4 + len('zstd') + 8
+    end = chunk.chunk_start_offset + chunk.chunk_length
+    good = zstandard.decompress(data[start:end], chunk.uncompressed_size)
+    for at in range((start + end) // 2, end):
+        damaged = bytearray(data[start:end])
+        damaged[at - start] ^= 0x10
+        try:
+            records = zstandard.decompress(bytes(damaged), chunk.uncompressed_size)
+        except zstandard.ZstdError:
+            continue
+        if len(records) == len(good) and records != good:
+            return at
+    raise AssertionError('no byte of the chunk decompresses to other records')
+
+
+def test_a_flipped_byte_inside_a_chunk_is_found_by_its_crc_and_named(good_bag):
+    from mcap.reader import make_reader
+
+    mcap_path = good_bag / 'good.mcap'
+    with open(mcap_path, 'rb') as stream:
+        chunks = sorted(make_reader(stream).get_summary().chunk_indexes,
+                        key=lambda c: c.chunk_start_offset)
+    assert len(chunks) >= 4
+    data = bytearray(mcap_path.read_bytes())
+    # damage the record structure cannot show: the records still parse, one value is wrong
+    at = _chunk_payload_flip_only_the_crc_sees(bytes(data), chunks[2])
+    data[at] ^= 0x10
+    mcap_path.write_bytes(bytes(data))
+    assert topic_counts(good_bag)['/plant/joint_states'] == 100   # the summary is intact
+    message = assert_bag_error(lambda: read_joint_states(good_bag, '/plant/joint_states'),
+                               str(good_bag), f'chunk 3 of {len(chunks)}',
+                               f'at byte {chunks[2].chunk_start_offset}', 'is damaged',
+                               'its CRC does not match')
+    assert 'log times' in message
+
+
+def test_a_chunk_that_does_not_decompress_is_named(good_bag):
+    from mcap.reader import make_reader
+
+    mcap_path = good_bag / 'good.mcap'
+    with open(mcap_path, 'rb') as stream:
+        chunk = sorted(make_reader(stream).get_summary().chunk_indexes,
+                       key=lambda c: c.chunk_start_offset)[1]
+    data = bytearray(mcap_path.read_bytes())
+    # the zstd frame's magic number, the first 4 bytes of the payload
+    payload = chunk.chunk_start_offset + 9 + 16 + 8 + 4 + 4 + len('zstd') + 8
+    data[payload] ^= 0xFF
+    mcap_path.write_bytes(bytes(data))
+    assert_bag_error(lambda: read_joint_states(good_bag, '/plant/joint_states'),
+                     'chunk 2 of', 'is damaged', 'zstd do not decompress')

@@ -328,3 +328,24 @@ def test_chunks_are_zstd_with_crcs_that_validate(sample_bag):
     with open(sample_bag / 'run.mcap', 'rb') as stream:   # every chunk and the data section
         count = sum(1 for _ in NonSeekingReader(stream, validate_crcs=True).iter_messages())
     assert count == 1 + N // 10 + 2 * N
+
+
+def test_bags_of_the_rosbags_writer_before_are_still_read(tmp_path):
+    # Bags recorded before the mcap writer: rosbags' MCAP writer, no CRC, no compression.
+    write_sample_bag(tmp_path / 'ours')
+    _rosbags_reference(tmp_path / 'ours', tmp_path / 'old' / 'ours')
+    old = tmp_path / 'old' / 'ours'
+    with open(old / 'ours.mcap', 'rb') as stream:
+        chunks = make_reader(stream).get_summary().chunk_indexes
+    assert {c.compression for c in chunks} == {''}
+    for topic, read in (('/plant/joint_states', read_joint_states),
+                        ('/estimated_wrench', read_wrenches)):
+        a, b = read(old, topic), read(tmp_path / 'ours', topic)
+        for key in a:
+            if isinstance(a[key], np.ndarray):
+                np.testing.assert_array_equal(bits(a[key]), bits(b[key]))
+            else:
+                assert a[key] == b[key]
+    assert read_strings(old, '/flexjoint/run_info') == [(0, 'scenario: paper\n')]
+    assert topic_counts(old) == topic_counts(tmp_path / 'ours')
+    assert custom_data(old) == CUSTOM

@@ -109,9 +109,8 @@ def _broken_copies(recorded_bag, tmp_path):
     shutil.copytree(recorded_bag, corrupt)
     mcap = next(corrupt.glob('*.mcap'))
     data = bytearray(mcap.read_bytes())
-    # 8 kB inside the records of the first chunk: about eight steps of every per-step
-    # topic, record headers included, so every command meets the damage. (rosbags writes
-    # no chunk CRC, so damage only to topics a command does not read goes unnoticed.)
+    # 8 kB inside the first chunk, which holds every topic: every command meets the damage
+    # (its CRC or its decompression fails).
     chunk = sorted(IndexedMcap(mcap).summary.chunk_indexes,
                    key=lambda c: c.chunk_start_offset)[0]
     assert chunk.chunk_length > 3 * 8192
