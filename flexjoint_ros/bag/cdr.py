@@ -1,38 +1,35 @@
 """
-Dedicated CDR decoders for the message types the bags hold in bulk.
+CDR for the bag reader: rosbags' deserializer for the general path, wire's layouts for numpy.
 
-rosbags' generic deserializer builds one Python object per message, which is too slow for
-the hundreds of thousands of JointState messages of a run. These decoders read the bytes
-directly, and also describe a message's byte *layout*, so that the reader can decode all
-messages with the same layout at once with numpy.
+No CDR is parsed by hand here. A message is decoded by rosbags' ROS 2 Jazzy typestore
+(its generated deserializer, called through ``get_msgdef``, so that the trailing bytes
+rclpy may leave after a message are ignored as rclpy and Fast DDS ignore them; rosbags'
+``deserialize_cdr`` refuses more than 3). Where the values sit in the bytes (the
+:class:`~flexjoint_ros.ros.wire.Layout` the reader's batch decode uses) and the stamp come
+from :mod:`flexjoint_ros.ros.wire`, the one hand-written description of the format.
 
-Wire format (ROS 2 Jazzy, Fast DDS, XCDR1 "plain" CDR, as rosbags and rclpy write it):
-
-- a 4-byte encapsulation header, ``00 01 00 00`` for little-endian CDR (only this one is
-  accepted);
-- every primitive aligned to its own size (4 for int32/uint32 and string lengths, 8 for
-  float64), counted from the first byte *after* the encapsulation header;
-- a string is a uint32 length that counts the terminating NUL, then the bytes and NUL;
-- a sequence is a uint32 element count, then the elements; the alignment before the first
-  element is applied only when there is one (an empty float64[] adds no padding);
-- padding bytes are not zeroed by every serializer (rclpy leaves whatever was in the
-  buffer), so nothing here, nor a layout, depends on them.
-
-``std_msgs/Header`` is ``builtin_interfaces/Time stamp`` (int32 sec, uint32 nanosec) then
-``string frame_id``: the stamp is always the 8 bytes after the encapsulation header, and
-so is the value of a ``rosgraph_msgs/Clock``.
+Only little-endian plain CDR (encapsulation ``00 01``) is read, as ROS 2 writes it.
 """
 
-from dataclasses import dataclass
+import dataclasses
 import struct
 from typing import NamedTuple
 
-ENCAPSULATION_SIZE = 4
+from ..ros.wire import (
+    ENCAPSULATION_SIZE,
+    joint_state_layout as _joint_state_layout,
+    Layout,
+    stamp_ns,
+    stamp_of,
+    wrench_stamped_layout as _wrench_layout,
+)
+from .writer import typestore
 
-_U32 = struct.Struct('<I')
-_STAMP = struct.Struct('<iI')
-_VECTOR3 = struct.Struct('<3d')
-_NS_PER_S = 1_000_000_000
+__all__ = [
+    'decode_joint_state', 'decode_string', 'decode_wrench_stamped', 'deserialize',
+    'ENCAPSULATION_SIZE', 'joint_state_layout', 'JointStateMsg', 'Layout', 'stamp_ns',
+    'wrench_stamped_layout', 'WrenchStampedMsg',
+]
 
 
 class JointStateMsg(NamedTuple):
@@ -55,168 +52,72 @@ class WrenchStampedMsg(NamedTuple):
     torque: tuple
 
 
-@dataclass(frozen=True)
-class Layout:
+def deserialize(data, msgtype: str):
     """
-    Where a message's values sit in its bytes.
+    Decode CDR ``data`` (with its encapsulation header) into a rosbags message of ``msgtype``.
 
-    Two messages of the same ``size`` whose bytes agree at every ``fixed`` range (the
-    encapsulation kind, lengths, counts, string contents; never padding) have their values
-    at the same offsets. ``arrays`` maps a field name to ``(offset, count)`` of its float64
-    values (offset -1 when count is 0). The stamp is always (int32 sec, uint32 nanosec) at
-    byte 4.
+    Raises ValueError naming the problem: a short or non-little-endian header, or bytes
+    that end before the message does ('truncated').
     """
-
-    size: int
-    fixed: tuple
-    arrays: dict
-
-
-def _check_encapsulation(data) -> None:
     if len(data) < ENCAPSULATION_SIZE:
         raise ValueError(f'CDR message of {len(data)} bytes is shorter than its 4-byte header')
     if data[0] != 0 or data[1] != 1:
-        raise ValueError(
-            f'unsupported CDR encapsulation 0x{bytes(data[:2]).hex()} '
-            '(only little-endian plain CDR, 0x0001, is read)')
+        raise ValueError(f'unsupported CDR encapsulation 0x{bytes(data[:2]).hex()} '
+                         '(only little-endian plain CDR, 0x0001, is read)')
+    store = typestore()
+    msgdef = store.get_msgdef(msgtype)
+    try:
+        message, _ = msgdef.deserialize_cdr_le(bytes(data[ENCAPSULATION_SIZE:]), 0,
+                                               msgdef.cls, store)
+    except (struct.error, ValueError) as err:   # numpy: 'buffer is smaller than requested'
+        raise ValueError(f'truncated CDR message of {len(data)} bytes: {err}') from None
+    except (UnicodeDecodeError, IndexError) as err:
+        raise ValueError(f'CDR message does not decode: {err}') from None
+    return message
 
 
-def stamp_ns(data) -> int:
-    """
-    Integer nanoseconds of the Time that opens a message (a Header's stamp, a Clock's value).
-
-    Only the first 8 bytes after the encapsulation header are read.
-    """
-    _check_encapsulation(data)
-    if len(data) < ENCAPSULATION_SIZE + _STAMP.size:
-        raise ValueError(f'CDR message of {len(data)} bytes is too short for a stamp')
-    sec, nanosec = _STAMP.unpack_from(data, ENCAPSULATION_SIZE)
-    return sec * _NS_PER_S + nanosec
-
-
-class _Cursor:
-    """Reads CDR primitives in order; optionally records the fixed (non-value) ranges."""
-
-    __slots__ = ('data', 'pos', 'fixed')
-
-    def __init__(self, data, record: bool):
-        _check_encapsulation(data)
-        self.data = data
-        self.pos = ENCAPSULATION_SIZE
-        # The encapsulation kind is part of the layout; its 2 option bytes are not.
-        self.fixed = [(0, 2)] if record else None
-
-    def align(self, size: int) -> None:
-        self.pos += -(self.pos - ENCAPSULATION_SIZE) % size
-
-    def need(self, nbytes: int, what: str) -> None:
-        if self.pos + nbytes > len(self.data):
-            raise ValueError(
-                f'truncated CDR message: {what} needs {nbytes} bytes at offset {self.pos}, '
-                f'message has {len(self.data)}')
-
-    def stamp(self) -> int:
-        self.need(_STAMP.size, 'stamp')
-        sec, nanosec = _STAMP.unpack_from(self.data, self.pos)
-        self.pos += _STAMP.size
-        return sec * _NS_PER_S + nanosec
-
-    def uint32(self, what: str) -> int:
-        self.align(4)
-        self.need(4, what)
-        (value,) = _U32.unpack_from(self.data, self.pos)
-        if self.fixed is not None:
-            self.fixed.append((self.pos, self.pos + 4))
-        self.pos += 4
-        return value
-
-    def string(self, what: str) -> str:
-        length = self.uint32(what + ' length')
-        if length == 0:
-            return ''
-        self.need(length, what)
-        start = self.pos
-        self.pos += length
-        if self.fixed is not None:
-            self.fixed.append((start, self.pos))
-        return bytes(self.data[start:self.pos - 1]).decode('utf-8')
-
-    def float64_sequence(self, what: str):
-        count = self.uint32(what + ' count')
-        if count == 0:
-            return -1, 0, ()
-        self.align(8)
-        self.need(8 * count, what)
-        offset = self.pos
-        values = struct.unpack_from(f'<{count}d', self.data, offset)
-        self.pos += 8 * count
-        return offset, count, values
-
-    def vector3(self, what: str):
-        self.align(8)
-        self.need(_VECTOR3.size, what)
-        offset = self.pos
-        values = _VECTOR3.unpack_from(self.data, offset)
-        self.pos += _VECTOR3.size
-        return offset, values
-
-
-def _header(cursor: _Cursor):
-    stamp = cursor.stamp()
-    frame_id = cursor.string('header.frame_id')
-    return stamp, frame_id
-
-
-def _joint_state(data, record: bool):
-    cursor = _Cursor(data, record)
-    stamp, frame_id = _header(cursor)
-    count = cursor.uint32('name count')
-    names = [cursor.string(f'name[{i}]') for i in range(count)]
-    arrays = {}
-    values = {}
-    for field in ('position', 'velocity', 'effort'):
-        offset, n, vals = cursor.float64_sequence(field)
-        arrays[field] = (offset, n)
-        values[field] = vals
-    msg = JointStateMsg(stamp, frame_id, names, values['position'], values['velocity'],
-                        values['effort'])
-    if not record:
-        return msg, None
-    return msg, Layout(len(data), tuple(cursor.fixed), arrays)
+def _stamp(header) -> int:
+    return stamp_of(header.stamp.sec, header.stamp.nanosec)
 
 
 def decode_joint_state(data) -> JointStateMsg:
     """Decode a CDR sensor_msgs/JointState (``data`` includes the encapsulation header)."""
-    return _joint_state(data, False)[0]
+    msg = deserialize(data, 'sensor_msgs/msg/JointState')
+    return JointStateMsg(_stamp(msg.header), msg.header.frame_id, list(msg.name),
+                         tuple(msg.position.tolist()), tuple(msg.velocity.tolist()),
+                         tuple(msg.effort.tolist()))
 
 
 def joint_state_layout(data):
     """Decode a CDR sensor_msgs/JointState; return ``(JointStateMsg, Layout)``."""
-    return _joint_state(data, True)
-
-
-def _wrench_stamped(data, record: bool):
-    cursor = _Cursor(data, record)
-    stamp, frame_id = _header(cursor)
-    force_offset, force = cursor.vector3('wrench.force')
-    torque_offset, torque = cursor.vector3('wrench.torque')
-    msg = WrenchStampedMsg(stamp, frame_id, force, torque)
-    if not record:
-        return msg, None
-    arrays = {'force': (force_offset, 3), 'torque': (torque_offset, 3)}
-    return msg, Layout(len(data), tuple(cursor.fixed), arrays)
+    msg = decode_joint_state(data)
+    layout = _joint_state_layout(msg.frame_id, msg.name,
+                                 (len(msg.position), len(msg.velocity), len(msg.effort)))
+    return msg, _sized(layout, data)
 
 
 def decode_wrench_stamped(data) -> WrenchStampedMsg:
     """Decode a CDR geometry_msgs/WrenchStamped (``data`` includes the header)."""
-    return _wrench_stamped(data, False)[0]
+    msg = deserialize(data, 'geometry_msgs/msg/WrenchStamped')
+    f, t = msg.wrench.force, msg.wrench.torque
+    return WrenchStampedMsg(_stamp(msg.header), msg.header.frame_id, (f.x, f.y, f.z),
+                            (t.x, t.y, t.z))
 
 
 def wrench_stamped_layout(data):
     """Decode a CDR geometry_msgs/WrenchStamped; return ``(WrenchStampedMsg, Layout)``."""
-    return _wrench_stamped(data, True)
+    msg = decode_wrench_stamped(data)
+    return msg, _sized(_wrench_layout(msg.frame_id), data)
+
+
+def _sized(layout: Layout, data) -> Layout:
+    # the message's own size: trailing bytes after the values keep it in its size group
+    if layout.size > len(data):
+        raise ValueError(f'CDR message of {len(data)} bytes is shorter than its layout '
+                         f'({layout.size} bytes)')
+    return dataclasses.replace(layout, size=len(data))
 
 
 def decode_string(data) -> str:
     """Decode a CDR std_msgs/String (``data`` includes the encapsulation header)."""
-    return _Cursor(data, False).string('data')
+    return deserialize(data, 'std_msgs/msg/String').data

@@ -22,6 +22,7 @@ from pathlib import Path
 import numpy as np
 import yaml
 
+from ..ros.wire import stamps_ns
 from . import _mcap, cdr
 from .errors import BagError
 
@@ -33,7 +34,6 @@ __all__ = [
 JOINT_STATE = 'sensor_msgs/msg/JointState'
 WRENCH_STAMPED = 'geometry_msgs/msg/WrenchStamped'
 STRING = 'std_msgs/msg/String'
-_NS_PER_S = 1_000_000_000
 # Layout groups tried per message size before decoding the rest one by one.
 _MAX_LAYOUT_GROUPS = 8
 _JOINT_FIELDS = ('position', 'velocity', 'effort')
@@ -223,12 +223,6 @@ def _float_field(rows: np.ndarray, offset: int, count: int) -> np.ndarray:
     return raw.view('<f8').reshape(len(rows), count).astype(np.float64)
 
 
-def _stamps(rows: np.ndarray) -> np.ndarray:
-    sec = np.ascontiguousarray(rows[:, 4:8]).view('<i4').reshape(-1).astype(np.int64)
-    nanosec = np.ascontiguousarray(rows[:, 8:12]).view('<u4').reshape(-1).astype(np.int64)
-    return sec * _NS_PER_S + nanosec
-
-
 def _check_count(path, topic, index, field, count, joints) -> None:
     if count not in (0, joints):
         raise BagError(f'bag {path}: topic {topic}: message {index} has {count} {field} '
@@ -266,7 +260,7 @@ def read_joint_states(path, topic: str) -> dict:
                 raise BagError(f'bag {bag.path}: topic {topic}: joint names change from '
                                f'{names} to {msg.name} at message {i}')
         if layout is not None:
-            stamp_ns[select] = _stamps(rows)
+            stamp_ns[select] = stamps_ns(rows)
             counts = {field: count for field, (_, count) in layout.arrays.items()}
         else:
             stamp_ns[select] = [msg.stamp_ns for msg in msgs]
@@ -324,7 +318,7 @@ def read_wrenches(path, topic: str) -> dict:
                 raise BagError(f'bag {bag.path}: topic {topic}: frame_id changes from '
                                f'{frame_id!r} to {msg.frame_id!r} at message {i}')
         if layout is not None:
-            stamp_ns[select] = _stamps(rows)
+            stamp_ns[select] = stamps_ns(rows)
             force[select] = _float_field(rows, *layout.arrays['force'])
             torque[select] = _float_field(rows, *layout.arrays['torque'])
         else:

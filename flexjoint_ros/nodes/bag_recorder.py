@@ -49,12 +49,12 @@ from rclpy.qos import (
     QoSProfile,
     ReliabilityPolicy,
 )
+from rclpy.serialization import deserialize_message
 from rclpy.signals import SignalHandlerOptions
 from std_msgs.msg import String
 import yaml
 
 from ..bag import BagError, BagWriter
-from ..bag.cdr import decode_string, stamp_ns
 from ..bag.writer import DEFAULT_CHUNK_SIZE_BYTES, log_time_source, MAX_CHUNK_SIZE_BYTES
 from ..core.timebase import period_ns
 from ..ros import qos, topics
@@ -64,7 +64,7 @@ from ..ros.lockstep import FOREIGN, MALFORMED, NEXT, OFF_PERIOD, Readiness, REPE
 from ..ros.parameters import ParameterError
 from ..ros.spin import make_executor, spin_for
 from ..ros.topics import JOINT_STATE_TYPE, WRENCH_TYPE
-from ..ros.wire import JointStateCodec, WrenchCodec
+from ..ros.wire import JointStateCodec, stamp_ns, WrenchCodec
 
 NODE_NAME = 'bag_recorder'
 CLOCK_TYPE = 'rosgraph_msgs/msg/Clock'
@@ -131,6 +131,14 @@ def parse_custom_data(text: str) -> dict:
                              f'got {type(value).__name__}')
         custom[str(key)] = value if isinstance(value, str) else str(value)
     return custom
+
+
+def decode_string(data: bytes) -> str:
+    """Decode a serialized std_msgs/String (rclpy); ValueError for bytes it refuses."""
+    try:
+        return deserialize_message(data, String).data
+    except Exception as error:   # rclpy's RMWError, whatever the bytes
+        raise ValueError(f'undecodable String: {error}') from None
 
 
 def _message_class(msgtype: str):

@@ -13,18 +13,13 @@ from sensor_msgs.msg import JointState
 
 from ..core.timebase import NS_PER_S
 
-
-class MessageError(ValueError):
-    """A received message that must not reach the physics; ``reason`` names the fault."""
-
-    def __init__(self, reason: str):
-        super().__init__(reason)
-        self.reason = reason
+# the nodes take MessageError from here; it lives with the byte codecs, which need no rclpy
+from .wire import MessageError, stamp_of  # noqa: F401
 
 
 def stamp_to_ns(stamp) -> int:
     """builtin_interfaces/Time to integer nanoseconds."""
-    return stamp.sec * NS_PER_S + stamp.nanosec
+    return stamp_of(stamp.sec, stamp.nanosec)
 
 
 def ns_to_stamp(stamp_ns: int) -> Time:

@@ -1,29 +1,95 @@
 """
-The graph's per-step messages as CDR bytes, without rclpy message objects.
+The graph's per-step messages as CDR bytes, without rclpy message objects: the one fast path.
 
 Every step crosses five links with a JointState or a WrenchStamped; building an rclpy
 message, converting it to C and serializing it (and the reverse on the other side) cost
 more than the physics. A graph node publishes the bytes these codecs write and
 subscribes with ``raw=True``. The bytes are the plain little-endian CDR that rclpy writes
-for the same message (``bag/cdr.py`` describes the format), with zeroed padding, so any
-ROS subscriber, the recorder and rosbags read them as usual.
+for the same message, with zeroed padding, so any ROS subscriber, the recorder and
+rosbags read them as usual.
+
+Wire format (ROS 2 Jazzy, XCDR1 plain CDR): a 4-byte encapsulation header (``00 01 00
+00``, little-endian); every primitive aligned to its own size counted from the byte after
+that header; a string is a uint32 length counting its NUL, the bytes and the NUL; a
+sequence is a uint32 count and the elements, aligned only when there is one. Padding is
+not zeroed by every serializer, and rclpy may add trailing bytes: nothing here depends
+on either. A Header's stamp (and a Clock's value) is the (int32 sec, uint32 nanosec) at
+byte 4: :func:`stamp_ns` is the one parser of it (:func:`stamps_ns` its batch form).
 
 Decoding has a fast path for the layout the graph itself sends (the same joint names in
 the same order, every array as long as the names, ``frame_id`` as expected) and falls
-back to the general decoder for anything else: an external publisher's message with
+back to rclpy's deserializer for anything else: an external publisher's message with
 other padding, joints in another order, or a malformed one, which raises
-:class:`MessageError` with the reason like the object readers of ``convert.py``.
+:class:`MessageError` with the reason like the object readers of ``convert.py``. The same
+layout description (:class:`Layout`, :func:`joint_state_layout`) tells the bag reader
+where a recorded message's values are, so that it decodes a topic with numpy.
+
+This module imports no rclpy at load (the bag package uses it); the fallback does.
 """
 
+from dataclasses import dataclass
 import math
 from operator import itemgetter
 import struct
 
-from ..bag import cdr
-from .convert import check_joint_state, check_wrench, MessageError
+import numpy as np
 
 ENCAPSULATION = b'\x00\x01\x00\x00'     # little-endian plain CDR, no options
+ENCAPSULATION_SIZE = 4
+STAMP_OFFSET = ENCAPSULATION_SIZE
+_STAMP = {1: struct.Struct('<iI'), 0: struct.Struct('>iI')}   # by the byte-order flag
 _NS_PER_S = 1_000_000_000
+
+
+class MessageError(ValueError):
+    """A received message that must not reach the physics; ``reason`` names the fault."""
+
+    def __init__(self, reason: str):
+        super().__init__(reason)
+        self.reason = reason
+
+
+def stamp_of(sec, nanosec):
+    """Integer nanoseconds of a builtin_interfaces/Time (ints or numpy int64 arrays)."""
+    return sec * _NS_PER_S + nanosec
+
+
+def stamp_ns(data) -> int:
+    """
+    Integer nanoseconds of the Time that opens a message (a Header's stamp, a Clock's value).
+
+    Only the 8 bytes after the encapsulation header are read; ValueError for bytes that are
+    too short or not plain CDR.
+    """
+    if len(data) < STAMP_OFFSET + 8 or data[0] != 0 or data[1] not in _STAMP:
+        raise ValueError(f'not a stamped plain CDR message ({len(data)} bytes, '
+                         f'encapsulation 0x{bytes(data[:2]).hex()})')
+    sec, nanosec = _STAMP[data[1]].unpack_from(data, STAMP_OFFSET)
+    return stamp_of(sec, nanosec)
+
+
+def stamps_ns(rows: np.ndarray) -> np.ndarray:
+    """:func:`stamp_ns` of every row of an (n, size) uint8 array of little-endian messages."""
+    at = STAMP_OFFSET
+    sec = np.ascontiguousarray(rows[:, at:at + 4]).view('<i4').reshape(-1).astype(np.int64)
+    nanosec = np.ascontiguousarray(rows[:, at + 4:at + 8]).view('<u4').reshape(-1)
+    return stamp_of(sec, nanosec.astype(np.int64))
+
+
+@dataclass(frozen=True)
+class Layout:
+    """
+    Where a message's values sit in its bytes.
+
+    Two messages of the same ``size`` whose bytes agree at every ``fixed`` range (the
+    encapsulation kind, lengths, counts, string contents; never padding) have their values
+    at the same offsets. ``arrays`` maps a field name to ``(offset, count)`` of its float64
+    values (offset -1 when count is 0). The stamp is at ``STAMP_OFFSET``.
+    """
+
+    size: int
+    fixed: tuple
+    arrays: dict
 
 
 class _Layout:
@@ -33,7 +99,8 @@ class _Layout:
     Alignment counts from the byte after the encapsulation header (CDR); padding is
     ``x`` (zero when packed, skipped when unpacked). ``fixed`` collects the indices and
     values of the unpacked items that identify the layout (string lengths and bytes,
-    sequence counts).
+    sequence counts), ``ranges`` their byte ranges and ``arrays`` each float64 field's
+    ``(byte offset, count)``.
     """
 
     def __init__(self):
@@ -41,22 +108,29 @@ class _Layout:
         self.offset = 0                     # bytes after the encapsulation header
         self.items = 1
         self.fixed = []
+        self.ranges = [(0, 2)]              # the encapsulation kind; not its options
+        self.arrays = {}
 
     def _align(self, size: int) -> None:
         pad = -self.offset % size
         self.format += 'x' * pad
         self.offset += pad
 
+    def _take(self, nbytes: int) -> tuple:
+        start = ENCAPSULATION_SIZE + self.offset
+        self.offset += nbytes
+        return start, start + nbytes
+
     def stamp(self) -> None:
         self.format += 'iI'
-        self.offset += 8
+        self._take(8)
         self.items += 2
 
     def uint32(self, value: int) -> None:
         self._align(4)
         self.format += 'I'
         self.fixed.append((self.items, value))
-        self.offset += 4
+        self.ranges.append(self._take(4))
         self.items += 1
 
     def string(self, text: str) -> None:
@@ -64,18 +138,23 @@ class _Layout:
         self.uint32(len(raw))
         self.format += f'{len(raw)}s'
         self.fixed.append((self.items, raw))
-        self.offset += len(raw)
+        self.ranges.append(self._take(len(raw)))
         self.items += 1
 
-    def float64s(self, count: int) -> int:
+    def float64s(self, count: int, name: str = None) -> int:
         """Append ``count`` float64 values; return the index of the first one."""
         if count:
             self._align(8)
         first = self.items
         self.format += 'd' * count
-        self.offset += 8 * count
+        start, _ = self._take(8 * count)
+        if name is not None:
+            self.arrays[name] = (start if count else -1, count)
         self.items += count
         return first
+
+    def layout(self) -> Layout:
+        return Layout(ENCAPSULATION_SIZE + self.offset, tuple(self.ranges), dict(self.arrays))
 
     def build(self):
         indices = [i for i, _ in self.fixed]
@@ -84,8 +163,56 @@ class _Layout:
         return struct.Struct(self.format), getter, expected
 
 
+_JOINT_FIELDS = ('position', 'velocity', 'effort')
+
+
+def _joint_state(frame_id: str, names, counts) -> _Layout:
+    layout = _Layout()
+    layout.stamp()
+    layout.string(frame_id)
+    layout.uint32(len(names))
+    for name in names:
+        layout.string(name)
+    for field, count in zip(_JOINT_FIELDS, counts):
+        layout.uint32(count)
+        layout.float64s(count, field)
+    return layout
+
+
+def _wrench_stamped(frame_id: str) -> _Layout:
+    layout = _Layout()
+    layout.stamp()
+    layout.string(frame_id)
+    layout.float64s(3, 'force')
+    layout.float64s(3, 'torque')
+    return layout
+
+
+def joint_state_layout(frame_id: str, names, counts) -> Layout:
+    """Return the :class:`Layout` of a JointState; ``counts``: its three array lengths."""
+    return _joint_state(frame_id, names, counts).layout()
+
+
+def wrench_stamped_layout(frame_id: str) -> Layout:
+    """Return the :class:`Layout` of a geometry_msgs/WrenchStamped in ``frame_id``."""
+    return _wrench_stamped(frame_id).layout()
+
+
 def _finite(values) -> bool:
     return all(map(math.isfinite, values))
+
+
+def _rclpy_message(data, msgtype: str):
+    """Decode by the general path, rclpy's deserializer; MessageError for what it refuses."""
+    from geometry_msgs.msg import WrenchStamped
+    from rclpy.serialization import deserialize_message
+    from sensor_msgs.msg import JointState
+
+    message_class = JointState if msgtype == 'JointState' else WrenchStamped
+    try:
+        return deserialize_message(bytes(data), message_class)
+    except Exception as error:   # rclpy's RMWError and the like, whatever the bytes
+        raise MessageError(f'undecodable {msgtype}: {error}') from None
 
 
 class JointStateCodec:
@@ -97,20 +224,14 @@ class JointStateCodec:
         n = len(self.names)
         if n == 0:
             raise ValueError('a JointState codec needs at least one joint name')
-        layout = _Layout()
-        layout.stamp()
-        layout.string(frame_id)
-        layout.uint32(n)
-        for name in self.names:
-            layout.string(name)
-        self._starts = []
-        for _ in range(3):
-            layout.uint32(n)
-            self._starts.append(layout.float64s(n))
+        layout = _joint_state(frame_id, self.names, (n, n, n))
+        self.layout = layout.layout()
         self._struct, self._fixed_of, self._fixed = layout.build()
         self.size = self._struct.size
         # the items between the stamp and the first value, in pack order
         self._middle = tuple(v for _, v in layout.fixed[:-3])
+        first = 1 + 2 + len(self._middle)               # encapsulation, sec, nanosec, ...
+        self._starts = [first + i * (n + 1) + 1 for i in range(3)]
         self._n = n
 
     def encode(self, stamp_ns: int, position, velocity, effort) -> bytes:
@@ -135,16 +256,13 @@ class JointStateCodec:
                 n = self._n
                 p, v, e = self._starts
                 arrays = (items[p:p + n], items[v:v + n], items[e:e + n])
-                for field, values in zip(('position', 'velocity', 'effort'), arrays):
+                for field, values in zip(_JOINT_FIELDS, arrays):
                     if not _finite(values):
                         raise MessageError(f'{field} has a non-finite value')
-                return (items[1] * _NS_PER_S + items[2], *arrays)
-        try:
-            msg = cdr.decode_joint_state(data)
-        except (ValueError, UnicodeDecodeError, struct.error) as error:
-            raise MessageError(f'undecodable JointState: {error}') from None
-        return check_joint_state(msg.stamp_ns, msg.name, msg.position, msg.velocity,
-                                 msg.effort, self.names)
+                return (stamp_of(items[1], items[2]), *arrays)
+        from .convert import read_joint_state
+
+        return read_joint_state(_rclpy_message(data, 'JointState'), self.names)
 
 
 class WrenchCodec:
@@ -152,14 +270,12 @@ class WrenchCodec:
 
     def __init__(self, frame_id: str):
         self.frame_id = frame_id
-        layout = _Layout()
-        layout.stamp()
-        layout.string(frame_id)
-        self._force = layout.float64s(3)
-        layout.float64s(3)
+        layout = _wrench_stamped(frame_id)
+        self.layout = layout.layout()
         self._struct, self._fixed_of, self._fixed = layout.build()
         self.size = self._struct.size
         self._middle = tuple(v for _, v in layout.fixed)
+        self._force = 1 + 2 + len(self._middle)
 
     def encode(self, stamp_ns: int, force_xy) -> bytes:
         """Return the CDR bytes of the in-plane force (F_z and the torque zero)."""
@@ -175,9 +291,7 @@ class WrenchCodec:
                 f = self._force
                 if not _finite(items[f:f + 3]):
                     raise MessageError('force has a non-finite value')
-                return items[1] * _NS_PER_S + items[2], items[f:f + 2]
-        try:
-            msg = cdr.decode_wrench_stamped(data)
-        except (ValueError, UnicodeDecodeError, struct.error) as error:
-            raise MessageError(f'undecodable WrenchStamped: {error}') from None
-        return check_wrench(msg.stamp_ns, msg.frame_id, msg.force, self.frame_id)
+                return stamp_of(items[1], items[2]), items[f:f + 2]
+        from .convert import read_wrench
+
+        return read_wrench(_rclpy_message(data, 'WrenchStamped'), self.frame_id)

@@ -28,7 +28,6 @@ with one recorder): its ready flag then means every reader is matched.
 from dataclasses import dataclass, field
 import importlib
 import math
-import struct
 import sys
 import time
 
@@ -46,6 +45,7 @@ from ..core.timebase import ns_to_s
 from ..ros import qos, topics
 from ..ros.convert import ns_to_stamp
 from ..ros.spin import make_executor
+from ..ros.wire import stamp_ns as cdr_stamp_ns  # the header stamp of serialized bytes
 
 DEFAULT_TOPICS = ('/' + topics.ENCODER_JOINT_STATES, '/' + topics.MOTOR_TORQUE)
 MEASUREMENT = '/' + topics.ENCODER_JOINT_STATES
@@ -137,11 +137,6 @@ def message_class(type_name: str):
     except (ImportError, AttributeError):
         raise ValueError(f'message type {type_name} is not installed') from None
 
-
-def cdr_stamp_ns(data: bytes) -> int:
-    """Return the header stamp of a serialized stamped message (CDR, either byte order)."""
-    sec, nanosec = struct.unpack_from('<iI' if data[1] & 1 else '>iI', data, 4)
-    return sec * 1_000_000_000 + nanosec
 
 
 class Player:

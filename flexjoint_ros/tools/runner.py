@@ -219,6 +219,8 @@ class Progress:
         from std_msgs.msg import String
 
         from ..ros import qos
+        from ..ros.convert import stamp_to_ns
+        self._stamp_to_ns = stamp_to_ns
         self.node = rclpy.create_node('flexjoint_runner', context=context)
         self.sim_ns = 0
         self.state = {}
@@ -230,7 +232,7 @@ class Progress:
         self.last_time = self.started
 
     def _on_clock(self, msg) -> None:
-        self.sim_ns = msg.clock.sec * 1_000_000_000 + msg.clock.nanosec
+        self.sim_ns = self._stamp_to_ns(msg.clock)
 
     def _on_state(self, msg) -> None:
         self.state = yaml.safe_load(msg.data) or {}

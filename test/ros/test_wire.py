@@ -93,3 +93,21 @@ def test_truncated_and_foreign_bytes_are_refused():
     other.header.frame_id = 'flange'
     with pytest.raises(MessageError, match="frame 'flange' is not 'tool0'"):
         WrenchCodec(FRAME).decode(serialize_message(other))
+
+
+def test_ros_imports_no_bag_and_wire_no_rclpy():
+    # ros/ sits below the bag package's users, and bag/ uses wire: one-way, no rclpy in wire.
+    import subprocess
+    import sys
+
+    code = ('import sys, flexjoint_ros.ros.wire; '
+            "assert not [m for m in sys.modules if m.split('.')[0] in "
+            "('rclpy', 'sensor_msgs', 'geometry_msgs')], 'wire imports rclpy'; "
+            'import flexjoint_ros.ros.convert, flexjoint_ros.ros.lockstep, '
+            'flexjoint_ros.ros.parameters, flexjoint_ros.ros.diagnostics, '
+            'flexjoint_ros.ros.spin, flexjoint_ros.ros.param_log; '
+            "bad = [m for m in sys.modules if m.startswith('flexjoint_ros.bag')]; "
+            'print(bad); sys.exit(1 if bad else 0)')
+    result = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
+                            timeout=60)
+    assert result.returncode == 0, result.stdout + result.stderr
