@@ -460,7 +460,7 @@ def micro() -> dict:
     from rclpy.serialization import deserialize_message, serialize_message
     from sensor_msgs.msg import JointState
 
-    from flexjoint_ros.bag.cdr import decode_joint_state, decode_wrench_stamped, stamp_ns
+    from flexjoint_ros.bag.cdr import decode_joint_state, decode_wrench_stamped
     from flexjoint_ros.core.controller import CascadeController, gains_from_bandwidths
     from flexjoint_ros.core.observer import HighGainObserver
     from flexjoint_ros.core.plant import elastic_torque, step as plant_step
@@ -474,7 +474,7 @@ def micro() -> dict:
     )
     from flexjoint_ros.core.trajectory import joint_reference
     from flexjoint_ros.ros.convert import joint_state, read_joint_state, read_wrench, wrench
-    from flexjoint_ros.ros.wire import JointStateCodec, WrenchCodec
+    from flexjoint_ros.ros.wire import JointStateCodec, stamp_ns, WrenchCodec
 
     sc = load_scenario()
     model = RobotModel(sc.robot)
@@ -503,7 +503,7 @@ def micro() -> dict:
         'deserialize JointState': lambda: deserialize_message(js_bytes, JointState),
         'serialize WrenchStamped': lambda: serialize_message(ws),
         'deserialize WrenchStamped': lambda: deserialize_message(ws_bytes, WrenchStamped),
-        'recorder: cdr.stamp_ns of raw bytes': lambda: stamp_ns(js_bytes),
+        'recorder: wire.stamp_ns of raw bytes': lambda: stamp_ns(js_bytes),
         'plant: core.plant.step (RK4)':
             lambda: plant_step(model, x, gamma, (1.0, 2.0), 1e-4, sc.plant_substeps),
         'plant: elastic_torque': lambda: elastic_torque(model, x),
@@ -523,8 +523,8 @@ def micro() -> dict:
         'graph: wire JointState decode + check': lambda: joints.decode(js_bytes),
         'graph: wire WrenchStamped encode': lambda: wrenches.encode(stamp, (1.0, 2.0)),
         'graph: wire WrenchStamped decode + check': lambda: wrenches.decode(ws_bytes),
-        'fallback: cdr.decode_joint_state (bag reader)': lambda: decode_joint_state(js_bytes),
-        'fallback: cdr.decode_wrench_stamped': lambda: decode_wrench_stamped(ws_bytes),
+        'bag reader: cdr.decode_joint_state (rosbags)': lambda: decode_joint_state(js_bytes),
+        'bag reader: cdr.decode_wrench_stamped (rosbags)': lambda: decode_wrench_stamped(ws_bytes),
     })
     out = {}
     log('\nin-process time per call of the per-step work (best of 5 x 2000, us):')

@@ -3,8 +3,9 @@ Reading rosbag2/MCAP bags into numpy arrays, fast.
 
 A topic's messages come out of the MCAP indexes as one byte array (see ``_mcap``); the
 messages that share a byte layout (for a run: all of them) are then decoded at once by
-numpy views at the offsets :mod:`flexjoint_ros.bag.cdr` found in the first one. Messages
-whose layout differs fall back to the per-message decoder. Results are in log-time order
+numpy views at the offsets of the first one's layout (:mod:`flexjoint_ros.bag.cdr`:
+decoded by rosbags, laid out by :mod:`flexjoint_ros.ros.wire`). Messages whose layout
+differs fall back to the per-message decoder (rosbags). Results are in log-time order
 (stable, so equal log times keep their recorded order).
 
 Times are integer nanoseconds (``stamp_ns``: the header stamp; ``log_time_ns``: the bag's
