@@ -109,13 +109,13 @@ def _broken_copies(recorded_bag, tmp_path):
     shutil.copytree(recorded_bag, corrupt)
     mcap = next(corrupt.glob('*.mcap'))
     data = bytearray(mcap.read_bytes())
-    # 8 kB inside the first chunk, which holds every topic: every command meets the damage
-    # (its CRC or its decompression fails).
+    # A quarter of the first (zstd) chunk, which holds every topic: every command meets the
+    # damage (its CRC or its decompression fails).
     chunk = sorted(IndexedMcap(mcap).summary.chunk_indexes,
                    key=lambda c: c.chunk_start_offset)[0]
-    assert chunk.chunk_length > 3 * 8192
+    assert chunk.chunk_length > 4096
     middle = chunk.chunk_start_offset + chunk.chunk_length // 2
-    data[middle:middle + 8192] = bytes(8192)
+    data[middle:middle + chunk.chunk_length // 4] = bytes(chunk.chunk_length // 4)
     mcap.write_bytes(bytes(data))
     cases['corrupt_chunk'] = (corrupt, str(corrupt.name))
     return cases
