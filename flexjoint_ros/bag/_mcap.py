@@ -34,6 +34,10 @@ from mcap.stream_reader import (
 import numpy as np
 
 MAGIC = b'\x89MCAP0\r\n'
+# plain ints: numpy compares an array with an IntEnum element by element in Python
+OP_CHUNK = int(Opcode.CHUNK)
+OP_MESSAGE = int(Opcode.MESSAGE)
+OP_MESSAGE_INDEX = int(Opcode.MESSAGE_INDEX)
 _RECORD_HEAD = 1 + 8                # opcode, body length
 _MESSAGE_HEAD = 2 + 4 + 8 + 8       # channel id, sequence, log time, publish time
 # From a message record's first byte to its data.
@@ -84,7 +88,7 @@ def _le_u64(records: np.ndarray, at: np.ndarray) -> np.ndarray:
 
 def _index_entries(raw: bytes, pos: int):
     """``(log_times, offsets)`` of the Message Index record at ``raw[pos:]``, as int64."""
-    if len(raw) < pos + _INDEX_HEAD or raw[pos] != Opcode.MESSAGE_INDEX:
+    if len(raw) < pos + _INDEX_HEAD or raw[pos] != OP_MESSAGE_INDEX:
         raise McapFormatError('its message index is not where the chunk index says')
     (nbytes,) = struct.unpack_from('<I', raw, pos + _INDEX_HEAD - 4)
     if nbytes % 16 or pos + _INDEX_HEAD + nbytes > len(raw):
@@ -165,7 +169,7 @@ class IndexedMcap:
         fileobj.seek(index.chunk_start_offset)
         raw = fileobj.read(index.chunk_length + index.message_index_length)
         try:
-            if len(raw) < index.chunk_length or raw[0] != Opcode.CHUNK:
+            if len(raw) < index.chunk_length or raw[0] != OP_CHUNK:
                 raise McapFormatError('it is not where the chunk index says')
             try:
                 chunk = Chunk.read(ReadDataStream(io.BytesIO(raw[_RECORD_HEAD:
@@ -219,7 +223,7 @@ class IndexedMcap:
         order = np.argsort(s, kind='stable')  # file order across channels
         t, s = t[order], s[order]
         if np.any(s < 0) or np.any(s + MESSAGE_DATA_OFFSET > len(records)) \
-                or np.any(records[s] != Opcode.MESSAGE):
+                or np.any(records[s] != OP_MESSAGE):
             raise McapFormatError(f'{self.describe_chunk(number)} is damaged: a message '
                                   'index entry points off a message')
         n = _le_u64(records, s + 1) - _MESSAGE_HEAD
