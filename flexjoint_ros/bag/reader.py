@@ -3,8 +3,9 @@ Reading rosbag2/MCAP bags into numpy arrays, fast.
 
 A topic's messages come out of the MCAP indexes as one byte array (see ``_mcap``); the
 messages that share a byte layout (for a run: all of them) are then decoded at once by
-numpy views at the offsets :mod:`flexjoint_ros.bag.cdr` found in the first one. Messages
-whose layout differs fall back to the per-message decoder. Results are in log-time order
+numpy views at the offsets of the first one's layout (:mod:`flexjoint_ros.bag.cdr`:
+decoded by rosbags, laid out by :mod:`flexjoint_ros.ros.wire`). Messages whose layout
+differs fall back to the per-message decoder (rosbags). Results are in log-time order
 (stable, so equal log times keep their recorded order).
 
 Times are integer nanoseconds (``stamp_ns``: the header stamp; ``log_time_ns``: the bag's
@@ -22,6 +23,7 @@ from pathlib import Path
 import numpy as np
 import yaml
 
+from ..ros.wire import stamps_ns
 from . import _mcap, cdr
 from .errors import BagError
 
@@ -33,7 +35,6 @@ __all__ = [
 JOINT_STATE = 'sensor_msgs/msg/JointState'
 WRENCH_STAMPED = 'geometry_msgs/msg/WrenchStamped'
 STRING = 'std_msgs/msg/String'
-_NS_PER_S = 1_000_000_000
 # Layout groups tried per message size before decoding the rest one by one.
 _MAX_LAYOUT_GROUPS = 8
 _JOINT_FIELDS = ('position', 'velocity', 'effort')
@@ -134,13 +135,14 @@ def open_bag(path, *, allow_empty: bool = False) -> Bag:
         raise BagError(f'bag {path}: {mcap_path.name} is not a complete MCAP file ({err}); '
                        + _RECOVER_HINT.format(src=path)) from None
     summary = indexed.summary
+    stats = summary.statistics
     topics, counts = {}, {}
     for channel in summary.channels.values():
         schema = summary.schemas.get(channel.schema_id)
         topics[channel.topic] = schema.name if schema else ''
         counts[channel.topic] = counts.get(channel.topic, 0) \
-            + summary.channel_message_counts.get(channel.id, 0)
-    if not summary.has_statistics:
+            + (stats.channel_message_counts.get(channel.id, 0) if stats else 0)
+    if stats is None:
         counts = {t['topic_metadata']['name']: int(t['message_count'])
                   for t in info.get('topics_with_message_count') or []}
     bag = Bag(path, mcap_path, metadata, topics, counts, dict(info.get('custom_data') or {}),
@@ -222,12 +224,6 @@ def _float_field(rows: np.ndarray, offset: int, count: int) -> np.ndarray:
     return raw.view('<f8').reshape(len(rows), count).astype(np.float64)
 
 
-def _stamps(rows: np.ndarray) -> np.ndarray:
-    sec = np.ascontiguousarray(rows[:, 4:8]).view('<i4').reshape(-1).astype(np.int64)
-    nanosec = np.ascontiguousarray(rows[:, 8:12]).view('<u4').reshape(-1).astype(np.int64)
-    return sec * _NS_PER_S + nanosec
-
-
 def _check_count(path, topic, index, field, count, joints) -> None:
     if count not in (0, joints):
         raise BagError(f'bag {path}: topic {topic}: message {index} has {count} {field} '
@@ -265,7 +261,7 @@ def read_joint_states(path, topic: str) -> dict:
                 raise BagError(f'bag {bag.path}: topic {topic}: joint names change from '
                                f'{names} to {msg.name} at message {i}')
         if layout is not None:
-            stamp_ns[select] = _stamps(rows)
+            stamp_ns[select] = stamps_ns(rows)
             counts = {field: count for field, (_, count) in layout.arrays.items()}
         else:
             stamp_ns[select] = [msg.stamp_ns for msg in msgs]
@@ -323,7 +319,7 @@ def read_wrenches(path, topic: str) -> dict:
                 raise BagError(f'bag {bag.path}: topic {topic}: frame_id changes from '
                                f'{frame_id!r} to {msg.frame_id!r} at message {i}')
         if layout is not None:
-            stamp_ns[select] = _stamps(rows)
+            stamp_ns[select] = stamps_ns(rows)
             force[select] = _float_field(rows, *layout.arrays['force'])
             torque[select] = _float_field(rows, *layout.arrays['torque'])
         else:

@@ -13,18 +13,13 @@ from sensor_msgs.msg import JointState
 
 from ..core.timebase import NS_PER_S
 
-
-class MessageError(ValueError):
-    """A received message that must not reach the physics; ``reason`` names the fault."""
-
-    def __init__(self, reason: str):
-        super().__init__(reason)
-        self.reason = reason
+# the nodes take MessageError from here; it lives with the byte codecs, which need no rclpy
+from .wire import MessageError, stamp_of  # noqa: F401
 
 
 def stamp_to_ns(stamp) -> int:
     """builtin_interfaces/Time to integer nanoseconds."""
-    return stamp.sec * NS_PER_S + stamp.nanosec
+    return stamp_of(stamp.sec, stamp.nanosec)
 
 
 def ns_to_stamp(stamp_ns: int) -> Time:
@@ -90,15 +85,18 @@ def wrench(stamp_ns: int, force_xy, frame_id: str) -> WrenchStamped:
 
 def read_wrench(msg, frame_id: str) -> tuple:
     """Return (stamp_ns, (F_x, F_y)) of a WrenchStamped; MessageError as check_wrench."""
-    f = msg.wrench.force
+    f, t = msg.wrench.force, msg.wrench.torque
     return check_wrench(stamp_to_ns(msg.header.stamp), msg.header.frame_id, (f.x, f.y, f.z),
-                        frame_id)
+                        frame_id, (t.x, t.y, t.z))
 
 
-def check_wrench(stamp_ns, frame_id: str, force, expected_frame: str) -> tuple:
-    """Return (stamp_ns, (F_x, F_y)); MessageError for another frame or non-finite force."""
+def check_wrench(stamp_ns, frame_id: str, force, expected_frame: str,
+                 torque=(0.0, 0.0, 0.0)) -> tuple:
+    """Return (stamp_ns, (F_x, F_y)); MessageError for another frame or a non-finite value."""
     if frame_id != expected_frame:
         raise MessageError(f'frame {frame_id!r} is not {expected_frame!r}')
     if not all(math.isfinite(v) for v in force):
         raise MessageError('force has a non-finite value')
+    if not all(math.isfinite(v) for v in torque):
+        raise MessageError('torque has a non-finite value')
     return stamp_ns, (force[0], force[1])

@@ -240,6 +240,8 @@ class Progress:
         from std_msgs.msg import String
 
         from ..ros import qos
+        from ..ros.convert import stamp_to_ns
+        self._stamp_to_ns = stamp_to_ns
         self.node = rclpy.create_node('flexjoint_runner', context=context)
         self.sim_ns = 0
         self.state = {}
@@ -251,7 +253,13 @@ class Progress:
         self.last_time = self.started
 
     def _on_clock(self, msg) -> None:
-        self.sim_ns = msg.clock.sec * 1_000_000_000 + msg.clock.nanosec
+        # Progress only, but /clock is open to anyone in the domain: take a value that is
+        # a step, not behind, and at most 1 s of sim time ahead (a foreign 2e9 s is not)
+        value = self._stamp_to_ns(msg.clock)
+        steps = self.state.get('steps')
+        if value % 100_000 == 0 and self.sim_ns <= value <= self.sim_ns + 1_000_000_000 \
+                and (not steps or value <= steps * 100_000):
+            self.sim_ns = value
 
     def _on_state(self, msg) -> None:
         self.state = yaml.safe_load(msg.data) or {}

@@ -7,6 +7,7 @@ before and between the real ones: its answers stay those of the core.
 """
 
 import math
+import struct
 
 from conftest import spin_for, spin_until
 from diagnostic_msgs.msg import DiagnosticArray
@@ -14,6 +15,7 @@ from geometry_msgs.msg import WrenchStamped
 from hypothesis import given, settings, strategies as st
 import numpy as np
 import pytest
+from rclpy.serialization import serialize_message
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 from test_nodes import _controller_io, DT_NS, DT_S, MODEL, NAMES, SCENARIO, wait_ready
@@ -28,7 +30,7 @@ from flexjoint_ros.nodes.encoder_quantizer import EncoderQuantizerNode
 from flexjoint_ros.nodes.observer import ObserverNode
 from flexjoint_ros.nodes.process_force import ProcessForceNode
 from flexjoint_ros.ros import lockstep, qos, topics
-from flexjoint_ros.ros.convert import joint_state, stamp_to_ns
+from flexjoint_ros.ros.convert import joint_state, stamp_to_ns, wrench
 from flexjoint_ros.ros.lockstep import StepGate
 from flexjoint_ros.ros.wire import JointStateCodec
 
@@ -227,3 +229,21 @@ def test_diagnostics_stay_bounded_under_a_flood(make_node, probe, executor, floo
         s.values[0].value == str(flood) for m in diagnostics for s in m.status))
     status = [s for m in diagnostics for s in m.status][-1]
     assert len(status.values) == 3   # dropped_total and the two categories
+
+
+def test_a_non_finite_torque_marks_a_wrench_as_not_the_graphs():
+    """An injected wrench with a finite force and a NaN torque was taken as the force."""
+    from flexjoint_ros.ros.convert import MessageError
+    from flexjoint_ros.ros.wire import WrenchCodec
+    codec = WrenchCodec('tool0')
+    good = codec.encode(DT_NS, (1.0, 2.0))
+    assert codec.decode(good) == (DT_NS, (1.0, 2.0))
+    # the torque's y component is the second-to-last float64 of the fixed layout
+    bad = bytearray(good)
+    bad[-16:-8] = struct.pack('<d', math.nan)
+    with pytest.raises(MessageError, match='torque'):
+        codec.decode(bytes(bad))
+    message = wrench(DT_NS, (1.0, 2.0), 'tool0')
+    message.wrench.torque.z = math.inf
+    with pytest.raises(MessageError, match='torque'):
+        codec.decode(serialize_message(message))
