@@ -1,0 +1,479 @@
+"""
+A hostile publisher in a live graph run: the injector of issue 8's property test and soak.
+
+The injector is one rclpy node in the caller's process, in the run's DDS domain with the
+graph's transport (:func:`join_run_domain`). It publishes foreign messages on every
+input topic of the graph (``TOPICS``) and learns where the run is from the plant's own
+``/plant/motor_states``; it also collects ``/diagnostics``.
+
+What it sends (``KINDS``), one :class:`Injection` at a time:
+
+- malformed, stamped with the step the plant is at or the next one (the stamps a
+  lockstep reader is waiting for): ``wrong_length`` (an array of 1 or 3 values),
+  ``nonfinite`` (NaN, +inf or -inf), ``unknown_name`` (a joint not in the graph, or a
+  name twice), ``missing_name`` (one joint only, arrays to match), ``wrong_frame``
+  (a wrench in another frame), ``garbage`` (random bytes, half of them behind a valid
+  CDR header and stamp) and ``truncated`` (a valid message cut short), the last two
+  published raw;
+- well-formed (finite values, the graph's joints, in either order) with a stamp that is
+  wrong for every reader when it arrives: ``off_period`` (not a multiple of the
+  period), ``past`` (a step seen long ago, see below), ``repeat`` (the plant's own bytes
+  of such a step, a byte-identical stale repeat; on the other topics those values),
+  ``future`` (beyond the end of the run and at least ``FUTURE_STEPS`` ahead, or near
+  the largest int32 second) and ``negative`` (negative seconds).
+
+The stamp rule. rclpy gives a subscriber no publisher id, so a well-formed message with
+exactly the stamp a reader expects next is, for that reader, the real one: no gate can
+drop it. A well-formed injection therefore only uses stamps that are wrong for every
+reader at arrival, however far a reader lags or leads: off the period, negative, beyond
+the run's end and ``FUTURE_STEPS`` ahead, or a step at least ``PAST_STEPS`` behind the
+latest step seen, or seen at least ``OLD_S`` of wall time ago (a lockstep reader is at
+most one step from the plant; the observer and the recorder take their queues in
+arrival order, and the real sample of that step arrived that long before). A malformed
+message may carry any stamp, the expected one included: it must be dropped for being
+malformed.
+
+Garbage on ``/clock`` also reaches the runner's own progress subscription.
+"""
+
+import bisect
+from dataclasses import dataclass
+import math
+from operator import itemgetter
+import os
+from pathlib import Path
+import random
+import signal
+import struct
+import subprocess
+import sys
+import tempfile
+import time
+
+from builtin_interfaces.msg import Time
+from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import WrenchStamped
+import rclpy
+from rclpy.context import Context
+from rclpy.duration import Duration
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.serialization import serialize_message
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState
+from std_msgs.msg import String
+import yaml
+
+from flexjoint_ros.ros import qos, topics, transport
+from flexjoint_ros.ros.wire import JointStateCodec
+from flexjoint_ros.tools import runner
+
+REPO = Path(__file__).resolve().parents[2]
+
+DT_NS = 100_000
+NS_PER_S = 1_000_000_000
+JOINTS = ('joint1', 'joint2')
+CLOCK_EVERY = 10
+# a stamp this many steps behind the latest step seen, or seen this long ago, is stale
+# for every reader (module docstring)
+PAST_STEPS = 2000
+OLD_S = 0.5
+FUTURE_STEPS = 5000
+
+JOINT_STATE_TOPICS = ('/' + topics.PLANT_JOINT_STATES, '/' + topics.PLANT_MOTOR_STATES,
+                      '/' + topics.ENCODER_JOINT_STATES, '/' + topics.MOTOR_TORQUE,
+                      '/' + topics.OBSERVER_JOINT_STATES)
+WRENCH_TOPICS = ('/' + topics.PROCESS_WRENCH, '/' + topics.ESTIMATED_WRENCH)
+TOPICS = JOINT_STATE_TOPICS + WRENCH_TOPICS + (topics.CLOCK,)
+MSG_TYPE = {**{t: JointState for t in JOINT_STATE_TOPICS},
+            **{t: WrenchStamped for t in WRENCH_TOPICS}, topics.CLOCK: Clock}
+# Subscribers of each topic in the standard graph (the recorder among them), plus this
+# node's own on /plant/motor_states; /clock: the recorder and the runner's progress.
+GRAPH_SUBSCRIBERS = {
+    '/' + topics.PLANT_JOINT_STATES: 2, '/' + topics.PLANT_MOTOR_STATES: 3,
+    '/' + topics.ENCODER_JOINT_STATES: 3, '/' + topics.MOTOR_TORQUE: 3,
+    '/' + topics.PROCESS_WRENCH: 2, '/' + topics.OBSERVER_JOINT_STATES: 1,
+    '/' + topics.ESTIMATED_WRENCH: 1, topics.CLOCK: 2,
+}
+
+MALFORMED = ('wrong_length', 'nonfinite', 'unknown_name', 'missing_name', 'wrong_frame',
+             'garbage', 'truncated')
+WRONG_STAMP = ('off_period', 'past', 'repeat', 'future', 'negative')
+KINDS = MALFORMED + WRONG_STAMP
+# the drop category each kind should be counted under (for the report; the property
+# checks the totals)
+EXPECTED_CATEGORY = {**{k: 'malformed' for k in MALFORMED}, 'off_period': 'off_period',
+                     'past': 'past', 'repeat': 'past', 'future': 'future',
+                     'negative': 'past'}
+
+
+def kinds_for(topic: str) -> tuple:
+    """Return the kinds that apply to ``topic``'s message type."""
+    if topic == topics.CLOCK:
+        return ('garbage', 'truncated') + WRONG_STAMP
+    if topic in WRENCH_TOPICS:
+        return ('nonfinite', 'wrong_frame', 'garbage', 'truncated') + WRONG_STAMP
+    return tuple(k for k in KINDS if k != 'wrong_frame')
+
+
+@dataclass(frozen=True)
+class Injection:
+    """
+    One foreign message to publish: what, where, when, and the draws that shape it.
+
+    ``at`` (0..1) places it in the injection window of the run; ``variant`` picks the
+    sub-case (which array, which stamp, ...); ``values`` (6 finite floats) fill a
+    well-formed message; ``payload`` is the garbage; ``reorder`` lists the joints as
+    joint2, joint1.
+    """
+
+    topic: str
+    kind: str
+    at: float = 0.0
+    variant: int = 0
+    reorder: bool = False
+    values: tuple = (0.0,) * 6
+    payload: bytes = b'\x00'
+
+
+def random_injection(rng: random.Random, at: float = 0.0) -> Injection:
+    """Draw one injection on any topic (the soak's source; the test uses hypothesis)."""
+    topic = rng.choice(TOPICS)
+    return Injection(topic, rng.choice(kinds_for(topic)), at, rng.getrandbits(32),
+                     rng.random() < 0.5, tuple(rng.uniform(-1e3, 1e3) for _ in range(6)),
+                     rng.randbytes(rng.randint(1, 200)))
+
+
+def join_run_domain(domain_id: int) -> dict:
+    """
+    Put this process in the graph's middleware setup on ``domain_id``; return the old env.
+
+    Call before ``rclpy.init``; :func:`restore_environment` undoes it.
+    """
+    saved = dict(os.environ)
+    transport.apply_to_this_process(transport.graph_environment(domain_id=domain_id))
+    return saved
+
+
+def restore_environment(saved: dict) -> None:
+    os.environ.clear()
+    os.environ.update(saved)
+
+
+def _time(stamp_ns: int) -> Time:
+    sec, nanosec = divmod(stamp_ns, NS_PER_S)
+    return Time(sec=sec, nanosec=nanosec)
+
+
+def _stamp_of(data: bytes) -> int:
+    sec, nanosec = struct.unpack_from('<iI', data, 4)
+    return sec * NS_PER_S + nanosec
+
+
+class Injector:
+    """
+    The injector node: publishes :class:`Injection` s into a run and counts them.
+
+    ``n_steps`` is the run's step count (stamps 0 .. n_steps - 1). Call :meth:`tick`
+    between spins of the executor the node is on; it publishes what is due: the items
+    of ``plan`` whose place ``at`` in the window ``[start_step, stop_step)`` the plant
+    has reached, and with ``source`` (a callable returning an Injection) one item every
+    ``1 / rate_hz`` s. Publishers are created only once the run is running, so that
+    they cannot stand in for a graph endpoint in the graph's start-up matching.
+    """
+
+    def __init__(self, context, n_steps: int, plan=(), start_step: int = 100,
+                 stop_step: int = None, source=None, rate_hz: float = 0.0):
+        self.node = rclpy.create_node('flexjoint_injector', context=context)
+        self.n_steps = n_steps
+        self.start_step = start_step
+        self.stop_step = n_steps - 1000 if stop_step is None else stop_step
+        self.pending = sorted(plan, key=lambda item: item.at)
+        self.source = source
+        self.period_s = 1.0 / rate_hz if rate_hz else 0.0
+        self.next_due = 0.0
+        self.codec = JointStateCodec(JOINTS)
+        self.publishers = {}
+        self.latest = -1
+        self.seen = []               # (step, monotonic time, bytes) of the plant's states
+        self.step_times = []         # (monotonic time, latest step), one a 0.5 s
+        self.run_state = {}
+        self.diagnostics = {}        # status name -> {key: value}, the last of each node
+        self.injected = {}           # topic -> {kind: count}
+        self.log = []                # (topic, kind, stamp_ns or None, latest step)
+        self.stopped = False
+        self.last_publish = None     # monotonic time of the last injection
+        self.acked_at_step = None    # latest step seen when all injections were acked
+        self.node.create_subscription(String, topics.RUN_STATE, self._on_run_state,
+                                      qos.LATCHED)
+        self.node.create_subscription(DiagnosticArray, topics.DIAGNOSTICS,
+                                      self._on_diagnostics, 100)
+
+    # -- listening ---------------------------------------------------------------------
+    def _on_run_state(self, msg) -> None:
+        self.run_state = yaml.safe_load(msg.data) or {}
+        if self.run_state.get('state') == 'running' and not self.publishers:
+            for topic in TOPICS:
+                self.publishers[topic] = self.node.create_publisher(
+                    MSG_TYPE[topic], topic, qos.DEEP)
+            self.node.create_subscription(JointState, '/' + topics.PLANT_MOTOR_STATES,
+                                          self._on_motor_states, qos.DEEP, raw=True)
+
+    def _on_motor_states(self, data: bytes) -> None:
+        # Our own injections arrive here too: only the plant's next step counts.
+        try:
+            stamp = self.codec.decode(data)[0]
+        except ValueError:
+            return
+        if len(data) != self.codec.size or stamp % DT_NS:
+            return
+        if self.latest < 0 and 0 <= stamp < self.n_steps * DT_NS:
+            self.latest = stamp // DT_NS - 1     # joined after step 0: start there
+        if stamp != (self.latest + 1) * DT_NS:
+            return
+        self.latest += 1
+        now = time.monotonic()
+        self.seen.append((self.latest, now, bytes(data)))
+        if len(self.seen) > 40000:
+            del self.seen[:20000]
+        if not self.step_times or now - self.step_times[-1][0] >= 0.5:
+            self.step_times.append((now, self.latest))
+
+    def _on_diagnostics(self, msg) -> None:
+        for status in msg.status:
+            self.diagnostics[status.name] = {kv.key: kv.value for kv in status.values}
+
+    @property
+    def finished(self) -> bool:
+        return self.run_state.get('state') in ('finished', 'failed')
+
+    def matched(self) -> bool:
+        """Return True once every publisher has matched the graph's subscribers of its topic."""
+        return bool(self.publishers) and all(
+            pub.get_subscription_count() >= GRAPH_SUBSCRIBERS[topic]
+            for topic, pub in self.publishers.items())
+
+    def all_acked(self) -> bool:
+        return all(pub.wait_for_all_acked(Duration(seconds=0))
+                   for pub in self.publishers.values())
+
+    # -- injecting ---------------------------------------------------------------------
+    def tick(self) -> None:
+        """Publish at most one due injection; stop at ``stop_step`` and watch the acks."""
+        if self.stopped or self.finished or self.latest >= self.stop_step:
+            self.stopped = True
+            if self.acked_at_step is None and self.publishers and not self.finished \
+                    and self.all_acked():
+                self.acked_at_step = self.latest
+            return
+        if self.latest < self.start_step or not self.matched():
+            return
+        if self.source is not None:
+            now = time.monotonic()
+            if now >= self.next_due:
+                self.next_due = max(now, self.next_due + self.period_s)
+                self.pending.append(self.source())
+        span = max(1, self.stop_step - self.start_step)
+        for i, item in enumerate(self.pending):
+            if self.start_step + item.at * span > self.latest:
+                break
+            built = self.build(item)
+            if built is None:
+                continue           # a stale stamp is not available yet: keep it for later
+            del self.pending[i]
+            msg, stamp_ns = built
+            self.publishers[item.topic].publish(msg)
+            self.last_publish = time.monotonic()
+            counts = self.injected.setdefault(item.topic, {})
+            counts[item.kind] = counts.get(item.kind, 0) + 1
+            if self.source is None:
+                self.log.append((item.topic, item.kind, stamp_ns, self.latest))
+            return
+
+    def count(self, topic: str) -> int:
+        return sum(self.injected.get(topic, {}).values())
+
+    def expected_drops(self) -> dict:
+        """{topic: {category: count}} as the gate should count what was injected."""
+        out = {}
+        for topic, kinds in self.injected.items():
+            for kind, n in kinds.items():
+                cats = out.setdefault(topic, {})
+                cat = EXPECTED_CATEGORY[kind]
+                cats[cat] = cats.get(cat, 0) + n
+        return out
+
+    def _stale_step(self, variant: int):
+        """Return a step stale for every reader (module docstring), or None yet."""
+        # self.seen is in step order and in time order: the stale steps are a prefix
+        by_steps = bisect.bisect_right(self.seen, self.latest - PAST_STEPS, key=itemgetter(0))
+        by_time = bisect.bisect_right(self.seen, time.monotonic() - OLD_S, key=itemgetter(1))
+        eligible = max(by_steps, by_time)
+        if not eligible:
+            return None
+        return self.seen[variant % eligible][0]
+
+    def _stamp(self, item: Injection):
+        """Return the stamp (ns) of a well-formed injection, or None when not yet possible."""
+        v = item.variant
+        if item.kind == 'off_period':
+            k = max(0, self.latest + v % 3 - 1)
+            return k * DT_NS + 1 + v % (DT_NS - 1)
+        if item.kind in ('past', 'repeat'):
+            k = self._stale_step(v)
+            if k is None:
+                return None
+            if item.topic == topics.CLOCK:
+                k -= k % CLOCK_EVERY
+            return k * DT_NS
+        if item.kind == 'future':
+            if v % 4 == 0:
+                return (2**31 - 1 - v % 1000) * NS_PER_S
+            k = max(self.n_steps, self.latest + FUTURE_STEPS) + v % 1_000_000
+            return (k - k % CLOCK_EVERY + CLOCK_EVERY) * DT_NS
+        if item.kind == 'negative':
+            return -(1 + v % 2**20) * NS_PER_S + (v % 10_000) * DT_NS
+        # malformed: the stamp of the plant's current step or of the next one
+        return (self.latest + v % 2) * DT_NS
+
+    def build(self, item: Injection):
+        """Return (message or bytes, stamp ns or None) for ``item``, or None (not yet)."""
+        stamp_ns = self._stamp(item)
+        if stamp_ns is None:
+            return None
+        topic, kind, v = item.topic, item.kind, item.variant
+        if kind == 'repeat' and topic in JOINT_STATE_TOPICS:
+            data = next(d for k, _, d in self.seen if k * DT_NS == stamp_ns)
+            return data, stamp_ns
+        if kind == 'garbage':
+            payload = item.payload
+            if v % 2:
+                if topic == topics.CLOCK:
+                    # header and stamp are a whole Clock: the bytes after it would be
+                    # trailing junk a deserializer ignores, so keep its stamp off-period
+                    stamp_ns += 1 + v % (DT_NS - 1)
+                payload = b'\x00\x01\x00\x00' + struct.pack(
+                    '<iI', *divmod(stamp_ns, NS_PER_S)) + payload
+            return bytes(payload), None
+        if topic == topics.CLOCK:
+            msg = Clock(clock=_time(stamp_ns))
+        elif topic in WRENCH_TOPICS:
+            msg = self._wrench(item, stamp_ns)
+        else:
+            msg = self._joint_state(item, stamp_ns)
+        if kind == 'truncated':
+            data = serialize_message(msg)
+            return data[:1 + v % (len(data) - 1)], stamp_ns
+        return msg, stamp_ns
+
+    def _joint_state(self, item: Injection, stamp_ns: int) -> JointState:
+        v = item.variant
+        names = list(JOINTS)
+        arrays = [list(item.values[0:2]), list(item.values[2:4]), list(item.values[4:6])]
+        if item.reorder:
+            names.reverse()
+            for values in arrays:
+                values.reverse()
+        if item.kind == 'wrong_length':
+            which = arrays[v % 3]
+            if (v // 3) % 2:
+                which.append(item.values[0])
+            else:
+                del which[1:]
+        elif item.kind == 'nonfinite':
+            arrays[v % 3][(v // 3) % 2] = (math.nan, math.inf, -math.inf)[(v // 6) % 3]
+        elif item.kind == 'unknown_name':
+            names[v % 2] = ('joint3', 'Joint1', 'joint1 ', names[1 - v % 2])[(v // 2) % 4]
+        elif item.kind == 'missing_name':
+            del names[v % 2:v % 2 + 1]
+            for values in arrays:
+                del values[v % 2:v % 2 + 1]
+        msg = JointState()
+        msg.header.stamp = _time(stamp_ns)
+        msg.name = names
+        msg.position, msg.velocity, msg.effort = arrays
+        return msg
+
+    def _wrench(self, item: Injection, stamp_ns: int) -> WrenchStamped:
+        v = item.variant
+        msg = WrenchStamped()
+        msg.header.stamp = _time(stamp_ns)
+        msg.header.frame_id = topics.TOOL_FRAME
+        msg.wrench.force.x, msg.wrench.force.y = item.values[0:2]
+        if item.kind == 'wrong_frame':
+            msg.header.frame_id = ('base_link', '', 'tool1', 'TOOL0')[v % 4]
+        elif item.kind == 'nonfinite':
+            value = (math.nan, math.inf, -math.inf)[(v // 6) % 3]
+            vector = (msg.wrench.force, msg.wrench.torque)[(v // 3) % 2]
+            setattr(vector, 'xyz'[v % 3], value)
+        return msg
+
+    def close(self) -> None:
+        self.node.destroy_node()
+
+
+@dataclass
+class Outcome:
+    """A finished run with the injector: the runner's exit status and output, the node."""
+
+    returncode: int
+    output: str
+    injector: Injector
+    wall_s: float
+
+
+def run_with_injector(bag: Path, duration_s: float, plan=(), *, source=None,
+                      rate_hz: float = 0.0, stop_margin_steps: int = 1000,
+                      timeout_s: float = 240.0, every=None, every_s: float = 1.0) -> Outcome:
+    """
+    Run ``flexjoint run --duration duration_s --no-report`` into ``bag`` with an Injector.
+
+    The run gets a free domain (held for the whole run); this process joins it for the
+    injector's node and leaves it afterwards. ``every(proc, injector)`` is called every
+    ``every_s`` of wall time while the runner lives (the soak samples memory there).
+    """
+    lease = runner.free_domain_id()
+    saved = join_run_domain(lease.domain)
+    context = Context()
+    rclpy.init(context=context)
+    executor = SingleThreadedExecutor(context=context)
+    n_steps = int(round(duration_s / (DT_NS * 1e-9))) + 1
+    node = Injector(context, n_steps, plan, source=source, rate_hz=rate_hz,
+                    stop_step=n_steps - stop_margin_steps)
+    executor.add_node(node.node)
+    env = dict(os.environ)
+    env['PYTHONPATH'] = str(REPO) + os.pathsep + env.get('PYTHONPATH', '')
+    cmd = [sys.executable, '-m', 'flexjoint_ros.tools.cli', 'run', '--bag', str(bag),
+           '--duration', repr(float(duration_s)), '--no-report', '--timeout', str(timeout_s),
+           '--domain-id', str(lease.domain)]
+    started = time.monotonic()
+    with tempfile.TemporaryFile('w+') as out:
+        proc = subprocess.Popen(cmd, stdout=out, stderr=subprocess.STDOUT, env=env, cwd=REPO,
+                                start_new_session=True)
+        try:
+            next_every = started
+            while proc.poll() is None:
+                executor.spin_once(timeout_sec=0.001)
+                node.tick()
+                now = time.monotonic()
+                if every is not None and now >= next_every:
+                    next_every = now + every_s
+                    every(proc, node)
+                if now - started > timeout_s + 60:
+                    os.killpg(proc.pid, signal.SIGINT)
+                    proc.wait(timeout=30)
+            # the last diagnostics of the nodes may still be on their way
+            deadline = time.monotonic() + 0.2
+            while time.monotonic() < deadline:
+                executor.spin_once(timeout_sec=0.01)
+        finally:
+            if proc.poll() is None:
+                os.killpg(proc.pid, signal.SIGKILL)
+                proc.wait()
+            executor.shutdown()
+            node.close()
+            rclpy.try_shutdown(context=context)
+            restore_environment(saved)
+            lease.release()
+        out.seek(0)
+        output = out.read()
+    return Outcome(proc.returncode, output, node, time.monotonic() - started)

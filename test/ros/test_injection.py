@@ -1,0 +1,276 @@
+"""
+The test that guards the lockstep (issue 8): foreign traffic changes nothing but counters.
+
+A property-based injector (``injector.py``, hypothesis) publishes into a live
+``flexjoint run`` on every input topic of the graph (the seven per-step topics and
+``/clock``): malformed messages (wrong array lengths, NaN and infinities, unknown,
+doubled or missing joint names, a wrench in another frame, random bytes and truncated
+CDR published raw) and well-formed ones with wrong stamps (off the period, stale,
+byte-identical stale repeats, beyond the end of the run, negative seconds), joints in
+either order. Every plan holds each kind and each topic at least once.
+
+The stamp rule. rclpy gives a subscriber no publisher id, so a well-formed message
+carrying exactly the stamp a reader expects next cannot be told from the real one: no
+gate may be asked to drop it. The injector therefore gives well-formed messages only
+stamps that are wrong for every reader when they arrive: not a multiple of the period;
+negative seconds; beyond the end of the run and at least 5000 steps ahead; or the
+stamp of a step at least 2000 steps behind the latest one it has seen, or that it saw
+at least 0.5 s of wall time ago (``past``, and ``repeat``: the plant's own bytes of
+that step). Malformed messages take the stamp the plant is at or the next one: the
+stamps the lockstep readers are waiting for.
+
+The property: a run with injection exits 0, and its bag holds every per-step topic and
+``/clock`` complete (one message per step, stamps 0 .. N-1) and byte-identical, message
+for message, to a clean run's; the recorder counts the foreign messages in the bag's
+run summary (custom data ``flexjoint_ros.run_summary``: ``dropped: {topic: {category:
+count}}``), as many per topic as were injected on it. Every injection reaches the
+recorder, which records all eight topics: the injector starts once its publishers
+have matched every subscriber of the graph (the recorder among them), uses reliable
+deep-queue QoS like the graph, and stops 1000 steps (about a second) before the end of
+the run, so the recorder holds each injected sample before the last real one of that
+topic and so before it closes the bag; the run also reports whether the recorder had
+acknowledged all of them before the run finished. ``/diagnostics`` is published at
+most every 0.2 s and once a second, so the last counts a node published may miss its
+last drops: every node's count per topic is at most what was injected there (a node
+drops foreign messages only), and the recorder's shows drops.
+
+Runs are short (0.4 s of sim time, 4001 steps): one clean reference run per module and
+four injected runs, derandomized, no shrinking (each example is a graph run).
+"""
+
+import math
+import struct
+import time
+
+from hypothesis import given, HealthCheck, Phase, settings, strategies as st
+import injector
+from injector import (
+    Injection,
+    JOINT_STATE_TOPICS,
+    KINDS,
+    kinds_for,
+    TOPICS,
+    WRENCH_TOPICS,
+    WRONG_STAMP,
+)
+import pytest
+import rclpy
+from rclpy.context import Context
+from rclpy.serialization import serialize_message
+from run_helpers import record
+import yaml
+
+from flexjoint_ros.bag import cdr, reader
+from flexjoint_ros.ros import topics
+from flexjoint_ros.ros.convert import MessageError
+from flexjoint_ros.ros.wire import JointStateCodec, WrenchCodec
+
+DURATION_S = 0.4
+N_STEPS = int(round(DURATION_S / 1e-4)) + 1
+DT_NS = 100_000
+SUMMARY_KEY = 'flexjoint_ros.run_summary'
+RECORDER_STATUS = 'flexjoint_ros/bag_recorder'
+RECORDED_STEPPED = tuple('/' + t for t in topics.PER_STEP) + (topics.CLOCK,)
+
+
+def _injection(topic: str, kind=None, reorder=None):
+    return st.builds(
+        Injection, st.just(topic),
+        st.sampled_from(kinds_for(topic)) if kind is None else st.just(kind),
+        st.floats(0.0, 1.0), st.integers(0, 2**32 - 1),
+        st.booleans() if reorder is None else st.just(reorder),
+        st.tuples(*[st.floats(-1e3, 1e3, allow_nan=False, allow_subnormal=False)] * 6),
+        st.binary(min_size=1, max_size=200))
+
+
+@st.composite
+def plans(draw):
+    """Draw injections: every kind once, every topic once, joints reordered once, extras."""
+    items = [draw(_injection(draw(st.sampled_from([t for t in TOPICS if k in kinds_for(t)])),
+                             k)) for k in KINDS]
+    items += [draw(_injection(topic)) for topic in TOPICS]
+    items.append(draw(_injection(draw(st.sampled_from(JOINT_STATE_TOPICS)),
+                                 draw(st.sampled_from(('off_period', 'past', 'future',
+                                                       'negative'))), reorder=True)))
+    items += draw(st.lists(st.sampled_from(TOPICS).flatmap(_injection), max_size=16))
+    return items
+
+
+def _messages(bag, topic: str) -> list:
+    """Return the raw messages of ``topic`` in log-time order, as (stamp ns, bytes)."""
+    raw = reader.open_bag(bag).raw_messages(topic)
+    order = sorted(range(len(raw.length)), key=lambda i: int(raw.log_time_ns[i]))
+    return [(int(raw.log_time_ns[i]), bytes(raw.message(i))) for i in order]
+
+
+def _expected_stamps(topic: str) -> list:
+    every = 10 if topic == topics.CLOCK else 1
+    return [k * DT_NS for k in range(0, N_STEPS, every)]
+
+
+def bag_problems(clean, bag) -> list:
+    """Every difference of ``bag`` from ``clean`` on the stepped topics, as lines."""
+    problems = []
+    for topic in RECORDED_STEPPED:
+        ours, theirs = _messages(bag, topic), _messages(clean, topic)
+        stamps = [s for s, _ in ours]
+        expected = _expected_stamps(topic)
+        if stamps != expected:
+            missing = sorted(set(expected) - set(stamps))
+            extra = sorted(set(stamps) - set(expected))
+            problems.append(f'{topic}: {len(stamps)} messages of {len(expected)}; missing '
+                            f'{len(missing)} stamps {missing[:5]}, foreign stamps '
+                            f'{extra[:5]}')
+        differ = [(s, i) for i, ((s, a), (_, b)) in enumerate(zip(ours, theirs)) if a != b]
+        if differ:
+            problems.append(f'{topic}: {len(differ)} messages differ from the clean run, '
+                            f'first at index {differ[0][1]} stamp {differ[0][0]} ns')
+    return problems
+
+
+def run_summary(bag) -> dict:
+    """Return the bag's run summary; AssertionError when the recorder wrote none."""
+    data = reader.custom_data(bag)
+    assert SUMMARY_KEY in data, f'bag has no {SUMMARY_KEY} (custom data: {sorted(data)})'
+    summary = yaml.safe_load(data[SUMMARY_KEY])
+    assert isinstance(summary, dict), summary
+    return summary
+
+
+def _key(topic: str) -> str:
+    return '/' + topic.lstrip('/')
+
+
+def diagnostic_drops(status_values: dict) -> dict:
+    """{topic: count} summed over the categories of one node's last /diagnostics."""
+    out = {}
+    for key, value in status_values.items():
+        if key.startswith('dropped[') and ']' in key:
+            topic = _key(key[len('dropped['):key.index(']')])
+            out[topic] = out.get(topic, 0) + int(value)
+    return out
+
+
+def describe(outcome, summary=None) -> str:
+    """One paragraph: what was injected, what the bag's summary and /diagnostics counted."""
+    node = outcome.injector
+    lines = [f'run: exit {outcome.returncode}, {outcome.wall_s:.1f} s wall, '
+             f'{len(node.pending)} planned injections never became possible, recorder '
+             f'acknowledged all at step {node.acked_at_step}']
+    for topic in TOPICS:
+        recorded = (summary or {}).get('dropped', {}).get(_key(topic)) \
+            or (summary or {}).get('dropped', {}).get(topic.lstrip('/'))
+        lines.append(f'  {topic}: injected {node.injected.get(topic, {})} expected '
+                     f'{node.expected_drops().get(topic, {})} recorded {recorded}')
+    for name, values in sorted(node.diagnostics.items()):
+        lines.append(f'  /diagnostics {name}: {diagnostic_drops(values)}')
+    return '\n'.join(lines)
+
+
+@pytest.fixture(scope='module')
+def clean_bag(tmp_path_factory):
+    bag, _ = record(tmp_path_factory.mktemp('clean') / 'clean', DURATION_S)
+    return bag
+
+
+@settings(max_examples=4, deadline=None, derandomize=True, database=None,
+          phases=[Phase.explicit, Phase.generate], print_blob=False,
+          suppress_health_check=list(HealthCheck))
+@given(plan=plans())
+def test_injected_traffic_changes_no_recorded_sample(clean_bag, tmp_path_factory, plan):
+    """Exit 0, bag complete and equal to the clean run's, every injection counted."""
+    bag = tmp_path_factory.mktemp('injected') / 'bag'
+    outcome = injector.run_with_injector(bag, DURATION_S, plan)
+    node = outcome.injector
+    print(describe(outcome))
+    assert outcome.returncode == 0, outcome.output[-3000:]
+    assert sum(node.count(t) for t in TOPICS) >= len(KINDS), 'too few injections happened'
+    problems = bag_problems(clean_bag, bag)
+    assert not problems, '\n'.join(problems) + '\n' + describe(outcome)
+    summary = run_summary(bag)
+    assert summary.get('complete') is True and not summary.get('missing'), summary
+    dropped = {_key(t): sum(c.values()) for t, c in (summary.get('dropped') or {}).items()}
+    for topic in TOPICS:
+        assert dropped.get(topic, 0) == node.count(topic), (
+            f'{topic}: the run summary counts {dropped.get(topic, 0)} drops, '
+            f'{node.count(topic)} were injected\n' + describe(outcome, summary))
+    for name, values in node.diagnostics.items():
+        for topic, n in diagnostic_drops(values).items():
+            assert n <= node.count(topic), (
+                f'{name} counts {n} drops on {topic}: more than the {node.count(topic)} '
+                'injected (a real message was dropped)\n' + describe(outcome, summary))
+    assert sum(diagnostic_drops(node.diagnostics.get(RECORDER_STATUS, {})).values()) > 0, (
+        'the recorder published no drop on /diagnostics\n' + describe(outcome, summary))
+
+
+@settings(max_examples=50, deadline=None, database=None)
+@given(plan=plans())
+def test_plans_cover_every_kind_topic_and_reordering(plan):
+    """Each plan holds every kind, every topic and a reordered well-formed JointState."""
+    assert {i.kind for i in plan} == set(KINDS)
+    assert {i.topic for i in plan} == set(TOPICS)
+    assert any(i.reorder and i.kind in WRONG_STAMP and i.topic in JOINT_STATE_TOPICS
+               for i in plan)
+    assert all(i.kind in kinds_for(i.topic) for i in plan)
+
+
+def _decode(topic: str, data: bytes):
+    """Decode as the graph would: (stamp ns, values); MessageError when malformed."""
+    if topic == topics.CLOCK:
+        if len(data) != 12 or data[:2] != b'\x00\x01':
+            raise MessageError(f'not a Clock: {len(data)} bytes')
+        return injector._stamp_of(data), ()
+    codec = WrenchCodec(topics.TOOL_FRAME) if topic in WRENCH_TOPICS \
+        else JointStateCodec(injector.JOINTS)
+    try:
+        read = codec.decode(data)
+    except struct.error as error:
+        raise MessageError(str(error)) from None
+    if topic in WRENCH_TOPICS:
+        msg = cdr.decode_wrench_stamped(data)
+        if not all(map(math.isfinite, msg.torque)):
+            raise MessageError('torque has a non-finite value')
+    return read[0], read[1:]
+
+
+@pytest.fixture(scope='module')
+def offline_injector():
+    """Yield an Injector on a private context, never in a run: for its message builder."""
+    context = Context()
+    rclpy.init(context=context)
+    node = injector.Injector(context, N_STEPS)
+    yield node
+    node.close()
+    rclpy.try_shutdown(context=context)
+
+
+@settings(max_examples=300, deadline=None, database=None)
+@given(item=st.sampled_from(TOPICS).flatmap(_injection), latest=st.integers(0, 12_000),
+       old=st.integers(0, 3000))
+def test_injections_are_malformed_or_stale_for_every_reader(offline_injector, item, latest,
+                                                            old):
+    """What the injector builds: malformed, or a stamp no reader can expect (stamp rule)."""
+    node = offline_injector
+    now = time.monotonic()
+    # steps 0..latest seen, the first ``old`` of them more than OLD_S ago
+    node.seen = [(k, now - (10.0 if k < old else 0.0), b'') for k in range(latest + 1)]
+    node.latest = latest
+    built = node.build(item)
+    if built is None:
+        assert item.kind in ('past', 'repeat') and latest < injector.PAST_STEPS \
+            and old == 0
+        return
+    msg, stamp = built
+    data = msg if isinstance(msg, bytes) else serialize_message(msg)
+    if item.kind in injector.MALFORMED:
+        with pytest.raises(MessageError):
+            if _decode(item.topic, data)[0] % DT_NS:
+                raise MessageError('off-period')
+        return
+    if not (item.kind == 'repeat' and item.topic in JOINT_STATE_TOPICS):
+        # (a JointState repeat is the plant's recorded bytes of the step: none here)
+        assert _decode(item.topic, data)[0] == stamp
+    step, off = divmod(stamp, DT_NS)
+    stale = step <= max(latest - injector.PAST_STEPS, old - 1)
+    assert off or stamp < 0 or step >= max(N_STEPS, latest + injector.FUTURE_STEPS) \
+        or stale, (item.kind, stamp)
