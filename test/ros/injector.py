@@ -27,9 +27,10 @@ exactly the stamp a reader expects next is, for that reader, the real one: no ga
 drop it. A well-formed injection therefore only uses stamps that are wrong for every
 reader at arrival, however far a reader lags or leads: off the period, negative, beyond
 the run's end and ``FUTURE_STEPS`` ahead, or a step at least ``PAST_STEPS`` behind the
-latest step seen, or seen at least ``OLD_S`` of wall time ago (a lockstep reader is at
-most one step from the plant; the observer and the recorder take their queues in
-arrival order, and the real sample of that step arrived that long before). A malformed
+latest step seen. (A step seen ``OLD_S`` of wall time ago, ``old_s``, is not safe by
+default: a reliable reader repairing a lost sample of a graph writer delivers nothing
+newer from that writer meanwhile, while an injection from another writer goes through,
+so the recorder was seen more than 0.5 s behind on a topic in a loaded run.) A malformed
 message may carry any stamp, the expected one included: it must be dropped for being
 malformed.
 
@@ -73,8 +74,8 @@ DT_NS = 100_000
 NS_PER_S = 1_000_000_000
 JOINTS = ('joint1', 'joint2')
 CLOCK_EVERY = 10
-# a stamp this many steps behind the latest step seen, or seen this long ago, is stale
-# for every reader (module docstring)
+# a stamp this many steps behind the latest step seen is stale for every reader (module
+# docstring); so is one seen OLD_S ago, unless a reader is repairing a lost sample
 PAST_STEPS = 2000
 OLD_S = 0.5
 FUTURE_STEPS = 5000
@@ -182,11 +183,13 @@ class Injector:
     """
 
     def __init__(self, context, n_steps: int, plan=(), start_step: int = 100,
-                 stop_step: int = None, source=None, rate_hz: float = 0.0):
+                 stop_step: int = None, source=None, rate_hz: float = 0.0,
+                 old_s: float = None):
         self.node = rclpy.create_node('flexjoint_injector', context=context)
         self.n_steps = n_steps
         self.start_step = start_step
         self.stop_step = n_steps - 1000 if stop_step is None else stop_step
+        self.old_s = old_s
         self.pending = sorted(plan, key=lambda item: item.at)
         self.source = source
         self.period_s = 1.0 / rate_hz if rate_hz else 0.0
@@ -200,6 +203,7 @@ class Injector:
         self.diagnostics = {}        # status name -> {key: value}, the last of each node
         self.injected = {}           # topic -> {kind: count}
         self.log = []                # (topic, kind, stamp_ns or None, latest step)
+        self.unpublishable = []      # (Injection, error) that rmw refused to send
         self.stopped = False
         self.last_publish = None     # monotonic time of the last injection
         self.acked_at_step = None    # latest step seen when all injections were acked
@@ -281,7 +285,12 @@ class Injector:
                 continue           # a stale stamp is not available yet: keep it for later
             del self.pending[i]
             msg, stamp_ns = built
-            self.publishers[item.topic].publish(msg)
+            try:
+                self.publishers[item.topic].publish(msg)
+            except RuntimeError as error:  # rclpy.RCLError
+                # not sent, so not counted; the report lists it
+                self.unpublishable.append((item, str(error)))
+                return
             self.last_publish = time.monotonic()
             counts = self.injected.setdefault(item.topic, {})
             counts[item.kind] = counts.get(item.kind, 0) + 1
@@ -305,9 +314,10 @@ class Injector:
     def _stale_step(self, variant: int):
         """Return a step stale for every reader (module docstring), or None yet."""
         # self.seen is in step order and in time order: the stale steps are a prefix
-        by_steps = bisect.bisect_right(self.seen, self.latest - PAST_STEPS, key=itemgetter(0))
-        by_time = bisect.bisect_right(self.seen, time.monotonic() - OLD_S, key=itemgetter(1))
-        eligible = max(by_steps, by_time)
+        eligible = bisect.bisect_right(self.seen, self.latest - PAST_STEPS, key=itemgetter(0))
+        if self.old_s is not None:
+            eligible = max(eligible, bisect.bisect_right(
+                self.seen, time.monotonic() - self.old_s, key=itemgetter(1)))
         if not eligible:
             return None
         return self.seen[variant % eligible][0]
@@ -345,15 +355,7 @@ class Injector:
             data = next(d for k, _, d in self.seen if k * DT_NS == stamp_ns)
             return data, stamp_ns
         if kind == 'garbage':
-            payload = item.payload
-            if v % 2:
-                if topic == topics.CLOCK:
-                    # header and stamp are a whole Clock: the bytes after it would be
-                    # trailing junk a deserializer ignores, so keep its stamp off-period
-                    stamp_ns += 1 + v % (DT_NS - 1)
-                payload = b'\x00\x01\x00\x00' + struct.pack(
-                    '<iI', *divmod(stamp_ns, NS_PER_S)) + payload
-            return bytes(payload), None
+            return self._garbage(item, stamp_ns), None
         if topic == topics.CLOCK:
             msg = Clock(clock=_time(stamp_ns))
         elif topic in WRENCH_TOPICS:
@@ -364,6 +366,22 @@ class Injector:
             data = serialize_message(msg)
             return data[:1 + v % (len(data) - 1)], stamp_ns
         return msg, stamp_ns
+
+    def _garbage(self, item: Injection, stamp_ns: int) -> bytes:
+        """
+        Return random bytes: behind a valid CDR header and stamp for odd variants.
+
+        Without the header the first two bytes are never the CDR kind 00 01. Fast DDS
+        publishes no more than a bounded type's largest size (12 bytes for a Clock), and
+        a header and stamp are already a whole Clock, so there the stamp is cut short.
+        """
+        payload = bytes(item.payload)
+        if item.variant % 2 == 0:
+            if payload[:2] == b'\x00\x01':
+                payload = b'\xff' + payload[1:]
+            return payload[:12] if item.topic == topics.CLOCK else payload
+        data = b'\x00\x01\x00\x00' + struct.pack('<iI', *divmod(stamp_ns, NS_PER_S)) + payload
+        return data[:4 + item.variant % 8] if item.topic == topics.CLOCK else data
 
     def _joint_state(self, item: Injection, stamp_ns: int) -> JointState:
         v = item.variant

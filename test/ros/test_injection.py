@@ -14,9 +14,12 @@ carrying exactly the stamp a reader expects next cannot be told from the real on
 gate may be asked to drop it. The injector therefore gives well-formed messages only
 stamps that are wrong for every reader when they arrive: not a multiple of the period;
 negative seconds; beyond the end of the run and at least 5000 steps ahead; or the
-stamp of a step at least 2000 steps behind the latest one it has seen, or that it saw
-at least 0.5 s of wall time ago (``past``, and ``repeat``: the plant's own bytes of
-that step). Malformed messages take the stamp the plant is at or the next one: the
+stamp of a step at least 2000 steps behind the latest one it has seen (``past``, and
+``repeat``: the plant's own bytes of that step). Not "a step seen 0.2 s ago": a
+reliable reader repairing a lost sample of a graph writer delivers nothing newer from
+that writer meanwhile, so the recorder can be that far behind on one topic (seen: a
+stale stamp counted as ``future``), and a stale stamp could then be the one it expects.
+Malformed messages take the stamp the plant is at or the next one: the
 stamps the lockstep readers are waiting for.
 
 The property: a run with injection exits 0, and its bag holds every per-step topic and
@@ -34,8 +37,9 @@ most every 0.2 s and once a second, so the last counts a node published may miss
 last drops: every node's count per topic is at most what was injected there (a node
 drops foreign messages only), and the recorder's shows drops.
 
-Runs are short (0.4 s of sim time, 4001 steps): one clean reference run per module and
-four injected runs, derandomized, no shrinking (each example is a graph run).
+Runs are short (0.5 s of sim time, 5001 steps, stale stamps from step 2000 on): one
+clean reference run per module and four injected runs, derandomized, no shrinking
+(each example is a graph run).
 """
 
 import math
@@ -65,7 +69,7 @@ from flexjoint_ros.ros import topics
 from flexjoint_ros.ros.convert import MessageError
 from flexjoint_ros.ros.wire import JointStateCodec, WrenchCodec
 
-DURATION_S = 0.4
+DURATION_S = 0.5
 N_STEPS = int(round(DURATION_S / 1e-4)) + 1
 DT_NS = 100_000
 SUMMARY_KEY = 'flexjoint_ros.run_summary'
@@ -151,15 +155,25 @@ def diagnostic_drops(status_values: dict) -> dict:
     return out
 
 
-def describe(outcome, summary=None) -> str:
-    """One paragraph: what was injected, what the bag's summary and /diagnostics counted."""
+def _summary_or_none(bag):
+    try:
+        return yaml.safe_load(reader.custom_data(bag).get(SUMMARY_KEY, 'null'))
+    except reader.BagError:
+        return None
+
+
+def describe(outcome, bag) -> str:
+    """Return what was injected and what the bag's summary and /diagnostics counted."""
     node = outcome.injector
-    lines = [f'run: exit {outcome.returncode}, {outcome.wall_s:.1f} s wall, '
-             f'{len(node.pending)} planned injections never became possible, recorder '
-             f'acknowledged all at step {node.acked_at_step}']
+    summary = _summary_or_none(bag) or {}
+    dropped = {_key(t): c for t, c in (summary.get('dropped') or {}).items()}
+    lines = [f'run {bag}: exit {outcome.returncode}, {outcome.wall_s:.1f} s wall, '
+             f'{len(node.pending)} planned injections never became possible, '
+             f'{len(node.unpublishable)} refused by rmw, recorder acknowledged all at '
+             f'step {node.acked_at_step}; summary complete {summary.get("complete")} '
+             f'missing {summary.get("missing")} duplicates {summary.get("duplicates")}']
     for topic in TOPICS:
-        recorded = (summary or {}).get('dropped', {}).get(_key(topic)) \
-            or (summary or {}).get('dropped', {}).get(topic.lstrip('/'))
+        recorded = dropped.get(topic)
         lines.append(f'  {topic}: injected {node.injected.get(topic, {})} expected '
                      f'{node.expected_drops().get(topic, {})} recorded {recorded}')
     for name, values in sorted(node.diagnostics.items()):
@@ -182,25 +196,27 @@ def test_injected_traffic_changes_no_recorded_sample(clean_bag, tmp_path_factory
     bag = tmp_path_factory.mktemp('injected') / 'bag'
     outcome = injector.run_with_injector(bag, DURATION_S, plan)
     node = outcome.injector
-    print(describe(outcome))
-    assert outcome.returncode == 0, outcome.output[-3000:]
+    # kept beside the bag for whoever debugs a failure (the path is in every message)
+    (bag.parent / 'runner.log').write_text(outcome.output)
+    print(describe(outcome, bag))
+    assert outcome.returncode == 0, outcome.output[-3000:] + describe(outcome, bag)
     assert sum(node.count(t) for t in TOPICS) >= len(KINDS), 'too few injections happened'
     problems = bag_problems(clean_bag, bag)
-    assert not problems, '\n'.join(problems) + '\n' + describe(outcome)
+    assert not problems, '\n'.join(problems) + '\n' + describe(outcome, bag)
     summary = run_summary(bag)
     assert summary.get('complete') is True and not summary.get('missing'), summary
     dropped = {_key(t): sum(c.values()) for t, c in (summary.get('dropped') or {}).items()}
     for topic in TOPICS:
         assert dropped.get(topic, 0) == node.count(topic), (
             f'{topic}: the run summary counts {dropped.get(topic, 0)} drops, '
-            f'{node.count(topic)} were injected\n' + describe(outcome, summary))
+            f'{node.count(topic)} were injected\n' + describe(outcome, bag))
     for name, values in node.diagnostics.items():
         for topic, n in diagnostic_drops(values).items():
             assert n <= node.count(topic), (
                 f'{name} counts {n} drops on {topic}: more than the {node.count(topic)} '
-                'injected (a real message was dropped)\n' + describe(outcome, summary))
+                'injected (a real message was dropped)\n' + describe(outcome, bag))
     assert sum(diagnostic_drops(node.diagnostics.get(RECORDER_STATUS, {})).values()) > 0, (
-        'the recorder published no drop on /diagnostics\n' + describe(outcome, summary))
+        'the recorder published no drop on /diagnostics\n' + describe(outcome, bag))
 
 
 @settings(max_examples=50, deadline=None, database=None)
@@ -245,20 +261,16 @@ def offline_injector():
 
 
 @settings(max_examples=300, deadline=None, database=None)
-@given(item=st.sampled_from(TOPICS).flatmap(_injection), latest=st.integers(0, 12_000),
-       old=st.integers(0, 3000))
-def test_injections_are_malformed_or_stale_for_every_reader(offline_injector, item, latest,
-                                                            old):
+@given(item=st.sampled_from(TOPICS).flatmap(_injection), latest=st.integers(0, 12_000))
+def test_injections_are_malformed_or_stale_for_every_reader(offline_injector, item, latest):
     """What the injector builds: malformed, or a stamp no reader can expect (stamp rule)."""
     node = offline_injector
-    now = time.monotonic()
-    # steps 0..latest seen, the first ``old`` of them more than OLD_S ago
-    node.seen = [(k, now - (10.0 if k < old else 0.0), b'') for k in range(latest + 1)]
+    # steps 0..latest seen, all of them long ago: only the step rule makes a stamp stale
+    node.seen = [(k, time.monotonic() - 10.0, b'') for k in range(latest + 1)]
     node.latest = latest
     built = node.build(item)
     if built is None:
-        assert item.kind in ('past', 'repeat') and latest < injector.PAST_STEPS \
-            and old == 0
+        assert item.kind in ('past', 'repeat') and latest < injector.PAST_STEPS
         return
     msg, stamp = built
     data = msg if isinstance(msg, bytes) else serialize_message(msg)
@@ -271,6 +283,6 @@ def test_injections_are_malformed_or_stale_for_every_reader(offline_injector, it
         # (a JointState repeat is the plant's recorded bytes of the step: none here)
         assert _decode(item.topic, data)[0] == stamp
     step, off = divmod(stamp, DT_NS)
-    stale = step <= max(latest - injector.PAST_STEPS, old - 1)
+    stale = step <= latest - injector.PAST_STEPS
     assert off or stamp < 0 or step >= max(N_STEPS, latest + injector.FUTURE_STEPS) \
         or stale, (item.kind, stamp)
