@@ -87,10 +87,10 @@ WRENCH_TOPICS = ('/' + topics.PROCESS_WRENCH, '/' + topics.ESTIMATED_WRENCH)
 TOPICS = JOINT_STATE_TOPICS + WRENCH_TOPICS + (topics.CLOCK,)
 MSG_TYPE = {**{t: JointState for t in JOINT_STATE_TOPICS},
             **{t: WrenchStamped for t in WRENCH_TOPICS}, topics.CLOCK: Clock}
-# Subscribers of each topic in the standard graph (the recorder among them), plus this
-# node's own on /plant/motor_states; /clock: the recorder and the runner's progress.
+# Subscribers of each topic in the standard graph (the recorder among them); /clock: the
+# recorder and the runner's progress.
 GRAPH_SUBSCRIBERS = {
-    '/' + topics.PLANT_JOINT_STATES: 2, '/' + topics.PLANT_MOTOR_STATES: 3,
+    '/' + topics.PLANT_JOINT_STATES: 2, '/' + topics.PLANT_MOTOR_STATES: 2,
     '/' + topics.ENCODER_JOINT_STATES: 3, '/' + topics.MOTOR_TORQUE: 3,
     '/' + topics.PROCESS_WRENCH: 2, '/' + topics.OBSERVER_JOINT_STATES: 1,
     '/' + topics.ESTIMATED_WRENCH: 1, topics.CLOCK: 2,
@@ -100,11 +100,12 @@ MALFORMED = ('wrong_length', 'nonfinite', 'unknown_name', 'missing_name', 'wrong
              'garbage', 'truncated')
 WRONG_STAMP = ('off_period', 'past', 'repeat', 'future', 'negative')
 KINDS = MALFORMED + WRONG_STAMP
-# the drop category each kind should be counted under (for the report; the property
-# checks the totals)
+# the drop category the recorder should count each kind under (for the report; the
+# property checks the totals); a negative stamp is malformed to the recorder (it cannot
+# be a log time), past to the lockstep nodes
 EXPECTED_CATEGORY = {**{k: 'malformed' for k in MALFORMED}, 'off_period': 'off_period',
                      'past': 'past', 'repeat': 'past', 'future': 'future',
-                     'negative': 'past'}
+                     'negative': 'malformed'}
 
 
 def kinds_for(topic: str) -> tuple:
@@ -178,25 +179,38 @@ class Injector:
     between spins of the executor the node is on; it publishes what is due: the items
     of ``plan`` whose place ``at`` in the window ``[start_step, stop_step)`` the plant
     has reached, and with ``source`` (a callable returning an Injection) one item every
-    ``1 / rate_hz`` s. Publishers are created only once the run is running, so that
-    they cannot stand in for a graph endpoint in the graph's start-up matching.
+    ``1 / rate_hz`` s. ``reference`` ({topic: {step: bytes}}, a clean run's bag) gives
+    ``repeat`` the real bytes of every topic; without it a repeat resends the plant's
+    ``/plant/motor_states`` bytes seen by this node.
+
+    Start-up matching. The graph starts once every graph writer has matched the
+    subscribers it expects, by count, and every reader has a publisher. This node must
+    not stand in for a graph endpoint there, so before the run is running it has only
+    its per-step publishers (each of those topics has a graph writer that waits for its
+    own subscribers) and subscriptions to ``/clock`` (the plant counts no /clock
+    subscriber), run_state and /diagnostics. The ``/clock`` publisher (the recorder's
+    only guard for the plant's /clock is a publisher on it) and the
+    ``/plant/motor_states`` subscription (the plant counts its subscribers) come once
+    the run is running; until the latter has matched, the step is known from /clock.
     """
 
     def __init__(self, context, n_steps: int, plan=(), start_step: int = 100,
                  stop_step: int = None, source=None, rate_hz: float = 0.0,
-                 old_s: float = None):
+                 old_s: float = None, reference: dict = None):
         self.node = rclpy.create_node('flexjoint_injector', context=context)
         self.n_steps = n_steps
         self.start_step = start_step
         self.stop_step = n_steps - 1000 if stop_step is None else stop_step
         self.old_s = old_s
+        self.reference = reference
         self.pending = sorted(plan, key=lambda item: item.at)
         self.source = source
         self.period_s = 1.0 / rate_hz if rate_hz else 0.0
         self.next_due = 0.0
         self.codec = JointStateCodec(JOINTS)
-        self.publishers = {}
-        self.latest = -1
+        self.motor_latest = -1       # the last step seen on /plant/motor_states
+        self.clock_latest = -1       # the last step seen on /clock
+        self.first_step = None       # the first step seen on /plant/motor_states
         self.seen = []               # (step, monotonic time, bytes) of the plant's states
         self.step_times = []         # (monotonic time, latest step), one a 0.5 s
         self.run_state = {}
@@ -207,36 +221,62 @@ class Injector:
         self.stopped = False
         self.last_publish = None     # monotonic time of the last injection
         self.acked_at_step = None    # latest step seen when all injections were acked
+        self.publishers = {topic: self.node.create_publisher(MSG_TYPE[topic], topic, qos.DEEP)
+                           for topic in TOPICS if topic != topics.CLOCK}
+        self.motor_sub = None
+        self.node.create_subscription(Clock, topics.CLOCK, self._on_clock, qos.DEEP,
+                                      raw=True)
         self.node.create_subscription(String, topics.RUN_STATE, self._on_run_state,
                                       qos.LATCHED)
         self.node.create_subscription(DiagnosticArray, topics.DIAGNOSTICS,
                                       self._on_diagnostics, 100)
 
+    @property
+    def latest(self) -> int:
+        """Return the latest step of the plant known here (-1 before any)."""
+        return max(self.motor_latest, self.clock_latest)
+
     # -- listening ---------------------------------------------------------------------
     def _on_run_state(self, msg) -> None:
         self.run_state = yaml.safe_load(msg.data) or {}
-        if self.run_state.get('state') == 'running' and not self.publishers:
-            for topic in TOPICS:
-                self.publishers[topic] = self.node.create_publisher(
-                    MSG_TYPE[topic], topic, qos.DEEP)
-            self.node.create_subscription(JointState, '/' + topics.PLANT_MOTOR_STATES,
-                                          self._on_motor_states, qos.DEEP, raw=True)
+        if self.run_state.get('state') == 'running' and self.motor_sub is None:
+            self.publishers[topics.CLOCK] = self.node.create_publisher(
+                Clock, topics.CLOCK, qos.DEEP)
+            self.motor_sub = self.node.create_subscription(
+                JointState, '/' + topics.PLANT_MOTOR_STATES, self._on_motor_states,
+                qos.DEEP, raw=True)
+
+    def _plausible(self, step: int, previous: int) -> bool:
+        """Tell whether ``step`` can be the plant's next (our own injections arrive too)."""
+        if previous >= 0:
+            return step == previous + 1
+        # joining late: near the step /clock says, never a stale or future injection
+        return 0 <= step < self.n_steps and step >= self.clock_latest
+
+    def _on_clock(self, data: bytes) -> None:
+        if len(data) != 12 or data[:2] != b'\x00\x01':
+            return
+        stamp = _stamp_of(data)
+        step, off = divmod(stamp, DT_NS)
+        if off or step % CLOCK_EVERY or not 0 <= step < self.n_steps:
+            return
+        if step == self.clock_latest + CLOCK_EVERY or (self.clock_latest < 0 and step == 0):
+            self.clock_latest = step
 
     def _on_motor_states(self, data: bytes) -> None:
-        # Our own injections arrive here too: only the plant's next step counts.
         try:
             stamp = self.codec.decode(data)[0]
         except ValueError:
             return
-        if len(data) != self.codec.size or stamp % DT_NS:
+        step, off = divmod(stamp, DT_NS)
+        if len(data) != self.codec.size or off or not self._plausible(step,
+                                                                     self.motor_latest):
             return
-        if self.latest < 0 and 0 <= stamp < self.n_steps * DT_NS:
-            self.latest = stamp // DT_NS - 1     # joined after step 0: start there
-        if stamp != (self.latest + 1) * DT_NS:
-            return
-        self.latest += 1
+        if self.first_step is None:
+            self.first_step = step
+        self.motor_latest = step
         now = time.monotonic()
-        self.seen.append((self.latest, now, bytes(data)))
+        self.seen.append((step, now, bytes(data)))
         if len(self.seen) > 40000:
             del self.seen[:20000]
         if not self.step_times or now - self.step_times[-1][0] >= 0.5:
@@ -250,11 +290,15 @@ class Injector:
     def finished(self) -> bool:
         return self.run_state.get('state') in ('finished', 'failed')
 
-    def matched(self) -> bool:
-        """Return True once every publisher has matched the graph's subscribers of its topic."""
-        return bool(self.publishers) and all(
-            pub.get_subscription_count() >= GRAPH_SUBSCRIBERS[topic]
-            for topic, pub in self.publishers.items())
+    def matched(self, topic: str) -> bool:
+        """Tell whether ``topic``'s publisher has matched every graph subscriber of it."""
+        pub = self.publishers.get(topic)
+        if pub is None:
+            return False
+        want = GRAPH_SUBSCRIBERS[topic]
+        if topic == '/' + topics.PLANT_MOTOR_STATES and self.motor_sub is not None:
+            want += 1      # our own subscription matches our publisher too
+        return pub.get_subscription_count() >= want
 
     def all_acked(self) -> bool:
         return all(pub.wait_for_all_acked(Duration(seconds=0))
@@ -269,7 +313,7 @@ class Injector:
                     and self.all_acked():
                 self.acked_at_step = self.latest
             return
-        if self.latest < self.start_step or not self.matched():
+        if self.latest < self.start_step:
             return
         if self.source is not None:
             now = time.monotonic()
@@ -280,6 +324,8 @@ class Injector:
         for i, item in enumerate(self.pending):
             if self.start_step + item.at * span > self.latest:
                 break
+            if not self.matched(item.topic):
+                continue           # its publisher has not met every graph reader yet
             built = self.build(item)
             if built is None:
                 continue           # a stale stamp is not available yet: keep it for later
@@ -311,16 +357,25 @@ class Injector:
                 cats[cat] = cats.get(cat, 0) + n
         return out
 
-    def _stale_step(self, variant: int):
+    def _stale_step(self, item: Injection):
         """Return a step stale for every reader (module docstring), or None yet."""
-        # self.seen is in step order and in time order: the stale steps are a prefix
-        eligible = bisect.bisect_right(self.seen, self.latest - PAST_STEPS, key=itemgetter(0))
-        if self.old_s is not None:
-            eligible = max(eligible, bisect.bisect_right(
-                self.seen, time.monotonic() - self.old_s, key=itemgetter(1)))
-        if not eligible:
+        limit = self.latest - PAST_STEPS
+        if item.kind == 'repeat' and item.topic in JOINT_STATE_TOPICS \
+                and self.reference is None:
+            # the plant's bytes of a step this node saw
+            eligible = bisect.bisect_right(self.seen, limit, key=itemgetter(0))
+            if self.old_s is not None:
+                eligible = max(eligible, bisect.bisect_right(
+                    self.seen, time.monotonic() - self.old_s, key=itemgetter(1)))
+            return self.seen[item.variant % eligible][0] if eligible else None
+        if self.old_s is not None and self.seen:
+            old = bisect.bisect_right(self.seen, time.monotonic() - self.old_s,
+                                      key=itemgetter(1))
+            if old:
+                limit = max(limit, self.seen[old - 1][0])
+        if limit < 0:
             return None
-        return self.seen[variant % eligible][0]
+        return item.variant % (limit + 1)
 
     def _stamp(self, item: Injection):
         """Return the stamp (ns) of a well-formed injection, or None when not yet possible."""
@@ -329,7 +384,7 @@ class Injector:
             k = max(0, self.latest + v % 3 - 1)
             return k * DT_NS + 1 + v % (DT_NS - 1)
         if item.kind in ('past', 'repeat'):
-            k = self._stale_step(v)
+            k = self._stale_step(item)
             if k is None:
                 return None
             if item.topic == topics.CLOCK:
@@ -351,6 +406,8 @@ class Injector:
         if stamp_ns is None:
             return None
         topic, kind, v = item.topic, item.kind, item.variant
+        if kind == 'repeat' and self.reference is not None:
+            return self.reference[topic][stamp_ns // DT_NS], stamp_ns
         if kind == 'repeat' and topic in JOINT_STATE_TOPICS:
             data = next(d for k, _, d in self.seen if k * DT_NS == stamp_ns)
             return data, stamp_ns
@@ -441,7 +498,8 @@ class Outcome:
 
 def run_with_injector(bag: Path, duration_s: float, plan=(), *, source=None,
                       rate_hz: float = 0.0, stop_margin_steps: int = 1000,
-                      timeout_s: float = 240.0, every=None, every_s: float = 1.0) -> Outcome:
+                      reference: dict = None, timeout_s: float = 240.0, every=None,
+                      every_s: float = 1.0) -> Outcome:
     """
     Run ``flexjoint run --duration duration_s --no-report`` into ``bag`` with an Injector.
 
@@ -456,7 +514,7 @@ def run_with_injector(bag: Path, duration_s: float, plan=(), *, source=None,
     executor = SingleThreadedExecutor(context=context)
     n_steps = int(round(duration_s / (DT_NS * 1e-9))) + 1
     node = Injector(context, n_steps, plan, source=source, rate_hz=rate_hz,
-                    stop_step=n_steps - stop_margin_steps)
+                    stop_step=n_steps - stop_margin_steps, reference=reference)
     executor.add_node(node.node)
     env = dict(os.environ)
     env['PYTHONPATH'] = str(REPO) + os.pathsep + env.get('PYTHONPATH', '')

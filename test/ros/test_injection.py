@@ -15,7 +15,8 @@ gate may be asked to drop it. The injector therefore gives well-formed messages 
 stamps that are wrong for every reader when they arrive: not a multiple of the period;
 negative seconds; beyond the end of the run and at least 5000 steps ahead; or the
 stamp of a step at least 2000 steps behind the latest one it has seen (``past``, and
-``repeat``: the plant's own bytes of that step). Not "a step seen 0.2 s ago": a
+``repeat``: the clean run's bytes of that step and topic, a byte-identical stale
+repeat). Not "a step seen 0.2 s ago": a
 reliable reader repairing a lost sample of a graph writer delivers nothing newer from
 that writer meanwhile, so the recorder can be that far behind on one topic (seen: a
 stale stamp counted as ``future``), and a stale stamp could then be the one it expects.
@@ -168,7 +169,9 @@ def describe(outcome, bag) -> str:
     summary = _summary_or_none(bag) or {}
     dropped = {_key(t): c for t, c in (summary.get('dropped') or {}).items()}
     lines = [f'run {bag}: exit {outcome.returncode}, {outcome.wall_s:.1f} s wall, '
-             f'{len(node.pending)} planned injections never became possible, '
+             f'first step seen {node.first_step}, '
+             f'{len(node.pending)} planned injections never became possible '
+             f'{sorted(i.kind for i in node.pending)}, '
              f'{len(node.unpublishable)} refused by rmw, recorder acknowledged all at '
              f'step {node.acked_at_step}; summary complete {summary.get("complete")} '
              f'missing {summary.get("missing")} duplicates {summary.get("duplicates")}']
@@ -187,14 +190,22 @@ def clean_bag(tmp_path_factory):
     return bag
 
 
+@pytest.fixture(scope='module')
+def reference(clean_bag):
+    """Return the clean run's bytes, {topic: {step: bytes}}: what ``repeat`` resends."""
+    return {topic: {stamp // DT_NS: data for stamp, data in _messages(clean_bag, topic)}
+            for topic in RECORDED_STEPPED}
+
+
 @settings(max_examples=4, deadline=None, derandomize=True, database=None,
           phases=[Phase.explicit, Phase.generate], print_blob=False,
           suppress_health_check=list(HealthCheck))
 @given(plan=plans())
-def test_injected_traffic_changes_no_recorded_sample(clean_bag, tmp_path_factory, plan):
+def test_injected_traffic_changes_no_recorded_sample(clean_bag, reference, tmp_path_factory,
+                                                      plan):
     """Exit 0, bag complete and equal to the clean run's, every injection counted."""
     bag = tmp_path_factory.mktemp('injected') / 'bag'
-    outcome = injector.run_with_injector(bag, DURATION_S, plan)
+    outcome = injector.run_with_injector(bag, DURATION_S, plan, reference=reference)
     node = outcome.injector
     # kept beside the bag for whoever debugs a failure (the path is in every message)
     (bag.parent / 'runner.log').write_text(outcome.output)
@@ -267,7 +278,7 @@ def test_injections_are_malformed_or_stale_for_every_reader(offline_injector, it
     node = offline_injector
     # steps 0..latest seen, all of them long ago: only the step rule makes a stamp stale
     node.seen = [(k, time.monotonic() - 10.0, b'') for k in range(latest + 1)]
-    node.latest = latest
+    node.motor_latest = latest
     built = node.build(item)
     if built is None:
         assert item.kind in ('past', 'repeat') and latest < injector.PAST_STEPS
