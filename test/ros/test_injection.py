@@ -27,27 +27,35 @@ The property: a run with injection exits 0, and its bag holds every per-step top
 ``/clock`` complete (one message per step, stamps 0 .. N-1) and byte-identical, message
 for message, to a clean run's; the recorder counts the foreign messages in the bag's
 run summary (custom data ``flexjoint_ros.run_summary``: ``dropped: {topic: {category:
-count}}``), as many per topic as were injected on it. Every injection reaches the
-recorder, which records all eight topics: the injector starts once its publishers
-have matched every subscriber of the graph (the recorder among them), uses reliable
-deep-queue QoS like the graph, and stops 1000 steps (about a second) before the end of
-the run, so the recorder holds each injected sample before the last real one of that
-topic and so before it closes the bag; the run also reports whether the recorder had
-acknowledged all of them before the run finished. ``/diagnostics`` is published at
-most every 0.2 s and once a second, so the last counts a node published may miss its
-last drops: every node's count per topic is at most what was injected there (a node
-drops foreign messages only), and the recorder's shows drops.
+count}}``), as many per topic as were injected on it, each under its category
+(``injector.EXPECTED_CATEGORY``: malformed for bad content and negative stamps, which
+the recorder checks first, then off_period, past or future by the stamp).
+
+Counts are exact because every injection reaches the recorder, which records all
+eight topics: an injection waits until its publisher has matched every subscriber of
+the graph on its topic (the recorder among them); the QoS is reliable and deep like
+the graph's (the recorder's reader keeps 10000 samples a topic); and the injector stops
+1000 steps (about a second) before the end, so each injected sample is in the
+recorder's queue ahead of the last real sample of its topic, which the recorder waits
+for before it closes the bag. (Whether every reader had acknowledged all injections
+before the run finished is reported, not asserted: Fast DDS acknowledges on its
+heartbeat, often later.) ``/diagnostics`` is published at most every 0.2 s and once a
+second, so the last counts a node published may miss its last drops: every node's
+count per topic is at most what was injected there (a node drops foreign messages
+only), and the recorder's shows drops.
 
 Runs are short (0.5 s of sim time, 5001 steps, stale stamps from step 2000 on): one
-clean reference run per module and four injected runs, derandomized, no shrinking
-(each example is a graph run).
+clean reference run per module and four injected runs (an explicit flood of every
+malformed variant at the expected stamps, then three drawn plans), derandomized, no
+shrinking (each example is a graph run).
 """
 
+import dataclasses
 import math
 import struct
 import time
 
-from hypothesis import given, HealthCheck, Phase, settings, strategies as st
+from hypothesis import example, given, HealthCheck, Phase, settings, strategies as st
 import injector
 from injector import (
     Injection,
@@ -82,7 +90,7 @@ def _injection(topic: str, kind=None, reorder=None):
     return st.builds(
         Injection, st.just(topic),
         st.sampled_from(kinds_for(topic)) if kind is None else st.just(kind),
-        st.floats(0.0, 1.0), st.integers(0, 2**32 - 1),
+        st.floats(0.0, 0.95), st.integers(0, 2**32 - 1),
         st.booleans() if reorder is None else st.just(reorder),
         st.tuples(*[st.floats(-1e3, 1e3, allow_nan=False, allow_subnormal=False)] * 6),
         st.binary(min_size=1, max_size=200))
@@ -197,10 +205,32 @@ def reference(clean_bag):
             for topic in RECORDED_STEPPED}
 
 
-@settings(max_examples=4, deadline=None, derandomize=True, database=None,
+def malformed_flood() -> list:
+    """
+    Return every malformed variant on every topic at the stamp a reader waits for.
+
+    Each kind twice, at the plant's step and the next one (``variant`` 4 and 3: for a
+    wrench ``nonfinite`` that is a NaN torque, the only non-finite value the graph's
+    own messages could carry unnoticed), truncations also cut near the end; spread
+    over the window.
+    """
+    items = []
+    for topic in TOPICS:
+        for kind in kinds_for(topic):
+            if kind not in injector.MALFORMED:
+                continue
+            for variant in (4, 3) + ((110, 111) if kind == 'truncated' else ()):
+                items.append(Injection(topic, kind, variant=variant, values=(1.5, -2.5) * 3,
+                                       payload=bytes(range(40))))
+    return [dataclasses.replace(item, at=0.95 * i / len(items))
+            for i, item in enumerate(items)]
+
+
+@settings(max_examples=3, deadline=None, derandomize=True, database=None,
           phases=[Phase.explicit, Phase.generate], print_blob=False,
           suppress_health_check=list(HealthCheck))
 @given(plan=plans())
+@example(plan=malformed_flood())
 def test_injected_traffic_changes_no_recorded_sample(clean_bag, reference, tmp_path_factory,
                                                       plan):
     """Exit 0, bag complete and equal to the clean run's, every injection counted."""
@@ -221,6 +251,12 @@ def test_injected_traffic_changes_no_recorded_sample(clean_bag, reference, tmp_p
         assert dropped.get(topic, 0) == node.count(topic), (
             f'{topic}: the run summary counts {dropped.get(topic, 0)} drops, '
             f'{node.count(topic)} were injected\n' + describe(outcome, bag))
+    # and by category: content first (malformed, negative stamps too), then the stamp
+    categories = {_key(t): c for t, c in (summary.get('dropped') or {}).items()}
+    for topic in TOPICS:
+        assert categories.get(topic, {}) == node.expected_drops().get(topic, {}), (
+            f'{topic}: the run summary counts {categories.get(topic, {})}, expected '
+            f'{node.expected_drops().get(topic, {})}\n' + describe(outcome, bag))
     for name, values in node.diagnostics.items():
         for topic, n in diagnostic_drops(values).items():
             assert n <= node.count(topic), (
