@@ -77,6 +77,7 @@ from flexjoint_ros.bag import cdr, reader
 from flexjoint_ros.ros import topics
 from flexjoint_ros.ros.convert import MessageError
 from flexjoint_ros.ros.wire import JointStateCodec, WrenchCodec
+from flexjoint_ros.tools import runner
 
 DURATION_S = 0.5
 N_STEPS = int(round(DURATION_S / 1e-4)) + 1
@@ -299,12 +300,16 @@ def _decode(topic: str, data: bytes):
 @pytest.fixture(scope='module')
 def offline_injector():
     """Yield an Injector on a private context, never in a run: for its message builder."""
+    lease = runner.free_domain_id()      # its publishers stay out of everyone's domain
+    saved = injector.join_run_domain(lease.domain)
     context = Context()
     rclpy.init(context=context)
     node = injector.Injector(context, N_STEPS)
     yield node
     node.close()
     rclpy.try_shutdown(context=context)
+    injector.restore_environment(saved)
+    lease.release()
 
 
 @settings(max_examples=300, deadline=None, database=None)
