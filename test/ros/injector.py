@@ -4,7 +4,8 @@ A hostile publisher in a live graph run: the injector of issue 8's property test
 The injector is one rclpy node in the caller's process, in the run's DDS domain with the
 graph's transport (:func:`join_run_domain`). It publishes foreign messages on every
 input topic of the graph (``TOPICS``) and learns where the run is from the plant's own
-``/plant/motor_states``; it also collects ``/diagnostics``.
+``/plant/motor_states`` (and ``/clock`` until that has matched); it also collects
+``/diagnostics``. :func:`run_with_injector` runs ``flexjoint run`` with it.
 
 What it sends (``KINDS``), one :class:`Injection` at a time:
 
@@ -17,8 +18,9 @@ What it sends (``KINDS``), one :class:`Injection` at a time:
   published raw;
 - well-formed (finite values, the graph's joints, in either order) with a stamp that is
   wrong for every reader when it arrives: ``off_period`` (not a multiple of the
-  period), ``past`` (a step seen long ago, see below), ``repeat`` (the plant's own bytes
-  of such a step, a byte-identical stale repeat; on the other topics those values),
+  period), ``past`` (a stale step, see below), ``repeat`` (a byte-identical stale
+  repeat: a clean run's bytes of that step and topic when given, else the plant's
+  ``/plant/motor_states`` bytes of a stale step it saw),
   ``future`` (beyond the end of the run and at least ``FUTURE_STEPS`` ahead, or near
   the largest int32 second) and ``negative`` (negative seconds).
 
