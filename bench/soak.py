@@ -15,7 +15,7 @@ memory (VmRSS) of every process of the graph, and it follows the plant's step fr
   growth (last - first; goal < 50 MB);
 - steps/s per minute of each run (goal: steady);
 - lost samples: per-step topics and ``/clock`` short of one message per step in the
-  bag (goal 0);
+  bag (goal 0; of a failed run, per step the plant was seen to publish);
 - drops: injected per topic against the bag's run summary and the recorder's last
   ``/diagnostics``.
 
@@ -129,7 +129,12 @@ def per_minute_rates(step_times: list) -> list:
 
 
 def check_bag(bag: Path, n_steps: int) -> tuple:
-    """Return (lost samples, per-topic shortfall, run summary) of a finished run's bag."""
+    """
+    Return (lost samples, per-topic shortfall, run summary) of a run's bag.
+
+    ``n_steps``: the steps the run should hold (of a failed run: those the plant was
+    seen to publish).
+    """
     try:
         counts = reader.topic_counts(bag)
         summary = yaml.safe_load(reader.custom_data(bag).get(SUMMARY_KEY, 'null')) or {}
@@ -153,9 +158,11 @@ def one_run(work: Path, index: int, duration_s: float, rate_hz: float, rng) -> d
         bag, duration_s, source=lambda: injector.random_injection(rng), rate_hz=rate_hz,
         timeout_s=max(300.0, 3 * expected_wall), every=sampler, every_s=SAMPLE_S)
     node = outcome.injector
-    lost, short, summary = check_bag(bag, n_steps)
+    completed = n_steps if outcome.returncode == 0 else node.latest + 1
+    lost, short, summary = check_bag(bag, completed)
     (work / f'soak{index}.log').write_text(outcome.output)
-    return {'bag': bag, 'n_steps': n_steps, 'outcome': outcome, 'sampler': sampler,
+    return {'bag': bag, 'n_steps': n_steps, 'completed': completed, 'outcome': outcome,
+            'sampler': sampler,
             'lost': lost, 'short': short, 'summary': summary,
             'rates': per_minute_rates(node.step_times), 'injected': node.injected,
             'diagnostics': node.diagnostics.get(RECORDER_STATUS, {})}
@@ -164,8 +171,9 @@ def one_run(work: Path, index: int, duration_s: float, rate_hz: float, rng) -> d
 def report(run: dict) -> None:
     outcome, node = run['outcome'], run['outcome'].injector
     wall = outcome.wall_s
-    print(f'run {run["bag"].name}: exit {outcome.returncode}, {run["n_steps"]} steps, '
-          f'{wall:.0f} s wall, {run["n_steps"] / wall:.0f} steps/s overall')
+    print(f'run {run["bag"].name}: exit {outcome.returncode}, {run["completed"]} of '
+          f'{run["n_steps"]} steps, {wall:.0f} s wall, {run["completed"] / wall:.0f} steps/s '
+          'overall')
     print(f'  {"process":<26} {"first MB":>9} {"max MB":>9} {"last MB":>9} {"growth MB":>10}')
     for name, samples in sorted(run['sampler'].rss.items()):
         values = [mb for _, mb in samples if mb is not None]
@@ -217,7 +225,7 @@ def main(argv=None) -> int:
             report(run)
             if run['outcome'].returncode != 0:
                 print('  run failed: ' + run['outcome'].output.strip().splitlines()[-1])
-            rate = run['n_steps'] / max(1.0, run['outcome'].wall_s - STARTUP_S)
+            rate = max(100.0, run['completed'] / max(1.0, run['outcome'].wall_s - STARTUP_S))
             if not args.keep:
                 shutil.rmtree(run['bag'], ignore_errors=True)
     finally:
