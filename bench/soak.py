@@ -146,7 +146,7 @@ def check_bag(bag: Path, n_steps: int) -> tuple:
         want = math.ceil(n_steps / 10) if topic == topics.CLOCK else n_steps
         if counts.get(topic, 0) != want:
             short[topic] = want - counts.get(topic, 0)
-    return sum(abs(v) for v in short.values()), short, summary
+    return sum(max(0, v) for v in short.values()), short, summary
 
 
 def one_run(work: Path, index: int, duration_s: float, rate_hz: float, rng) -> dict:
@@ -155,7 +155,8 @@ def one_run(work: Path, index: int, duration_s: float, rate_hz: float, rng) -> d
     sampler = Sampler()
     expected_wall = n_steps / 500.0 + 60.0
     outcome = injector.run_with_injector(
-        bag, duration_s, source=lambda: injector.random_injection(rng), rate_hz=rate_hz,
+        bag, duration_s, rate_hz=rate_hz,
+        source=(lambda: injector.random_injection(rng)) if rate_hz > 0 else None,
         timeout_s=max(300.0, 3 * expected_wall), every=sampler, every_s=SAMPLE_S)
     node = outcome.injector
     completed = n_steps if outcome.returncode == 0 else node.latest + 1

@@ -206,8 +206,8 @@ class Injector:
         self.old_s = old_s
         self.reference = reference
         self.pending = sorted(plan, key=lambda item: item.at)
-        self.source = source
-        self.period_s = 1.0 / rate_hz if rate_hz else 0.0
+        self.source = source if rate_hz > 0 else None
+        self.period_s = 1.0 / rate_hz if rate_hz > 0 else 0.0
         self.next_due = 0.0
         self.codec = JointStateCodec(JOINTS)
         self.motor_latest = -1       # the last step seen on /plant/motor_states
