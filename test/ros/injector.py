@@ -14,7 +14,8 @@ What it sends (``KINDS``), one :class:`Injection` at a time:
   ``nonfinite`` (NaN, +inf or -inf), ``unknown_name`` (a joint not in the graph, or a
   name twice), ``missing_name`` (one joint only, arrays to match), ``wrong_frame``
   (a wrench in another frame), ``garbage`` (random bytes, half of them behind a valid
-  CDR header and stamp) and ``truncated`` (a valid message cut short), the last two
+  CDR header and stamp) and ``truncated`` (a valid message cut short by at least 4
+  bytes: Fast DDS pads a raw payload with zeros to a multiple of 4), the last two
   published raw;
 - well-formed (finite values, the graph's joints, in either order) with a stamp that is
   wrong for every reader when it arrives: ``off_period`` (not a multiple of the
@@ -422,8 +423,11 @@ class Injector:
         else:
             msg = self._joint_state(item, stamp_ns)
         if kind == 'truncated':
+            # Fast DDS pads a raw payload with zeros to a multiple of 4 bytes: a message
+            # cut by less than that arrives whole again (its last value's top bytes
+            # zeroed), well-formed, so cut at least 4 bytes off
             data = serialize_message(msg)
-            return data[:1 + v % (len(data) - 1)], stamp_ns
+            return data[:1 + v % (len(data) - 4)], stamp_ns
         return msg, stamp_ns
 
     def _garbage(self, item: Injection, stamp_ns: int) -> bytes:

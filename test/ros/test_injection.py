@@ -327,9 +327,11 @@ def test_injections_are_malformed_or_stale_for_every_reader(offline_injector, it
     msg, stamp = built
     data = msg if isinstance(msg, bytes) else serialize_message(msg)
     if item.kind in injector.MALFORMED:
-        with pytest.raises(MessageError):
-            if _decode(item.topic, data)[0] % DT_NS:
-                raise MessageError('off-period')
+        # as sent, and as received: Fast DDS pads a raw payload to a multiple of 4 bytes
+        for received in (data, data + bytes(-len(data) % 4)):
+            with pytest.raises(MessageError):
+                if _decode(item.topic, received)[0] % DT_NS:
+                    raise MessageError('off-period')
         return
     if not (item.kind == 'repeat' and item.topic in JOINT_STATE_TOPICS):
         # (a JointState repeat is the plant's recorded bytes of the step: none here)
@@ -338,3 +340,19 @@ def test_injections_are_malformed_or_stale_for_every_reader(offline_injector, it
     stale = step <= latest - injector.PAST_STEPS
     assert off or stamp < 0 or step >= max(N_STEPS, latest + injector.FUTURE_STEPS) \
         or stale, (item.kind, stamp)
+
+
+@pytest.mark.parametrize('topic', TOPICS)
+def test_every_truncation_is_malformed_as_received(offline_injector, topic):
+    """Each cut the injector can make stays malformed after Fast DDS's 4-byte padding."""
+    node = offline_injector
+    node.seen = [(k, 0.0, b'') for k in range(3001)]
+    node.motor_latest = 3000
+    full = len(serialize_message(node.build(Injection(topic, 'wrong_frame' if topic in
+                                                      WRENCH_TOPICS else 'off_period'))[0]))
+    for variant in range(full + 8):
+        data, _ = node.build(Injection(topic, 'truncated', variant=variant))
+        received = data + bytes(-len(data) % 4)
+        with pytest.raises(MessageError):
+            if _decode(topic, received)[0] % DT_NS:
+                raise MessageError('off-period')
