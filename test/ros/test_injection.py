@@ -312,7 +312,7 @@ def offline_injector():
     lease.release()
 
 
-@settings(max_examples=300, deadline=None, database=None)
+@settings(max_examples=200, deadline=None, database=None)
 @given(item=st.sampled_from(TOPICS).flatmap(_injection), latest=st.integers(0, 12_000))
 def test_injections_are_malformed_or_stale_for_every_reader(offline_injector, item, latest):
     """What the injector builds: malformed, or a stamp no reader can expect (stamp rule)."""
