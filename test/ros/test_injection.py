@@ -123,7 +123,7 @@ def _expected_stamps(topic: str) -> list:
 
 
 def bag_problems(clean, bag) -> list:
-    """Every difference of ``bag`` from ``clean`` on the stepped topics, as lines."""
+    """Return every difference of ``bag`` from ``clean`` on the stepped topics, as lines."""
     problems = []
     for topic in RECORDED_STEPPED:
         ours, theirs = _messages(bag, topic), _messages(clean, topic)
@@ -202,8 +202,12 @@ def clean_bag(tmp_path_factory):
 @pytest.fixture(scope='module')
 def reference(clean_bag):
     """Return the clean run's bytes, {topic: {step: bytes}}: what ``repeat`` resends."""
-    return {topic: {stamp // DT_NS: data for stamp, data in _messages(clean_bag, topic)}
-            for topic in RECORDED_STEPPED}
+    out = {}
+    for topic in RECORDED_STEPPED:
+        messages = _messages(clean_bag, topic)
+        assert [s for s, _ in messages] == _expected_stamps(topic), f'clean run: {topic}'
+        out[topic] = {stamp // DT_NS: data for stamp, data in messages}
+    return out
 
 
 def malformed_flood() -> list:
