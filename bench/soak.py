@@ -181,6 +181,11 @@ def report(run: dict) -> None:
         if values:
             print(f'  {name:<26} {values[0]:9.1f} {max(values):9.1f} {values[-1]:9.1f} '
                   f'{values[-1] - values[0]:10.1f}')
+    for name, samples in sorted(run['sampler'].rss.items()):
+        values = [(t, mb) for t, mb in samples if mb is not None]
+        if values and values[-1][1] - values[0][1] > 10.0:
+            print(f'  {name} over time (s: MB): '
+                  + ', '.join(f'{t:.0f}: {mb:.0f}' for t, mb in values))
     rates = ', '.join(f'{r:.0f}' for r in run['rates']) or 'n/a (under a minute)'
     print(f'  steps/s per minute: {rates}')
     dropped = {'/' + t.lstrip('/'): sum(c.values())
