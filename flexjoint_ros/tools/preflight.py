@@ -53,13 +53,15 @@ def probe_bag_path(bag_path: Path) -> None:
                          f'{error.strerror or error}') from None
 
 
-def check_run(arguments_of, bag_path: Path) -> None:
+def check_run(arguments_of, bag_path: Path, domain_id: int = None) -> None:
     """
     Build every node from ``arguments_of(node_name)`` (its ROS arguments); raise RefusedRunError.
 
     Refused: what a node refuses at start (a bad value or type, an unknown name
     of its own), a name in a shared section (``/**``) that no node declares,
-    and a bag path that cannot be created.
+    and a bag path that cannot be created. ``domain_id``: where the throwaway
+    nodes live, not the run's own domain: in a graph split over hosts they were
+    seen there by the other side as its plant and recorder, leaving.
     """
     import rclpy
     from rclpy.context import Context
@@ -68,7 +70,8 @@ def check_run(arguments_of, bag_path: Path) -> None:
 
     probe_bag_path(bag_path)
     context = Context()
-    rclpy.init(context=context, args=[])
+    rclpy.init(context=context, args=[],
+               **({'domain_id': int(domain_id)} if domain_id is not None else {}))
     declared = set()
     shared = []
     try:

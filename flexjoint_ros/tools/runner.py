@@ -380,8 +380,13 @@ def run_graph(scenario_file=None, bag_path: Path = None, duration_s=None,
                  else '') + f'; nodes here: {", ".join(nodes)}', file=sys.stderr)
     waits = WaitReport(wait_subscribers, (RECORDER in nodes) + ('axis_controller' in nodes))
     try:
-        # in the run's domain, before any process: a refusal is the only line printed
-        check_run(lambda node: node_arguments(node, scenario_file, overrides_file), bag_path)
+        # before any process, in a domain of its own: a refusal is the only line printed
+        scratch = free_domain_id()
+        try:
+            check_run(lambda node: node_arguments(node, scenario_file, overrides_file),
+                      bag_path, scratch.domain)
+        finally:
+            scratch.release()
         print(f'flexjoint run: ROS_DOMAIN_ID={lease.domain}, bag {bag_path}', file=sys.stderr)
         if single_process:
             _run_single_process(scenario_file, overrides_file, env, timeout_s)
@@ -492,6 +497,8 @@ def _watch(executor, progress, timeout_s, exit_codes, waits=None, rate=None) -> 
         if timeout_s and time.monotonic() - started > timeout_s:
             failure = f'run did not finish within {timeout_s:g} s'
             break
+    if waits is not None and failure is None:
+        waits.ran()
     progress.report(force=True)
     return failure
 
@@ -613,9 +620,11 @@ def _remote_end(progress, codes) -> tuple:
     process's reader may not get across hosts; a failed run_state ends it at once.
     """
     node = progress.node
-    present = (node.count_publishers('/' + topics.PLANT_MOTOR_STATES)
-               + node.count_subscribers('/' + topics.PROCESS_WRENCH)) > 0 \
-        or RECORDER in node.get_node_names()
+    # by the plant's own writer and the two nodes' names: the axis controller here reads
+    # process_force/wrench too, so its readers do not tell whether the plant is there
+    names = node.get_node_names()
+    present = node.count_publishers('/' + topics.PLANT_MOTOR_STATES) > 0 \
+        or PLANT in names or RECORDER in names
     progress.remote_seen = getattr(progress, 'remote_seen', False) or present
     state = progress.state.get('state')
     if state == 'failed':
@@ -642,6 +651,9 @@ class WaitReport:
         if self.started or not self.wanted:
             return
         if progress.state.get('state') in ('running', 'finished'):
+            # the plant starts only once the observer has them all: this process's own
+            # view of the graph may lag behind
+            self.matched = max(self.matched, self.wanted)
             self.started = True
             print(f'flexjoint run: {self.describe()}; starting', file=sys.stderr, flush=True)
             return
@@ -651,6 +663,12 @@ class WaitReport:
         if now - self.last_print >= PROGRESS_PERIOD_S:
             self.last_print = now
             print(f'flexjoint run: waiting: {self.describe()}', file=sys.stderr, flush=True)
+
+    def ran(self) -> None:
+        """Say once that the run went through: step 0 was held until they had matched."""
+        if self.wanted and not self.started:
+            self.matched, self.started = self.wanted, True
+            print(f'flexjoint run: {self.describe()}; ran', file=sys.stderr, flush=True)
 
     def describe(self) -> str:
         return (f'--wait-subscribers {self.wanted}: {self.matched} of {self.wanted} external '

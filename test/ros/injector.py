@@ -103,12 +103,11 @@ MALFORMED = ('wrong_length', 'nonfinite', 'unknown_name', 'missing_name', 'wrong
              'garbage', 'truncated')
 WRONG_STAMP = ('off_period', 'past', 'repeat', 'future', 'negative')
 KINDS = MALFORMED + WRONG_STAMP
-# the drop category the recorder should count each kind under (for the report; the
-# property checks the totals); a negative stamp is malformed to the recorder (it cannot
-# be a log time), past to the lockstep nodes
+# the drop category the recorder counts each kind under: a negative stamp is past to it,
+# as to the lockstep nodes (before every stamp they expect)
 EXPECTED_CATEGORY = {**{k: 'malformed' for k in MALFORMED}, 'off_period': 'off_period',
                      'past': 'past', 'repeat': 'past', 'future': 'future',
-                     'negative': 'malformed'}
+                     'negative': 'past'}
 
 
 def kinds_for(topic: str) -> tuple:
