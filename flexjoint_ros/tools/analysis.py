@@ -15,6 +15,8 @@ from ..core.scenario import ENCODER_CASES, Scenario
 from ..core.simulation import History, observe
 from .param_changes import describe, observer_retunes
 
+REPLAY_KEY = 'flexjoint_ros.replay'   # custom data of a bag written by ``replay --out``
+
 CASES = tuple(ENCODER_CASES)
 
 # What the paper states (text of its results section and Figs. 7-17).
@@ -60,13 +62,51 @@ def case_estimates(history: History, scenario: Scenario, case: str, changes=()) 
     return observe(history, scenario, case, start, retunes=retunes)
 
 
-def paper_table(history: History, scenario: Scenario, cases=CASES, changes=()) -> dict:
+def case_tunings(history: History, scenario: Scenario, cases=CASES, changes=(),
+                 replayed: dict = None) -> dict:
+    """
+    Return {CASE: {"observer.a", "observer.G", "retunes", "set_by"}}: the tuning each row used.
+
+    The observer passes start from run_info's tuning and apply the recorded observer
+    changes (``retunes`` counts those after the first estimate). ``replayed``: the
+    ``flexjoint_ros.replay`` document of a bag written by ``replay --out``, whose
+    recorded estimates (the closed-loop case's rows) have the replay's tuning and case.
+    """
+    start, retunes, _ = observer_retunes(changes, scenario.observer, history.stamp_ns)
+    out = {}
+    for case in cases:
+        if replayed and case == scenario.encoder_case:
+            tuning = replayed.get('tuning') or {}
+            out[case] = {'observer.a': tuning.get('observer.a'),
+                         'observer.G': tuning.get('observer.G'),
+                         'retunes': len(replayed.get('tuning_changes') or ()),
+                         'set_by': f"replay (case {replayed.get('case', case)})"}
+        else:
+            out[case] = {'observer.a': start.a, 'observer.G': start.G, 'retunes': len(retunes),
+                         'set_by': 'run_info'}
+    return out
+
+
+def tuning_label(tuning: dict) -> str:
+    """Return 'a=2000 G=1' (+ 'then N retunes', 'by replay (case ..)') for one case's tuning."""
+    text = f"a={tuning['observer.a']:g} G={tuning['observer.G']:g}"
+    if tuning['retunes']:
+        text += f" +{tuning['retunes']} retune{'s' if tuning['retunes'] > 1 else ''}"
+    if tuning['set_by'] != 'run_info':
+        text += f" {tuning['set_by']}"
+    return text
+
+
+def paper_table(history: History, scenario: Scenario, cases=CASES, changes=(),
+                replayed: dict = None, estimates: dict = None) -> dict:
     """
     Return the paper table as the stable JSON of docs/interfaces.md.
 
     ``{"steady_force_n": {"x", "y"}, "windows": {..}, "cases": {CASE: {WINDOW: {..}}},
-    "sources": {CASE: "recorded" | "observer pass"}}``, and ``"parameter_changes"``
-    (``changes``, see :func:`case_estimates`) when the run had any.
+    "sources": {CASE: "recorded" | "observer pass"}, "tunings": {CASE: {..}}}``, and
+    ``"parameter_changes"`` (``changes``, see :func:`case_estimates`) when the run had
+    any. ``replayed``: see :func:`case_tunings`. ``estimates``: {CASE: (q, qd, F)}
+    already computed by :func:`case_estimates` (the report's, not computed twice).
     """
     t_s = history.t_s
     windows = windows_of(scenario, t_s)
@@ -80,8 +120,10 @@ def paper_table(history: History, scenario: Scenario, cases=CASES, changes=()) -
         out['parameter_changes'] = list(changes)
     if 'steady_cut' in windows:
         out['steady_force_n'] = metrics.steady_force(t_s, history.force, windows)
+    out['tunings'] = case_tunings(history, scenario, cases, changes, replayed)
     for case in cases:
-        q_hat, qd_hat, f_hat = case_estimates(history, scenario, case, changes)
+        q_hat, qd_hat, f_hat = (estimates or {}).get(case) or \
+            case_estimates(history, scenario, case, changes)
         out['sources'][case] = 'recorded' if case == scenario.encoder_case else 'observer pass'
         per_window = {}
         for name, window in windows.items():
@@ -125,16 +167,19 @@ def format_table(table: dict) -> str:
     lines += changes_lines(table)
     for name, (t0, t1) in table['windows'].items():
         lines.append(f'window {name:11s} {t0:7.4f} s .. {t1:7.4f} s')
-    header = f"{'case [source] window':46s} {'q err max rad':>19s} {'qd err max rad/s':>19s} " \
-             f"{'F err max N':>11s} {'F err rms N':>11s}  paper (q, qd, F)"
+    header = f"{'case [source] window':46s} {'tuning':14s} {'q err max rad':>19s} " \
+             f"{'qd err max rad/s':>19s} {'F err max N':>11s} {'F err rms N':>11s}  " \
+             'paper (q, qd, F)'
     lines += ['', header, '-' * len(header)]
+    tunings = table.get('tunings', {})
     for case, per_window in table['cases'].items():
         paper = PAPER.get(case)
         ref = (f"{paper['q_err_rad']:.0e}, {paper['qd_err_rad_s']:.0e}, "
                f"{paper['force_err_n']:.0f}" if paper else 'no claim')
+        tuning = tuning_label(tunings[case]) if case in tunings else '?'
         for name, row in per_window.items():
             label = f"{case} [{table['sources'][case]}] {name}"
-            lines.append(f"{label:46s} {_fmt(row['q_err_max_rad']):>19s} "
+            lines.append(f"{label:46s} {tuning:14s} {_fmt(row['q_err_max_rad']):>19s} "
                          f"{_fmt(row['qd_err_max_rad_s']):>19s} "
                          f"{row['force_err_max_n']:11.3g} {row['force_err_rms_n']:11.3g}  {ref}")
     first = next(iter(table['cases'].values()))

@@ -49,10 +49,11 @@ def cmd_paper_table(args) -> int:
 
 
 def _report(history, scenario, table, out_dir) -> None:
-    from .analysis import case_estimates, CASES
+    from .analysis import case_estimates, CASES, tuning_label
     from .plots import write_figures
     estimates = {case: case_estimates(history, scenario, case) for case in CASES}
-    paths = write_figures(history, scenario, estimates, table['windows'], out_dir)
+    paths = write_figures(history, scenario, estimates, table['windows'], out_dir,
+                          tunings={c: tuning_label(t) for c, t in table['tunings'].items()})
     print(f'wrote {len(paths)} figures to {out_dir}', file=sys.stderr)
 
 

@@ -49,12 +49,20 @@ def _log_error(ax, t_s, err, label, colour, floor):
     ax.semilogy(t_s, np.maximum(np.abs(err), floor), lw=0.6, color=colour, label=label)
 
 
-def write_figures(history, scenario, estimates: dict, windows: dict, out_dir) -> list:
+def write_figures(history, scenario, estimates: dict, windows: dict, out_dir,
+                  tunings: dict = None) -> list:
     """
     Write every figure of :data:`FIGURES` into ``out_dir`` and return their paths.
 
-    ``estimates`` maps a case name to its (est_q, est_qd, est_force) arrays.
+    ``estimates`` maps a case name to its (est_q, est_qd, est_force) arrays; ``tunings``
+    a case name to the label of the observer tuning it used (analysis.tuning_label),
+    named beside the case in every figure.
     """
+    tunings = tunings or {}
+
+    def named(case):
+        return f'{case}, {tunings[case]}' if case in tunings else case
+
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     model = RobotModel(scenario.robot)
@@ -143,7 +151,7 @@ def write_figures(history, scenario, estimates: dict, windows: dict, out_dir) ->
                 _log_error(ax, t_s, est[index][:, axis] - truth[key][:, axis],
                            f'joint{axis + 1}', AXIS_COLOURS[axis], floor)
             ax.set_ylabel(f'|error| ({unit})')
-            ax.set_title(case, fontsize=9)
+            ax.set_title(named(case), fontsize=9)
             ax.grid(alpha=0.3, which='both')
             ax.legend(loc='upper right', fontsize=8)
         axes[-1, 0].set_xlabel('time (s)')
@@ -156,7 +164,7 @@ def write_figures(history, scenario, estimates: dict, windows: dict, out_dir) ->
         _log_error(ax, t_s, np.linalg.norm(est[2] - history.force, axis=1), '||F_hat - F||',
                    'tab:red', 1e-6)
         ax.set_ylabel('|error| (N)')
-        ax.set_title(case, fontsize=9)
+        ax.set_title(named(case), fontsize=9)
         ax.grid(alpha=0.3, which='both')
         ax.legend(loc='upper right', fontsize=8)
     axes[-1, 0].set_xlabel('time (s)')
@@ -167,7 +175,8 @@ def write_figures(history, scenario, estimates: dict, windows: dict, out_dir) ->
     est = estimates[case]
     for axis, ax in enumerate(axes):
         _shade(ax, windows)
-        ax.plot(t_s, est[2][:, axis], color='tab:green', lw=0.6, label=f'estimated ({case})')
+        ax.plot(t_s, est[2][:, axis], color='tab:green', lw=0.6,
+                label=f'estimated ({named(case)})')
         ax.plot(t_s, history.force[:, axis], 'k', lw=0.9, label='true')
         ax.set_ylabel(f"F_{'xy'[axis]} (N)")
         ax.grid(alpha=0.3)

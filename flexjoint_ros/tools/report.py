@@ -8,8 +8,20 @@ ours) into the output directory, default ``<BAG>/report/``.
 
 from pathlib import Path
 
+import yaml
+
+from ..bag import reader
 from . import correction_report
-from .analysis import case_estimates, CASES, changes_lines, format_table, PAPER, paper_table
+from .analysis import (
+    case_estimates,
+    CASES,
+    changes_lines,
+    format_table,
+    PAPER,
+    paper_table,
+    REPLAY_KEY,
+    tuning_label,
+)
 from .bagdata import history_of, scenario_of
 from .param_changes import parameter_changes
 from .plots import FIGURES, write_figures
@@ -27,17 +39,18 @@ def summary_markdown(table: dict, bag) -> str:
     if table.get('parameter_changes'):
         lines += ['**Retuned run.** ' + changes_lines(table)[0].capitalize(), '']
         lines += [f'- {line.strip()}' for line in changes_lines(table)[1:]] + ['']
-    lines += ['| case | source | window | q err max (rad) | qd err max (rad/s) | '
+    lines += ['| case | source | tuning | window | q err max (rad) | qd err max (rad/s) | '
               'F err max (N) | F err RMS (N) | paper (q, qd, F) |',
-              '|---|---|---|---|---|---|---|---|']
+              '|---|---|---|---|---|---|---|---|---|']
     for case, per_window in table['cases'].items():
+        tuning = tuning_label(table['tunings'][case])
         paper = PAPER.get(case)
         ref = (f"{paper['q_err_rad']:.0e} rad, {paper['qd_err_rad_s']:.0e} rad/s, "
                f"{paper['force_err_n']:.0f} N" if paper else 'no claim')
         for name, row in per_window.items():
             q = ' / '.join(f'{v:.2e}' for v in row['q_err_max_rad'])
             qd = ' / '.join(f'{v:.2e}' for v in row['qd_err_max_rad_s'])
-            lines.append(f"| {case} | {table['sources'][case]} | {name} | {q} | {qd} | "
+            lines.append(f"| {case} | {table['sources'][case]} | {tuning} | {name} | {q} | {qd} | "
                          f"{row['force_err_max_n']:.3g} | {row['force_err_rms_n']:.3g} | {ref} |")
     first = next(iter(table['cases'].values()))
     lines += ['', '| window | joint tracking max (rad) | tool along max (m) | '
@@ -52,15 +65,25 @@ def summary_markdown(table: dict, bag) -> str:
     return '\n'.join(lines)
 
 
+def replay_document(bag):
+    """Return the ``flexjoint_ros.replay`` document of a bag written by replay --out, or None."""
+    text = reader.custom_data(bag).get(REPLAY_KEY)
+    return yaml.safe_load(text) if text else None
+
+
 def write_report(bag, out_dir=None) -> dict:
     """Write the figures and summary.md; return {'table': .., 'figures': [...], 'summary': ..}."""
     out_dir = Path(out_dir) if out_dir else Path(bag) / 'report'
     history = history_of(bag)
     scenario = scenario_of(bag)
     changes = parameter_changes(bag)
-    table = paper_table(history, scenario, changes=changes)
+    replayed = replay_document(bag)
     estimates = {case: case_estimates(history, scenario, case, changes) for case in CASES}
-    figures = write_figures(history, scenario, estimates, table['windows'], out_dir)
+    table = paper_table(history, scenario, changes=changes, replayed=replayed,
+                        estimates=estimates)
+    labels = {case: tuning_label(t) for case, t in table['tunings'].items()}
+    figures = write_figures(history, scenario, estimates, table['windows'], out_dir,
+                            tunings=labels)
     text = summary_markdown(table, bag)
     if 'entry' in table['windows']:
         # the recorded loop beside its counterpart (corrected or the paper's) from the core

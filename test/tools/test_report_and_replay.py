@@ -154,3 +154,34 @@ def test_recover_cli_salvages_a_truncated_bag(recorded_bag, tmp_path):
     assert 0 < counts['/plant/joint_states'] < len(history_of(recorded_bag))
     from flexjoint_ros.tools.bagdata import run_info
     assert run_info(tmp_path / 'saved')['node_parameters']['observer']['observer.a'] == 2000.0
+
+
+def test_the_report_of_a_replayed_bag_names_the_tuning_of_every_row(recorded_bag, tmp_path):
+    from flexjoint_ros.tools.analysis import format_table, paper_table
+    from flexjoint_ros.tools.bagdata import scenario_of
+    from flexjoint_ros.tools.param_changes import parameter_changes
+    from flexjoint_ros.tools.replay import write_replay_bag
+    from flexjoint_ros.tools.report import replay_document, summary_markdown
+    out = tmp_path / 'replayed'
+    write_replay_bag(recorded_bag, out, replay(recorded_bag, {'observer.a': 1500}))
+    assert replay_document(recorded_bag) is None
+    replayed = replay_document(out)
+    assert replayed['tuning']['observer.a'] == 1500
+    scenario = scenario_of(out)
+    table = paper_table(history_of(out), scenario, changes=parameter_changes(out),
+                        replayed=replayed)
+    recorded = scenario.encoder_case
+    assert table['tunings'][recorded]['observer.a'] == 1500
+    assert table['tunings']['exact']['observer.a'] == 2000
+    text = format_table(table)
+    rows = [line for line in text.splitlines() if '[recorded]' in line or '[observer pass]'
+            in line]
+    assert len(rows) == 9
+    for row in rows:
+        assert ('a=1500 G=1 replay' in row) == ('[recorded]' in row), row
+        assert ('a=2000 G=1' in row) == ('[observer pass]' in row), row
+    summary = summary_markdown(table, out)
+    md_rows = [line for line in summary.splitlines() if line.startswith(f'| {recorded} |')]
+    assert md_rows and all('a=1500 G=1 replay' in line for line in md_rows)
+    assert all('a=2000 G=1 |' in line for line in summary.splitlines()
+               if line.startswith('| exact |'))
