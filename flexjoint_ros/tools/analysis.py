@@ -29,6 +29,56 @@ PAPER = {
 }
 
 
+# A measured figure reproduces the paper's if it is within half a decade of it (the paper
+# states orders of magnitude, read off log plots); above, the verdict names the section of
+# docs/results.md that explains it.
+REPRODUCED_FACTOR = 10.0 ** 0.5
+RESULTS_SECTIONS = {
+    'exact': 'Observer errors with exact measurements',
+    'quantized_exact_speed': 'Quantized measurements',
+    'quantized_fd_speed': 'Quantized measurements',
+    'none': 'Tracking error: the static compliance of the joints',
+    'estimated': 'Tool-path correction: the estimates put the tool on the path',
+    'truth': 'Tool-path correction: the estimates put the tool on the path',
+}
+
+
+def _verdict(over: list, section: str) -> str:
+    if not over:
+        return 'reproduced'
+    return f"explained ({', '.join(over)}): docs/results.md '{section}'"
+
+
+def _over(measured, paper: float, name: str) -> list:
+    value = float(np.max(measured))
+    return [f'{name} {value / paper:.2g}x'] if value > REPRODUCED_FACTOR * paper else []
+
+
+def observer_verdict(case: str, row: dict) -> str:
+    """
+    Return the verdict of one observer row against the paper's figure of its case.
+
+    'reproduced' if every max error is within :data:`REPRODUCED_FACTOR` of the paper's
+    level, else 'explained (F 4.4x, ..)' with the docs/results.md section that explains
+    the excess; a case the paper claims nothing for says so, with its section.
+    """
+    section = RESULTS_SECTIONS.get(case, '')
+    paper = PAPER.get(case)
+    if not paper:
+        return f"no claim: docs/results.md '{section}'"
+    over = (_over(row['q_err_max_rad'], paper['q_err_rad'], 'q')
+            + _over(row['qd_err_max_rad_s'], paper['qd_err_rad_s'], 'qd')
+            + _over(row['force_err_max_n'], paper['force_err_n'], 'F'))
+    return _verdict(over, section)
+
+
+def tracking_verdict(correction: str, row: dict) -> str:
+    """Return the verdict of one tracking row against the paper's 1e-4 along, 1e-6 across."""
+    over = (_over(row['tool_err_along_max_m'], PAPER['tool_err_along'], 'along')
+            + _over(row['tool_err_across_max_m'], PAPER['tool_err_across'], 'across'))
+    return _verdict(over, RESULTS_SECTIONS.get(correction, RESULTS_SECTIONS['none']))
+
+
 def windows_of(scenario: Scenario, t_s: np.ndarray) -> dict:
     """Cut windows of the scenario's nominal path on the time grid ``t_s``."""
     if scenario.process_model != 'milling':
@@ -80,7 +130,8 @@ def case_tunings(history: History, scenario: Scenario, cases=CASES, changes=(),
             out[case] = {'observer.a': tuning.get('observer.a'),
                          'observer.G': tuning.get('observer.G'),
                          'retunes': len(replayed.get('tuning_changes') or ()),
-                         'set_by': f"replay (case {replayed.get('case', case)})"}
+                         'set_by': 'replay' if replayed.get('case', case) == case
+                         else f"replay of {replayed['case']}"}
         else:
             out[case] = {'observer.a': start.a, 'observer.G': start.G, 'retunes': len(retunes),
                          'set_by': 'run_info'}
@@ -93,7 +144,7 @@ def tuning_label(tuning: dict) -> str:
     if tuning['retunes']:
         text += f" +{tuning['retunes']} retune{'s' if tuning['retunes'] > 1 else ''}"
     if tuning['set_by'] != 'run_info':
-        text += f" {tuning['set_by']}"
+        text += f" ({tuning['set_by']})"
     return text
 
 
@@ -167,9 +218,9 @@ def format_table(table: dict) -> str:
     lines += changes_lines(table)
     for name, (t0, t1) in table['windows'].items():
         lines.append(f'window {name:11s} {t0:7.4f} s .. {t1:7.4f} s')
-    header = f"{'case [source] window':46s} {'tuning':14s} {'q err max rad':>19s} " \
+    header = f"{'case [source] window':46s} {'tuning':19s} {'q err max rad':>19s} " \
              f"{'qd err max rad/s':>19s} {'F err max N':>11s} {'F err rms N':>11s}  " \
-             'paper (q, qd, F)'
+             f"{'paper (q, qd, F)':19s} verdict"
     lines += ['', header, '-' * len(header)]
     tunings = table.get('tunings', {})
     for case, per_window in table['cases'].items():
@@ -179,9 +230,10 @@ def format_table(table: dict) -> str:
         tuning = tuning_label(tunings[case]) if case in tunings else '?'
         for name, row in per_window.items():
             label = f"{case} [{table['sources'][case]}] {name}"
-            lines.append(f"{label:46s} {tuning:14s} {_fmt(row['q_err_max_rad']):>19s} "
+            lines.append(f"{label:46s} {tuning:19s} {_fmt(row['q_err_max_rad']):>19s} "
                          f"{_fmt(row['qd_err_max_rad_s']):>19s} "
-                         f"{row['force_err_max_n']:11.3g} {row['force_err_rms_n']:11.3g}  {ref}")
+                         f"{row['force_err_max_n']:11.3g} {row['force_err_rms_n']:11.3g}  "
+                         f'{ref:19s} {observer_verdict(case, row)}')
     first = next(iter(table['cases'].values()))
     lines += ['', f'tracking (closed loop, correction {correction}; identical for every '
               'observer case)']
@@ -191,5 +243,5 @@ def format_table(table: dict) -> str:
             f"{row['tool_err_along_max_m']:.2e} m (rms {row['tool_err_along_rms_m']:.1e})  "
             f"across {row['tool_err_across_max_m']:.2e} m (rms {row['tool_err_across_rms_m']:.1e})"
             f"   (paper: {PAPER['tool_err_along']:.0e} along, {PAPER['tool_err_across']:.0e} "
-            'across, rad in text / m in Fig. 8)')
+            f"across, rad in text / m in Fig. 8)   {tracking_verdict(correction, row)}")
     return '\n'.join(lines)

@@ -87,3 +87,42 @@ def test_cli_names_a_missing_scenario_file(tmp_path):
     assert result.returncode == 2
     assert 'nope.yaml' in result.stderr
     assert 'Traceback' not in result.stderr
+
+
+def _row(q, qd, f, along=6.9e-4, across=4.4e-4):
+    return {'q_err_max_rad': q, 'qd_err_max_rad_s': qd, 'force_err_max_n': f,
+            'force_err_rms_n': f / 3, 'q_track_err_max_rad': [1e-3, 2e-3],
+            'tool_err_along_max_m': along, 'tool_err_across_max_m': across,
+            'tool_err_along_rms_m': along / 2, 'tool_err_across_rms_m': across / 2}
+
+
+def test_every_console_row_has_a_verdict_from_the_measured_value():
+    from flexjoint_ros.tools.analysis import format_table
+    table = {'scenario': 's', 'closed_loop_case': 'quantized_exact_speed', 'correction': 'none',
+             'windows': {'steady_cut': [0.7, 8.2]},
+             'sources': {c: 'observer pass' for c in CASES},
+             'cases': {'exact': {'steady_cut': _row([4.9e-9, 3.1e-8], [1.5e-5, 9e-5], 0.09)},
+                       'quantized_exact_speed': {
+                           'steady_cut': _row([8.2e-6, 1.6e-5], [1.2e-2, 2.3e-2], 21.9)},
+                       'quantized_fd_speed': {'steady_cut': _row([1e-2, 1e-2], [15, 27], 1e4)}}}
+    lines = format_table(table).splitlines()
+    assert lines[[i for i, line in enumerate(lines) if 'verdict' in line][0]].rstrip() \
+        .endswith('verdict')
+    row = {case: next(line for line in lines if line.startswith(case + ' ')) for case in CASES}
+    assert row['exact'].endswith('reproduced')
+    assert row['quantized_exact_speed'].endswith(
+        "explained (F 4.4x): docs/results.md 'Quantized measurements'")
+    assert row['quantized_fd_speed'].endswith("no claim: docs/results.md 'Quantized measurements'")
+    tracking = next(line for line in lines if line.startswith('  steady_cut'))
+    assert tracking.endswith("docs/results.md 'Tracking error: the static compliance of the "
+                             "joints'") and 'along 6.9x' in tracking
+    corrected = format_table(dict(table, correction='estimated', cases={
+        c: {'steady_cut': _row([1e-9] * 2, [1e-5] * 2, 0.1, 1.8e-6, 7e-7)} for c in CASES}))
+    assert corrected.splitlines()[-1].endswith('reproduced')
+    # every heading the verdicts name is a section of docs/results.md
+    from pathlib import Path
+
+    from flexjoint_ros.tools.analysis import RESULTS_SECTIONS
+    results = (Path(__file__).parents[2] / 'docs' / 'results.md').read_text()
+    for section in RESULTS_SECTIONS.values():
+        assert f'\n## {section}\n' in results, section

@@ -178,10 +178,10 @@ def test_the_report_of_a_replayed_bag_names_the_tuning_of_every_row(recorded_bag
             in line]
     assert len(rows) == 9
     for row in rows:
-        assert ('a=1500 G=1 replay' in row) == ('[recorded]' in row), row
+        assert ('a=1500 G=1 (replay)' in row) == ('[recorded]' in row), row
         assert ('a=2000 G=1' in row) == ('[observer pass]' in row), row
     summary = summary_markdown(table, out)
     md_rows = [line for line in summary.splitlines() if line.startswith(f'| {recorded} |')]
-    assert md_rows and all('a=1500 G=1 replay' in line for line in md_rows)
+    assert md_rows and all('a=1500 G=1 (replay)' in line for line in md_rows)
     assert all('a=2000 G=1 |' in line for line in summary.splitlines()
                if line.startswith('| exact |'))
