@@ -50,15 +50,21 @@ def _log_error(ax, t_s, err, label, colour, floor):
 
 
 def write_figures(history, scenario, estimates: dict, windows: dict, out_dir,
-                  tunings: dict = None) -> list:
+                  tunings: dict = None, progress=None) -> list:
     """
     Write every figure of :data:`FIGURES` into ``out_dir`` and return their paths.
 
     ``estimates`` maps a case name to its (est_q, est_qd, est_force) arrays; ``tunings``
     a case name to the label of the observer tuning it used (analysis.tuning_label),
-    named beside the case in every figure.
+    named beside the case in every figure. ``progress``: called with each figure's name
+    as it is written.
     """
     tunings = tunings or {}
+
+    def finish(fig, name):
+        if progress:
+            progress(name)
+        return _finish(fig, out_dir, name)
 
     def named(case):
         return f'{case}, {tunings[case]}' if case in tunings else case
@@ -111,7 +117,7 @@ def write_figures(history, scenario, estimates: dict, windows: dict, out_dir,
     zoom.set_title('Deviation from the desired path')
     zoom.grid(alpha=0.3)
     zoom.legend(loc='best', fontsize=8)
-    paths.append(_finish(fig, out_dir, 'tool_path.png'))
+    paths.append(finish(fig, 'tool_path.png'))
 
     along, across = metrics.tool_errors(model, x[:, :2], scenario.path, t_s)
     fig, axes = plt.subplots(2, 1, figsize=(8, 5), sharex=True)
@@ -122,7 +128,7 @@ def write_figures(history, scenario, estimates: dict, windows: dict, out_dir,
         ax.grid(alpha=0.3)
     axes[0].set_title('Tool tracking error, real minus desired (shaded: entry, steady cut)')
     axes[-1].set_xlabel('time (s)')
-    paths.append(_finish(fig, out_dir, 'tool_error.png'))
+    paths.append(finish(fig, 'tool_error.png'))
 
     for name, col, ref_col, unit, title in (
             ('joint_positions.png', 0, history.q_ref, 'rad', 'Link positions q'),
@@ -137,7 +143,7 @@ def write_figures(history, scenario, estimates: dict, windows: dict, out_dir,
             ax.legend(loc='best', fontsize=8)
         axes[0].set_title(title)
         axes[-1].set_xlabel('time (s)')
-        paths.append(_finish(fig, out_dir, name))
+        paths.append(finish(fig, name))
 
     truth = {'q': x[:, 0:2], 'qd': x[:, 2:4]}
     for name, key, index, unit, floor in (
@@ -155,7 +161,7 @@ def write_figures(history, scenario, estimates: dict, windows: dict, out_dir,
             ax.grid(alpha=0.3, which='both')
             ax.legend(loc='upper right', fontsize=8)
         axes[-1, 0].set_xlabel('time (s)')
-        paths.append(_finish(fig, out_dir, name))
+        paths.append(finish(fig, name))
 
     fig, axes = plt.subplots(len(estimates), 1, figsize=(8, 2.4 * len(estimates)),
                              sharex=True, squeeze=False)
@@ -168,7 +174,7 @@ def write_figures(history, scenario, estimates: dict, windows: dict, out_dir,
         ax.grid(alpha=0.3, which='both')
         ax.legend(loc='upper right', fontsize=8)
     axes[-1, 0].set_xlabel('time (s)')
-    paths.append(_finish(fig, out_dir, 'observer_force_error.png'))
+    paths.append(finish(fig, 'observer_force_error.png'))
 
     fig, axes = plt.subplots(2, 1, figsize=(8, 5), sharex=True)
     case = scenario.encoder_case if scenario.encoder_case in estimates else next(iter(estimates))
@@ -183,5 +189,5 @@ def write_figures(history, scenario, estimates: dict, windows: dict, out_dir,
         ax.legend(loc='best', fontsize=8)
     axes[0].set_title('Force of the robot on the workpiece (base_link axes)')
     axes[-1].set_xlabel('time (s)')
-    paths.append(_finish(fig, out_dir, 'process_force.png'))
+    paths.append(finish(fig, 'process_force.png'))
     return paths

@@ -7,6 +7,8 @@ ours) into the output directory, default ``<BAG>/report/``.
 """
 
 from pathlib import Path
+import sys
+import time
 
 import yaml
 
@@ -74,20 +76,33 @@ def replay_document(bag):
 def write_report(bag, out_dir=None) -> dict:
     """Write the figures and summary.md; return {'table': .., 'figures': [...], 'summary': ..}."""
     out_dir = Path(out_dir) if out_dir else Path(bag) / 'report'
+    started = time.monotonic()
+
+    def say(what):
+        print(f'report: {what} ({time.monotonic() - started:.1f} s)', file=sys.stderr,
+              flush=True)
+
+    say(f'reading {bag}')
     history = history_of(bag)
     scenario = scenario_of(bag)
     changes = parameter_changes(bag)
     replayed = replay_document(bag)
-    estimates = {case: case_estimates(history, scenario, case, changes) for case in CASES}
+    estimates = {}
+    for case in CASES:
+        say(f'recorded estimates of {case}' if case == scenario.encoder_case
+            else f'observer pass of {case} over {len(history)} samples')
+        estimates[case] = case_estimates(history, scenario, case, changes)
+    say('paper table')
     table = paper_table(history, scenario, changes=changes, replayed=replayed,
                         estimates=estimates)
     labels = {case: tuning_label(t) for case, t in table['tunings'].items()}
     figures = write_figures(history, scenario, estimates, table['windows'], out_dir,
-                            tunings=labels)
+                            tunings=labels, progress=lambda name: say(f'figure {name}'))
     text = summary_markdown(table, bag)
     if 'entry' in table['windows']:
         # the recorded loop beside its counterpart (corrected or the paper's) from the core
         runs = correction_report.loops(history, scenario)
+        say('figures ' + ', '.join(correction_report.FIGURES))
         figures += correction_report.write_figures(runs, table['windows'], out_dir)
         text += '\n'.join(['', '## Tool-path correction', '',
                            f'This run: {correction_report.LABELS[scenario.correction.mode]}; '
@@ -97,5 +112,6 @@ def write_report(bag, out_dir=None) -> dict:
                                     in correction_report.FIGURES.items()] + [''])
     summary = out_dir / 'summary.md'
     summary.write_text(text, encoding='utf-8')
+    say(f'wrote {summary}')
     return {'table': table, 'figures': [str(p) for p in figures], 'summary': str(summary),
             'end_s': float(history.t_s[-1])}

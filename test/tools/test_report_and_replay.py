@@ -185,3 +185,19 @@ def test_the_report_of_a_replayed_bag_names_the_tuning_of_every_row(recorded_bag
     assert md_rows and all('a=1500 G=1 (replay)' in line for line in md_rows)
     assert all('a=2000 G=1 |' in line for line in summary.splitlines()
                if line.startswith('| exact |'))
+
+
+def test_the_report_says_what_it_is_doing_on_stderr(recorded_bag, tmp_path):
+    result = cli('report', recorded_bag, '--out', tmp_path / 'report')
+    assert result.returncode == 0, result.stderr[-3000:]
+    lines = [line for line in result.stderr.splitlines() if line.startswith('report: ')]
+    text = '\n'.join(lines)
+    assert lines[0].startswith(f'report: reading {recorded_bag}')
+    assert 'recorded estimates of quantized_exact_speed' in text
+    for case in ('exact', 'quantized_fd_speed'):
+        assert f'observer pass of {case} over' in text
+    assert 'paper table' in text and 'for the comparison' in text
+    for name in FIGURES:
+        assert f'report: figure {name} (' in text, name
+    assert lines[-1].startswith('report: wrote ') and 'summary.md' in lines[-1]
+    assert all(line.rstrip().endswith(' s)') for line in lines if 'comparison' not in line)
