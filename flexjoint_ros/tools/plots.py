@@ -1,9 +1,10 @@
 """
 PNG figures of a run, after the paper's Figs. 7-17 (list in docs/interfaces.md).
 
-Every figure shades the cut windows, labels its axes with units and uses a log
-scale for error magnitudes, which span several decades between entry and
-steady cut.
+Every figure shades the cut windows and labels its axes with units. Observer
+errors are drawn signed, as their min / max per 10 ms window, on a symmetric log
+scale (they span several decades between entry and steady cut), one axis per
+case and joint, with the paper's level as a line; each case names its tuning.
 """
 
 from pathlib import Path
@@ -16,6 +17,7 @@ import numpy as np  # noqa: E402
 
 from ..core import metrics  # noqa: E402
 from ..core.robot import forward_kinematics_array, RobotModel  # noqa: E402
+from .analysis import PAPER  # noqa: E402
 
 FIGURES = {
     'tool_path.png': 'desired and real tool path in the plane (Fig. 7)',
@@ -25,9 +27,10 @@ FIGURES = {
     'observer_q_error.png': 'observer error of the link positions, per case (Figs. 10, 15)',
     'observer_qd_error.png': 'observer error of the link velocities, per case (Figs. 12, 16)',
     'observer_force_error.png': 'observer error of the process force, per case (Figs. 14, 17)',
-    'process_force.png': 'true and estimated process force (Fig. 13)',
+    'process_force.png': 'true and estimated process force, every case (Fig. 13)',
 }
 AXIS_COLOURS = ('tab:blue', 'tab:orange')
+ENVELOPE_S = 0.01   # window of the observer-error envelopes
 
 
 def _shade(ax, windows):
@@ -38,15 +41,47 @@ def _shade(ax, windows):
 
 
 def _finish(fig, out_dir, name):
-    fig.tight_layout()
+    if not fig.legends:
+        fig.tight_layout()
     path = Path(out_dir) / name
     fig.savefig(path, dpi=110)
     plt.close(fig)
     return path
 
 
-def _log_error(ax, t_s, err, label, colour, floor):
-    ax.semilogy(t_s, np.maximum(np.abs(err), floor), lw=0.6, color=colour, label=label)
+def _envelope(ax, t_s, err, colour):
+    """Draw the min / max of ``err`` per ENVELOPE_S window as a band: sign and shape stay."""
+    dt = float(t_s[1] - t_s[0]) if len(t_s) > 1 else ENVELOPE_S
+    n = max(1, int(round(ENVELOPE_S / dt)))
+    pad = (-len(err)) % n
+    blocks = np.pad(err, (0, pad), mode='edge').reshape(-1, n)
+    t_mid = np.pad(t_s, (0, pad), mode='edge').reshape(-1, n).mean(axis=1)
+    ax.fill_between(t_mid, blocks.min(axis=1), blocks.max(axis=1), color=colour, alpha=0.45,
+                    lw=0, step='mid', label=f'min / max per {ENVELOPE_S * 1e3:.0f} ms')
+    ax.plot(t_mid, blocks.mean(axis=1), color=colour, lw=0.7, label='window mean')
+
+
+def _symlog(ax, err, level):
+    """Symmetric log scale, linear below the decade under the paper's level / 10."""
+    scale = level or float(np.max(np.abs(err))) / 10.0 or 1e-12
+    linthresh = 10.0 ** np.floor(np.log10(scale / 10.0))   # a decade: ticks stay apart
+    ax.set_yscale('symlog', linthresh=linthresh, linscale=1.0)
+    ax.axhspan(-linthresh, linthresh, color='none', ec='0.6', ls=':', lw=0.6)
+    bound = max(float(np.max(np.abs(err))), scale) * 2.0
+    ax.set_ylim(-bound, bound)
+
+
+def _legend_above(fig, axes):
+    """One legend for the figure, above the axes, so it covers no data."""
+    handles, labels = [], []
+    for ax in axes.flat:
+        for h, lab in zip(*ax.get_legend_handles_labels()):
+            if lab not in labels and not lab.startswith('_'):
+                handles.append(h)
+                labels.append(lab)
+    fig.tight_layout(rect=(0, 0, 1, 0.93))
+    fig.legend(handles, labels, loc='upper center', ncol=len(labels), fontsize=8,
+               bbox_to_anchor=(0.5, 0.955), frameon=False)
 
 
 def write_figures(history, scenario, estimates: dict, windows: dict, out_dir,
@@ -88,11 +123,19 @@ def write_figures(history, scenario, estimates: dict, windows: dict, out_dir,
             (wp.stock_end_m, wp.edge_offset_m + wp.stock_depth_m),
             (wp.stock_start_m, wp.edge_offset_m + wp.stock_depth_m))]
         ax.add_patch(plt.Polygon(corners, color='0.8', label='stock'))
-    for k in np.linspace(0, len(t_s) - 1, 3).astype(int):
+    poses = [(0, 'start')]
+    if 'whole_cut' in windows:
+        poses.append((int(np.searchsorted(t_s, windows['whole_cut'][0])), 'first contact'))
+    poses.append((len(t_s) - 1, 'end'))
+    for i, (k, phase) in enumerate(poses):
         q1 = x[k, 0]
         elbow = (model.l1 * np.cos(q1), model.l1 * np.sin(q1))
         ax.plot([0.0, elbow[0], tool[k, 0]], [0.0, elbow[1], tool[k, 1]], 'o-',
-                color='0.45', lw=2, ms=4, label='arm' if k == 0 else None)
+                color='0.45', lw=2, ms=4, label='arm poses' if i == 0 else None)
+        ax.annotate(f't = {t_s[k]:.2f} s, {phase}', (tool[k, 0], tool[k, 1]),
+                    textcoords='axes fraction', xytext=(0.62, 0.40 - 0.05 * i), ha='right',
+                    fontsize=8, color='0.3', arrowprops={'arrowstyle': '-', 'color': '0.6',
+                                                         'lw': 0.6})
     ax.plot(ref[:, 0], ref[:, 1], 'k--', lw=1.0, label='desired X_d')
     ax.plot(tool[:, 0], tool[:, 1], color='tab:red', lw=0.8, label='real X_l (link side)')
     ax.set_aspect('equal', adjustable='datalim')
@@ -145,49 +188,59 @@ def write_figures(history, scenario, estimates: dict, windows: dict, out_dir,
         axes[-1].set_xlabel('time (s)')
         paths.append(finish(fig, name))
 
-    truth = {'q': x[:, 0:2], 'qd': x[:, 2:4]}
-    for name, key, index, unit, floor in (
-            ('observer_q_error.png', 'q', 0, 'rad', 1e-12),
-            ('observer_qd_error.png', 'qd', 1, 'rad/s', 1e-9)):
-        fig, axes = plt.subplots(len(estimates), 1, figsize=(8, 2.4 * len(estimates)),
+    truth = {'q': x[:, 0:2], 'qd': x[:, 2:4], 'F': history.force[:, :2]}
+    for name, key, index, unit, level, columns in (
+            ('observer_q_error.png', 'q', 0, 'rad', 'q_err_rad', ('joint1', 'joint2')),
+            ('observer_qd_error.png', 'qd', 1, 'rad/s', 'qd_err_rad_s', ('joint1', 'joint2')),
+            ('observer_force_error.png', 'F', 2, 'N', 'force_err_n', ('F_x', 'F_y'))):
+        fig, axes = plt.subplots(len(estimates), 2, figsize=(12, 2.5 * len(estimates) + 0.8),
                                  sharex=True, squeeze=False)
-        for ax, (case, est) in zip(axes[:, 0], estimates.items()):
-            _shade(ax, windows)
-            for axis in range(2):
-                _log_error(ax, t_s, est[index][:, axis] - truth[key][:, axis],
-                           f'joint{axis + 1}', AXIS_COLOURS[axis], floor)
-            ax.set_ylabel(f'|error| ({unit})')
-            ax.set_title(named(case), fontsize=9)
-            ax.grid(alpha=0.3, which='both')
-            ax.legend(loc='upper right', fontsize=8)
-        axes[-1, 0].set_xlabel('time (s)')
+        for row, (case, est) in enumerate(estimates.items()):
+            paper = PAPER.get(case, {}).get(level)
+            for axis, ax in enumerate(axes[row]):
+                _shade(ax, windows)
+                err = est[index][:, axis] - truth[key][:, axis]
+                _envelope(ax, t_s, err, AXIS_COLOURS[axis])
+                if paper:
+                    ax.axhline(paper, color='k', ls='--', lw=0.8, label="paper's level")
+                    ax.axhline(-paper, color='k', ls='--', lw=0.8)
+                _symlog(ax, err, paper)
+                ax.set_ylabel(f'{columns[axis]} error ({unit})', fontsize=8)
+                ax.set_title(f'{named(case)}: {columns[axis]}'
+                             + (f' (paper {paper:.0e} {unit})' if paper else
+                                ' (paper: no claim)'), fontsize=9)
+                ax.grid(alpha=0.3, which='major')
+        for ax in axes[-1]:
+            ax.set_xlabel('time (s)')
+        what = {'q': 'link position', 'qd': 'link velocity', 'F': 'process force'}[key]
+        fig.suptitle(f'Observer error of the {what}, estimate minus truth: min / max per '
+                     f'{ENVELOPE_S * 1e3:.0f} ms (symmetric log scale, linear inside the '
+                     'dotted band)', fontsize=10)
+        _legend_above(fig, axes)
         paths.append(finish(fig, name))
 
-    fig, axes = plt.subplots(len(estimates), 1, figsize=(8, 2.4 * len(estimates)),
+    fig, axes = plt.subplots(len(estimates), 2, figsize=(12, 2.5 * len(estimates) + 0.8),
                              sharex=True, squeeze=False)
-    for ax, (case, est) in zip(axes[:, 0], estimates.items()):
-        _shade(ax, windows)
-        _log_error(ax, t_s, np.linalg.norm(est[2] - history.force, axis=1), '||F_hat - F||',
-                   'tab:red', 1e-6)
-        ax.set_ylabel('|error| (N)')
-        ax.set_title(named(case), fontsize=9)
-        ax.grid(alpha=0.3, which='both')
-        ax.legend(loc='upper right', fontsize=8)
-    axes[-1, 0].set_xlabel('time (s)')
-    paths.append(finish(fig, 'observer_force_error.png'))
-
-    fig, axes = plt.subplots(2, 1, figsize=(8, 5), sharex=True)
-    case = scenario.encoder_case if scenario.encoder_case in estimates else next(iter(estimates))
-    est = estimates[case]
-    for axis, ax in enumerate(axes):
-        _shade(ax, windows)
-        ax.plot(t_s, est[2][:, axis], color='tab:green', lw=0.6,
-                label=f'estimated ({named(case)})')
-        ax.plot(t_s, history.force[:, axis], 'k', lw=0.9, label='true')
-        ax.set_ylabel(f"F_{'xy'[axis]} (N)")
-        ax.grid(alpha=0.3)
-        ax.legend(loc='best', fontsize=8)
-    axes[0].set_title('Force of the robot on the workpiece (base_link axes)')
-    axes[-1].set_xlabel('time (s)')
+    for row, (case, est) in enumerate(estimates.items()):
+        for axis, ax in enumerate(axes[row]):
+            _shade(ax, windows)
+            true = history.force[:, axis]
+            ax.plot(t_s, est[2][:, axis], color='tab:green', lw=0.6, label='estimated')
+            ax.plot(t_s, true, 'k', lw=0.9, label='true')
+            span = max(float(np.ptp(true)), 1.0)
+            lo, hi = float(true.min()) - 0.5 * span, float(true.max()) + 0.5 * span
+            e_lo, e_hi = float(est[2][:, axis].min()), float(est[2][:, axis].max())
+            clipped = ''
+            if e_lo < lo or e_hi > hi:
+                ax.set_ylim(lo, hi)   # the true force stays readable; the title says so
+                clipped = f' (estimate clipped: {e_lo:.3g} .. {e_hi:.3g} N)'
+            ax.set_ylabel(f"F_{'xy'[axis]} (N)")
+            ax.set_title(f"{named(case)}: F_{'xy'[axis]}{clipped}", fontsize=9)
+            ax.grid(alpha=0.3)
+    for ax in axes[-1]:
+        ax.set_xlabel('time (s)')
+    fig.suptitle('Force of the robot on the workpiece (base_link axes), true and estimated, '
+                 'every case', fontsize=10)
+    _legend_above(fig, axes)
     paths.append(finish(fig, 'process_force.png'))
     return paths

@@ -186,6 +186,7 @@ def sweep(bag, grid: list, case: str = None, out_dir=None, write: bool = True) -
         'window_times': windows, 'columns': columns, 'table': table,
         'best': _best(points, columns, table), 'samples': len(t_s), 'seconds': seconds,
         'groups': len(groups), 'paths': {},
+        'recorded': {name: recorded.get(name) for name, _ in grid},
     }
     if write:
         result['paths'] = write_outputs(result, Path(out_dir) if out_dir else bag / 'sweep')
@@ -309,18 +310,33 @@ def plot_sweep(result: dict, path: Path) -> Path:
                     axis_label = f'{label + ", " if label else ""}axis {suffix[1:]}'
                 ax.plot(np.asarray(xs, dtype=float)[order], ys[order], style, marker='o',
                         ms=3, lw=1.2, color=colours[li % len(colours)], label=axis_label)
+        recorded = result.get('recorded', {}).get(x_name)
+        if numeric_x and isinstance(recorded, (int, float)) and not isinstance(recorded, bool):
+            ax.axvline(recorded, color='k', ls=':', lw=1.0,
+                       label=f'recorded {x_name.split(".", 1)[-1]}={_short(recorded)}')
         if numeric_x and min(x_values) > 0:
             ax.set_xscale('log')
-            ax.xaxis.set_major_formatter(ticker.FormatStrFormatter('%g'))
+            # the grid's values as ticks (a decade or less holds at most one power of ten;
+            # the recorded value is the dotted line, named in the legend)
+            ticks = sorted(set(x_values))
+            if len(ticks) > 8:
+                ticks = ticker.LogLocator(subs=(1.0, 2.0, 5.0)).tick_values(min(ticks),
+                                                                            max(ticks))
+            ax.xaxis.set_major_locator(ticker.FixedLocator(ticks))
+            ax.xaxis.set_major_formatter(ticker.FormatStrFormatter('%.4g'))
             ax.xaxis.set_minor_formatter(ticker.NullFormatter())
+            ax.tick_params(axis='x', labelrotation=30)
         if not numeric_x:
             ax.set_xticks(range(len(x_values)), [str(v) for v in x_values])
         ax.set_yscale('log', nonpositive='mask')
+        ax.yaxis.set_major_locator(ticker.LogLocator(subs=(1.0, 2.0, 5.0)))
+        ax.yaxis.set_major_formatter(ticker.LogFormatterSciNotation(labelOnlyBase=False))
+        ax.yaxis.set_minor_formatter(ticker.NullFormatter())
         ax.set_xlabel(LABELS.get(x_name, x_name))
         ax.set_ylabel(ylabel)
         ax.grid(True, which='both', lw=0.3)
     if 2 * len(lines) <= 24:
-        axes[1].legend(fontsize=7)
+        axes[-1].legend(fontsize=7, loc='upper left', bbox_to_anchor=(1.02, 1.0))
     fig.suptitle(f"observer sweep of {Path(result['bag']).name}: case {result['case']}, "
                  f'window {window}, {len(result["points"])} tunings')
     fig.tight_layout()

@@ -201,3 +201,68 @@ def test_the_report_says_what_it_is_doing_on_stderr(recorded_bag, tmp_path):
         assert f'report: figure {name} (' in text, name
     assert lines[-1].startswith('report: wrote ') and 'summary.md' in lines[-1]
     assert all(line.rstrip().endswith(' s)') for line in lines if 'comparison' not in line)
+
+
+def test_the_figures_show_signed_errors_per_joint_every_case_and_labelled_poses(
+        recorded_bag, tmp_path, monkeypatch):
+    from flexjoint_ros.tools import plots
+    from flexjoint_ros.tools.analysis import case_estimates, CASES, PAPER, windows_of
+    from flexjoint_ros.tools.bagdata import scenario_of
+    history, scenario = history_of(recorded_bag), scenario_of(recorded_bag)
+    estimates = {case: case_estimates(history, scenario, case) for case in CASES}
+    figures = {}
+    finish = plots._finish
+
+    def keep(fig, out_dir, name):
+        figures[name] = fig
+        return finish(fig, out_dir, name)
+    monkeypatch.setattr(plots, '_finish', keep)
+    monkeypatch.setattr(plots.plt, 'close', lambda fig: None)   # keep them for the checks
+    tunings = {case: f'a=2000 G=1 {case[:3]}' for case in CASES}
+    paths = plots.write_figures(history, scenario, estimates,
+                                windows_of(scenario, history.t_s), tmp_path, tunings=tunings)
+    assert all(p.is_file() for p in paths)
+    levels = {'observer_q_error.png': 'q_err_rad', 'observer_qd_error.png': 'qd_err_rad_s',
+              'observer_force_error.png': 'force_err_n'}
+    for name, level in levels.items():
+        fig = figures[name]
+        axes = [ax for ax in fig.axes if ax.get_title()]
+        assert len(axes) == 2 * len(CASES), name              # one axis per joint and case
+        assert fig.legends and not any(ax.get_legend() for ax in axes), name   # off the data
+        for ax in axes:
+            assert ax.get_yscale() == 'symlog', name            # signed, not log |error|
+            case = next(c for c in CASES if ax.get_title().startswith(c + ','))
+            assert tunings[case] in ax.get_title()
+            lows = [float(np.min(c.get_paths()[0].vertices[:, 1])) for c in ax.collections
+                    if c.get_paths()]
+            assert min(lows) < 0.0, (name, ax.get_title())     # the sign is drawn
+            hlines = {round(line.get_ydata()[0], 12) for line in ax.get_lines()
+                      if len(set(line.get_ydata())) == 1 and len(line.get_ydata()) == 2}
+            if case in PAPER:
+                assert PAPER[case][level] in hlines and -PAPER[case][level] in hlines
+    force_titles = ' '.join(ax.get_title() for ax in figures['process_force.png'].axes)
+    assert all(tunings[case] in force_titles for case in CASES)
+    texts = [t.get_text() for t in figures['tool_path.png'].axes[0].texts]
+    assert any(t.startswith('t = 0.00 s, start') for t in texts)
+    assert any(t.endswith('first contact') for t in texts) and any(t.endswith('end')
+                                                                   for t in texts)
+
+
+def test_sweep_png_has_ticks_on_its_log_axes_and_marks_the_recorded_tuning(
+        recorded_bag, tmp_path, monkeypatch):
+    import matplotlib.pyplot as plt
+
+    from flexjoint_ros.tools.sweep import parse_grid, sweep
+    monkeypatch.setattr(plt, 'close', lambda fig: None)
+    plt.close('all')
+    before = set(plt.get_fignums())
+    sweep(recorded_bag, [parse_grid('a=500:5000:4')], out_dir=tmp_path)
+    fig = plt.figure(next(n for n in plt.get_fignums() if n not in before))
+    for ax in fig.axes[:3]:
+        ax.figure.canvas.draw()
+        assert ax.get_xscale() == 'log'
+        labels = [t.get_text() for t in ax.get_xticklabels() if t.get_text()]
+        assert labels == ['500', '1077', '2321', '5000']
+        assert len([t for t in ax.get_yticklabels() if t.get_text()]) >= 2
+        marked = [line for line in ax.get_lines() if line.get_label() == 'recorded a=2000']
+        assert marked and list(marked[0].get_xdata()) == [2000.0, 2000.0]
