@@ -7,9 +7,23 @@ ours) into the output directory, default ``<BAG>/report/``.
 """
 
 from pathlib import Path
+import sys
+import time
 
+import yaml
+
+from ..bag import reader
 from . import correction_report
-from .analysis import case_estimates, CASES, changes_lines, format_table, PAPER, paper_table
+from .analysis import (
+    case_estimates,
+    CASES,
+    changes_lines,
+    format_table,
+    PAPER,
+    paper_table,
+    REPLAY_KEY,
+    tuning_label,
+)
 from .bagdata import history_of, scenario_of
 from .param_changes import parameter_changes
 from .plots import FIGURES, write_figures
@@ -27,17 +41,18 @@ def summary_markdown(table: dict, bag) -> str:
     if table.get('parameter_changes'):
         lines += ['**Retuned run.** ' + changes_lines(table)[0].capitalize(), '']
         lines += [f'- {line.strip()}' for line in changes_lines(table)[1:]] + ['']
-    lines += ['| case | source | window | q err max (rad) | qd err max (rad/s) | '
+    lines += ['| case | source | tuning | window | q err max (rad) | qd err max (rad/s) | '
               'F err max (N) | F err RMS (N) | paper (q, qd, F) |',
-              '|---|---|---|---|---|---|---|---|']
+              '|---|---|---|---|---|---|---|---|---|']
     for case, per_window in table['cases'].items():
+        tuning = tuning_label(table['tunings'][case])
         paper = PAPER.get(case)
         ref = (f"{paper['q_err_rad']:.0e} rad, {paper['qd_err_rad_s']:.0e} rad/s, "
                f"{paper['force_err_n']:.0f} N" if paper else 'no claim')
         for name, row in per_window.items():
             q = ' / '.join(f'{v:.2e}' for v in row['q_err_max_rad'])
             qd = ' / '.join(f'{v:.2e}' for v in row['qd_err_max_rad_s'])
-            lines.append(f"| {case} | {table['sources'][case]} | {name} | {q} | {qd} | "
+            lines.append(f"| {case} | {table['sources'][case]} | {tuning} | {name} | {q} | {qd} | "
                          f"{row['force_err_max_n']:.3g} | {row['force_err_rms_n']:.3g} | {ref} |")
     first = next(iter(table['cases'].values()))
     lines += ['', '| window | joint tracking max (rad) | tool along max (m) | '
@@ -52,19 +67,42 @@ def summary_markdown(table: dict, bag) -> str:
     return '\n'.join(lines)
 
 
+def replay_document(bag):
+    """Return the ``flexjoint_ros.replay`` document of a bag written by replay --out, or None."""
+    text = reader.custom_data(bag).get(REPLAY_KEY)
+    return yaml.safe_load(text) if text else None
+
+
 def write_report(bag, out_dir=None) -> dict:
     """Write the figures and summary.md; return {'table': .., 'figures': [...], 'summary': ..}."""
     out_dir = Path(out_dir) if out_dir else Path(bag) / 'report'
+    started = time.monotonic()
+
+    def say(what):
+        print(f'report: {what} ({time.monotonic() - started:.1f} s)', file=sys.stderr,
+              flush=True)
+
+    say(f'reading {bag}')
     history = history_of(bag)
     scenario = scenario_of(bag)
     changes = parameter_changes(bag)
-    table = paper_table(history, scenario, changes=changes)
-    estimates = {case: case_estimates(history, scenario, case, changes) for case in CASES}
-    figures = write_figures(history, scenario, estimates, table['windows'], out_dir)
+    replayed = replay_document(bag)
+    estimates = {}
+    for case in CASES:
+        say(f'recorded estimates of {case}' if case == scenario.encoder_case
+            else f'observer pass of {case} over {len(history)} samples')
+        estimates[case] = case_estimates(history, scenario, case, changes)
+    say('paper table')
+    table = paper_table(history, scenario, changes=changes, replayed=replayed,
+                        estimates=estimates)
+    labels = {case: tuning_label(t) for case, t in table['tunings'].items()}
+    figures = write_figures(history, scenario, estimates, table['windows'], out_dir,
+                            tunings=labels, progress=lambda name: say(f'figure {name}'))
     text = summary_markdown(table, bag)
     if 'entry' in table['windows']:
         # the recorded loop beside its counterpart (corrected or the paper's) from the core
         runs = correction_report.loops(history, scenario)
+        say('figures ' + ', '.join(correction_report.FIGURES))
         figures += correction_report.write_figures(runs, table['windows'], out_dir)
         text += '\n'.join(['', '## Tool-path correction', '',
                            f'This run: {correction_report.LABELS[scenario.correction.mode]}; '
@@ -74,5 +112,6 @@ def write_report(bag, out_dir=None) -> dict:
                                     in correction_report.FIGURES.items()] + [''])
     summary = out_dir / 'summary.md'
     summary.write_text(text, encoding='utf-8')
+    say(f'wrote {summary}')
     return {'table': table, 'figures': [str(p) for p in figures], 'summary': str(summary),
             'end_s': float(history.t_s[-1])}
