@@ -95,8 +95,12 @@ MSG_TYPE = {**{t: JointState for t in JOINT_STATE_TOPICS},
 GRAPH_SUBSCRIBERS = {
     '/' + topics.PLANT_JOINT_STATES: 2, '/' + topics.PLANT_MOTOR_STATES: 2,
     '/' + topics.ENCODER_JOINT_STATES: 3, '/' + topics.MOTOR_TORQUE: 3,
-    '/' + topics.PROCESS_WRENCH: 2, '/' + topics.OBSERVER_JOINT_STATES: 1,
-    '/' + topics.ESTIMATED_WRENCH: 1, topics.CLOCK: 2,
+    # the plant, the recorder and the axis controller (its tool-path correction)
+    '/' + topics.PROCESS_WRENCH: 3, '/' + topics.OBSERVER_JOINT_STATES: 1,
+    # the recorder and the axis controller
+    '/' + topics.ESTIMATED_WRENCH: 2,
+    # the recorder, the runner's progress, and this injector's own /clock listener
+    topics.CLOCK: 3,
 }
 
 MALFORMED = ('wrong_length', 'nonfinite', 'unknown_name', 'missing_name', 'wrong_frame',
@@ -443,7 +447,9 @@ class Injector:
                 payload = b'\xff' + payload[1:]
             return payload[:12] if item.topic == topics.CLOCK else payload
         data = b'\x00\x01\x00\x00' + struct.pack('<iI', *divmod(stamp_ns, NS_PER_S)) + payload
-        return data[:4 + item.variant % 8] if item.topic == topics.CLOCK else data
+        # a Clock cut to 9-11 bytes arrives padded to 12 (Fast DDS pads to 4): a whole Clock,
+        # whose stamp the cut decides; cut to at most 7 bytes it stays short (8 at most)
+        return data[:4 + item.variant % 4] if item.topic == topics.CLOCK else data
 
     def _joint_state(self, item: Injection, stamp_ns: int) -> JointState:
         v = item.variant

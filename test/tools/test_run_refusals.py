@@ -85,7 +85,7 @@ def test_single_process_runs_refuse_the_same_way(tmp_path):
 NO_DRY_RUN = """
 import sys
 from flexjoint_ros.tools import runner
-runner.check_run = lambda arguments_of, bag_path: None
+runner.check_run = lambda arguments_of, bag_path, domain_id=None: None
 from flexjoint_ros.tools.cli import main
 sys.exit(main(sys.argv[1:]))
 """
