@@ -30,3 +30,24 @@ def interrupted_run(bag, signum, stop_at_s, timeout_s=200):
     proc.send_signal(signum)
     _, rest = proc.communicate(timeout=60)
     return proc.returncode, ''.join(lines) + rest
+
+
+class IdleExecutor:
+    """Stands for an executor with nothing to run: what runner._watch spins."""
+
+    class context:   # noqa: N801 - stands for rclpy's Context
+        @staticmethod
+        def ok():
+            return True
+
+    def spin_once(self, timeout_sec):
+        pass
+
+
+class IdleProgress:
+    """Stands for the runner's progress node before any run_state."""
+
+    state = {}
+
+    def report(self, force=False):
+        pass

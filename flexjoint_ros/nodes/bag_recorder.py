@@ -63,7 +63,7 @@ from ..ros.diagnostics import DropCounter
 from ..ros.lockstep import FOREIGN, MALFORMED, NEXT, OFF_PERIOD, PAST, Readiness, REPEAT, StepGate
 from ..ros.parameter_check import arguments_of, init_process, refuse_unknown_parameters
 from ..ros.parameters import ParameterError
-from ..ros.spin import make_executor, spin_for
+from ..ros.spin import make_executor, spin_for, StopSignals
 from ..ros.topics import JOINT_STATE_TYPE, WRENCH_TYPE
 from ..ros.wire import JointStateCodec, stamp_ns, WrenchCodec
 
@@ -517,26 +517,11 @@ class BagRecorderNode(Node):
             + ', '.join(f'{name} {n}' for name, n in counts.items()) + ')')
 
 
-class _StopSignals:
-    """SIGINT and SIGTERM only set a flag: the spin loop ends and the bag is closed."""
-
-    def __init__(self, signums=(signal.SIGINT, signal.SIGTERM)):
-        self.signum = None
-        self._previous = {s: signal.signal(s, self._handle) for s in signums}
-
-    def _handle(self, signum, frame) -> None:
-        self.signum = signum
-
-    def restore(self) -> None:
-        for signum, handler in self._previous.items():
-            signal.signal(signum, handler)
-
-
 def main(args=None) -> int:
     faulthandler.register(signal.SIGUSR1, all_threads=True)   # stacks of a stuck recorder
     if not init_process(NODE_NAME, args, signal_handler_options=SignalHandlerOptions.NO):
         return 2
-    stop = _StopSignals()
+    stop = StopSignals()
     node = None
     executor = None
     code = 0

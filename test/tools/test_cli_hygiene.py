@@ -9,7 +9,7 @@ from pathlib import Path
 import signal
 import tempfile
 
-from cli_helpers import cli, interrupted_run
+from cli_helpers import cli, IdleExecutor, IdleProgress, interrupted_run
 import pytest
 from run_helpers import record
 
@@ -67,27 +67,10 @@ def test_sigterm_is_128_plus_its_number():
     assert str(runner.RunInterruptedError(signal.SIGTERM)) == 'interrupted by SIGTERM'
 
 
-class _IdleExecutor:
-    class context:   # noqa: N801 - stands for rclpy's Context
-        @staticmethod
-        def ok():
-            return True
-
-    def spin_once(self, timeout_sec):
-        pass
-
-
-class _Progress:
-    state = {}
-
-    def report(self, force=False):
-        pass
-
-
 def test_a_killed_node_is_named_with_its_signal():
     codes = {name: None for name in runner.NODE_NAMES}
     codes['observer'] = -signal.SIGKILL
-    failure = runner._watch(_IdleExecutor(), _Progress(), 5.0, lambda: codes)
+    failure = runner._watch(IdleExecutor(), IdleProgress(), 5.0, lambda: codes)
     assert failure == 'node observer was killed by SIGKILL'
     assert runner.exit_status_text(3) == 'exited with status 3'
 

@@ -1,5 +1,6 @@
 """Runner pieces that need no graph: domain leases, shm clean-up, overrides."""
 
+from cli_helpers import IdleExecutor, IdleProgress
 import yaml
 
 from flexjoint_ros.tools import runner
@@ -44,34 +45,17 @@ def test_overrides_carry_the_run_description(tmp_path):
     assert custom['flexjoint_ros.run_info'] == info
 
 
-class _IdleExecutor:
-    class context:   # noqa: N801 - stands for rclpy's Context
-        @staticmethod
-        def ok():
-            return True
-
-    def spin_once(self, timeout_sec):
-        pass
-
-
-class _Progress:
-    state = {}
-
-    def report(self, force=False):
-        pass
-
-
 def test_a_recorder_left_waiting_after_the_plant_exits_fails_the_run(monkeypatch):
     monkeypatch.setattr(runner, 'RECORDER_AFTER_PLANT_S', 0.2)
     codes = {name: None for name in runner.NODE_NAMES}
     codes[runner.PLANT] = 0
-    failure = runner._watch(_IdleExecutor(), _Progress(), 5.0, lambda: codes)
+    failure = runner._watch(IdleExecutor(), IdleProgress(), 5.0, lambda: codes)
     assert failure == 'bag_recorder did not finish within 0.2 s of plant_simulator exiting'
 
 
 def test_a_run_ends_when_the_recorder_has_finished():
     codes = {name: 0 for name in runner.NODE_NAMES}
-    assert runner._watch(_IdleExecutor(), _Progress(), 5.0, lambda: codes) is None
+    assert runner._watch(IdleExecutor(), IdleProgress(), 5.0, lambda: codes) is None
 
 
 def test_a_failed_run_names_what_its_bag_lacks(tmp_path):
