@@ -7,18 +7,15 @@ equal to the core loop bit for bit, and run_info marking the truth bound.
 """
 
 from dataclasses import replace
-import os
-import signal
-import subprocess
-import sys
 
-from conftest import node_cli_args, REPO, spin_for, spin_until
+from conftest import node_cli_args, spin_for, spin_until
 from geometry_msgs.msg import WrenchStamped
 import numpy as np
 import pytest
 from rclpy.parameter import Parameter
 from run_helpers import record
-from test_nodes import _controller_io, DOMAIN_ID, DT_NS, DT_S, MODEL, NAMES, SCENARIO
+from test_node_parameter_errors import assert_fatal_line, run_node
+from test_nodes import _controller_io, DT_NS, DT_S, MODEL, NAMES, SCENARIO
 
 from flexjoint_ros.core.controller import CascadeController, gains_from_bandwidths
 from flexjoint_ros.core.correction import PathCorrection
@@ -84,22 +81,8 @@ def test_a_bad_correction_at_runtime_is_refused_and_a_good_one_taken(
     ('correction.blend_s:=0.0', ("'correction'", 'blend_s')),
 ])
 def test_a_bad_correction_stops_the_controller_naming_it(override, words):
-    env = dict(os.environ, ROS_DOMAIN_ID=DOMAIN_ID,
-               PYTHONPATH=os.pathsep.join([str(REPO)] + [
-                   p for p in os.environ.get('PYTHONPATH', '').split(os.pathsep) if p]))
-    command = [sys.executable, '-m', 'flexjoint_ros.nodes.axis_controller'] + node_cli_args(
-        'axis_controller', override)
-    proc = subprocess.Popen(command, cwd=REPO, env=env, stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True, start_new_session=True)
-    try:
-        _, stderr = proc.communicate(timeout=20.0)
-    except subprocess.TimeoutExpired:
-        os.killpg(proc.pid, signal.SIGKILL)
-        proc.communicate()
-        pytest.fail(f'axis_controller with {override} still running')
-    assert proc.returncode == 2, stderr
-    for word in words:
-        assert word in stderr, stderr
+    result = run_node('axis_controller', node_cli_args('axis_controller', override))
+    assert_fatal_line(result, *words)
 
 
 @pytest.mark.parametrize('mode', ['estimated', 'truth'])
