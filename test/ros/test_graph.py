@@ -117,9 +117,12 @@ node = rclpy.create_node('cell_controller')
 stamps = []
 qos = QoSProfile(depth=10000, history=HistoryPolicy.KEEP_LAST,
                  reliability=ReliabilityPolicy.RELIABLE)
-node.create_subscription(WrenchStamped, '/estimated_wrench',
-                         lambda m: stamps.append(m.header.stamp.sec * 10**9
-                                                 + m.header.stamp.nanosec), qos)
+def on_estimate(m):
+    # a resent step repeats its estimate, byte for byte: a cell controller keys on the stamp
+    stamp = m.header.stamp.sec * 10**9 + m.header.stamp.nanosec
+    if not stamps or stamp > stamps[-1]:
+        stamps.append(stamp)
+node.create_subscription(WrenchStamped, '/estimated_wrench', on_estimate, qos)
 n = int(sys.argv[1])
 while rclpy.ok() and len(stamps) < n:
     rclpy.spin_once(node, timeout_sec=0.1)

@@ -42,9 +42,12 @@ node = rclpy.create_node('cell_controller')
 stamps = []
 qos = QoSProfile(depth=10000, reliability=ReliabilityPolicy.RELIABLE,
                  history=HistoryPolicy.KEEP_LAST)
-node.create_subscription(WrenchStamped, '/estimated_wrench',
-                         lambda m: stamps.append(m.header.stamp.sec * 10**9
-                                                 + m.header.stamp.nanosec), qos)
+def on_estimate(m):
+    # a resent step repeats its estimate, byte for byte: a cell controller keys on the stamp
+    stamp = m.header.stamp.sec * 10**9 + m.header.stamp.nanosec
+    if not stamps or stamp > stamps[-1]:
+        stamps.append(stamp)
+node.create_subscription(WrenchStamped, '/estimated_wrench', on_estimate, qos)
 print('subscribed', flush=True)
 deadline = time.monotonic() + listen_s
 while time.monotonic() < deadline and len(stamps) < want:
