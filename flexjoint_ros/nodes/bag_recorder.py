@@ -4,9 +4,11 @@ bag_recorder: record topics, byte for byte, into an MCAP rosbag2 bag until the r
 Each topic of ``topics`` ('name:package/msg/Type') is subscribed with ``raw=True`` and the
 serialized bytes are written unchanged (re-serializing in rclpy can append bytes that
 rosbags refuses). QoS: reliable, deep KEEP_LAST (ros.qos.DEEP); transient-local for
-flexjoint/run_info and flexjoint/run_state, so that the run description published before
-the recorder matched is still recorded. Offered QoS profiles of the publishers go into
-the bag metadata.
+flexjoint/run_info and flexjoint/run_state (100 deep; their writers keep 1) and
+flexjoint/parameter_changes (ros.qos.PARAMETER_CHANGES, as deep as its writers keep),
+so that what was published before the recorder matched is still recorded. Offered QoS
+profiles of the publishers go into the bag metadata. Its /diagnostics status adds
+``recorded[<topic>]``: the messages written so far, an event a test can wait on.
 
 Log time (docs/interfaces.md): a message with a std_msgs/Header is logged at its header
 stamp, a rosgraph_msgs/Clock at its value (both read from the first 8 bytes after the CDR
@@ -76,10 +78,11 @@ RUN_SUMMARY_KEY = 'flexjoint_ros.run_summary'
 # plant waits loses little.
 FLUSH_PERIOD_S = 1.0
 SPIN_TIMEOUT_S = 0.1
-# Reliable, every sample kept, and late joiners get what was published before.
+# run_info and run_state: reliable, and late joiners get what was published before; 100
+# deep, far beyond the one message their writers keep (ros.qos.LATCHED).
 LATCHED_DEEP = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE,
-                              durability=DurabilityPolicy.TRANSIENT_LOCAL,
-                              history=HistoryPolicy.KEEP_LAST)
+                          durability=DurabilityPolicy.TRANSIENT_LOCAL,
+                          history=HistoryPolicy.KEEP_LAST)
 
 
 @dataclass
@@ -208,9 +211,10 @@ class BagRecorderNode(Node):
         self._clock_every = clock_every
         self._state_topic = self.resolve_topic_name(topics.RUN_STATE)
         self._info_topic = self.resolve_topic_name(topics.RUN_INFO)
-        # parameter changes too: one made before the recorder matched must be recorded
-        latched = {self._info_topic, self._state_topic,
-                   self.resolve_topic_name(topics.PARAMETER_CHANGES)}
+        # transient-local readers: what was published before the recorder matched is
+        # recorded; parameter changes as deep as their writers keep them, so none is lost
+        latched = {self._info_topic: LATCHED_DEEP, self._state_topic: LATCHED_DEEP,
+                   self.resolve_topic_name(topics.PARAMETER_CHANGES): qos.PARAMETER_CHANGES}
         self._topics = self._parse_topics(entries)
         try:
             custom = parse_custom_data(custom_yaml)
@@ -232,10 +236,10 @@ class BagRecorderNode(Node):
         self._finish = None  # (steps, clock_every, steady deadline) once the run finished
         self._last_flush = time.monotonic()
         try:
-            self.drops = DropCounter(self)
+            self.drops = DropCounter(self, recorded=self.recorded_counts)
             subscriptions = {}
             for topic in self._topics.values():
-                profile = LATCHED_DEEP if topic.name in latched else qos.DEEP
+                profile = latched.get(topic.name, qos.DEEP)
                 subscriptions[topic.name] = self.create_subscription(
                     _message_class(topic.msgtype), topic.name,
                     lambda data, t=topic: self._on_message(t, data), profile, raw=True)
@@ -391,7 +395,8 @@ class BagRecorderNode(Node):
                 if steps < 0 or clock_every < 1:
                     raise ValueError(f'steps {steps} and clock_every {clock_every} out of range')
         except (ValueError, TypeError, KeyError, yaml.YAMLError) as error:
-            self.drops.drop(self._state_topic, f'bad run_state: {error}')
+            # a fixed category: the error text is only the (throttled) warning's detail
+            self.drops.drop(self._state_topic, MALFORMED, f'bad run_state: {error}')
             return
         if state == 'failed' and self.exit_code is None:
             reason = body.get('reason', '')
@@ -408,6 +413,10 @@ class BagRecorderNode(Node):
             self._finish = (steps, clock_every, time.monotonic() + self.drain_timeout_s)
             self.get_logger().info(f'run finished after {steps} steps: draining')
             self._check_drained()
+
+    def recorded_counts(self) -> dict:
+        """Return the messages written so far per topic ({name: count}, every topic)."""
+        return {t.name: t.count for t in self._topics.values()}
 
     def _offered_qos(self, name: str) -> list:
         try:

@@ -22,11 +22,14 @@ class DropCounter:
     The report's size is bounded by the node's topics times the categories,
     whatever arrives; the last detail travels in the status message.
     ``repeat(topic)`` counts an identical repeat of the last step (a resent
-    step, answered from cache), which is not a drop.
+    step, answered from cache), which is not a drop. ``recorded`` (the
+    recorder's), a callable returning {topic: count}, adds those counts as
+    ``recorded[<topic>]``.
     """
 
-    def __init__(self, node):
+    def __init__(self, node, recorded=None):
         self.node = node
+        self.recorded = recorded
         self.counts = {}
         self.repeats = {}
         self.last_detail = ''
@@ -74,6 +77,9 @@ class DropCounter:
             for (topic, category), n in sorted(self.counts.items())] + [
             KeyValue(key=f'repeated[{topic}]', value=str(n))
             for topic, n in sorted(self.repeats.items())]
+        if self.recorded is not None:
+            status.values += [KeyValue(key=f'recorded[{topic}]', value=str(n))
+                              for topic, n in sorted(self.recorded().items())]
         msg = DiagnosticArray()
         msg.header.stamp = self.node.get_clock().now().to_msg()
         msg.status = [status]

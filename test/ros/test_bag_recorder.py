@@ -15,6 +15,7 @@ import subprocess
 import sys
 import time
 
+from diagnostic_msgs.msg import DiagnosticArray
 import numpy as np
 import pytest
 import rclpy
@@ -52,6 +53,9 @@ TOPICS = [
 RUN_INFO = 'scenario: test\nnode_parameters: {}\n'
 CUSTOM_YAML = yaml.safe_dump({'flexjoint_ros.run_info': RUN_INFO, 'flexjoint_ros.version': '0'})
 MATCH_TIMEOUT_S = 20.0
+# The recorder's /diagnostics status: its counts are the events the tests wait on
+RECORDER_STATUS = 'flexjoint_ros/bag_recorder'
+REPORT_TIMEOUT_S = 20.0
 EXIT_TIMEOUT_S = 30.0
 GRACE_S = 5.0
 _domains = itertools.count()
@@ -183,7 +187,31 @@ class Publisher:
         self.clock = self.node.create_publisher(Clock, '/clock', RELIABLE_ALL)
         self.run_info = self.node.create_publisher(String, '/flexjoint/run_info', LATCHED)
         self.run_state = self.node.create_publisher(String, '/flexjoint/run_state', LATCHED)
+        self.report = {}     # the recorder's last /diagnostics values, {key: value}
+        self.node.create_subscription(DiagnosticArray, '/diagnostics', self._on_diagnostics,
+                                      100)
         self.step = 0
+
+    def _on_diagnostics(self, msg) -> None:
+        for status in msg.status:
+            if status.name == RECORDER_STATUS:
+                self.report = {kv.key: kv.value for kv in status.values}
+
+    def wait_for_report(self, recorder: Recorder, **counts) -> None:
+        """
+        Spin until the recorder's /diagnostics reports ``counts`` (key: count).
+
+        Keys are the report's, e.g. ``'recorded[/plant/joint_states]'``: pass them as
+        ``**{key: n}``. An event, not a delay: the test goes on once the recorder says
+        it has written (or dropped) that much, and fails naming what it last said.
+        """
+        want = {key: str(n) for key, n in counts.items()}
+        deadline = time.monotonic() + REPORT_TIMEOUT_S
+        while any(self.report.get(key) != n for key, n in want.items()):
+            if recorder.process.poll() is not None or time.monotonic() > deadline:
+                pytest.fail(f'the recorder did not report {want}; last report '
+                            f'{self.report}:\n{recorder.output()}')
+            self.executor.spin_once(timeout_sec=0.05)
 
     def wait_for_recorder(self, recorder: Recorder) -> None:
         publishers = (self.joints, self.clock, self.run_info, self.run_state)
@@ -259,6 +287,28 @@ def graph(tmp_path):
     for item in started:
         if isinstance(item, Recorder):
             item.end()
+
+
+def on_disk(bag: Path) -> dict:
+    """Count the messages per topic in the whole chunks the recorder has written so far."""
+    scanned = _mcap.scan((bag / 'bag.mcap').read_bytes())
+    topic_of = {cid: channel.topic for cid, channel in scanned.channels.items()}
+    counts = {}
+    for cid, _, _ in scanned.messages:
+        counts[topic_of[cid]] = counts.get(topic_of[cid], 0) + 1
+    return counts
+
+
+def wait_on_disk(recorder: Recorder, want: dict) -> None:
+    """Poll the bag file until it holds ``want`` ({topic: count}); fail naming what it has."""
+    deadline = time.monotonic() + REPORT_TIMEOUT_S
+    while True:
+        have = on_disk(recorder.bag)
+        if all(have.get(topic, 0) >= n for topic, n in want.items()):
+            return
+        if recorder.process.poll() is not None or time.monotonic() > deadline:
+            pytest.fail(f'the bag file holds {have}, not {want}:\n{recorder.output()}')
+        time.sleep(0.05)
 
 
 def assert_steps_recorded(bag: Path, count: int) -> None:
@@ -354,6 +404,8 @@ def test_foreign_messages_neither_enter_the_bag_nor_erase_real_samples(graph):
 def test_a_foreign_run_info_is_not_recorded(graph):
     recorder, plant = graph()
     plant.run_info.publish(String(data='scenario: someone else\n'))
+    # DDS does not order it before run_state: the run may only end once it was dropped
+    plant.wait_for_report(recorder, **{'dropped[/flexjoint/run_info] foreign': 1})
     plant.publish_steps(10)
     plant.publish_state(state='finished', steps=10, clock_every=CLOCK_EVERY)
     assert recorder.wait() == 0, recorder.output()
@@ -362,11 +414,26 @@ def test_a_foreign_run_info_is_not_recorded(graph):
     assert _summary(recorder.bag)['dropped'] == {'/flexjoint/run_info': {'foreign': 1}}
 
 
+def test_a_bad_run_state_is_counted_under_a_fixed_category(graph):
+    """The error text is a warning's detail, never a drop key: the keys stay bounded."""
+    recorder, plant = graph()
+    plant.publish_state(state='finished', steps=-3, clock_every=CLOCK_EVERY)
+    plant.wait_for_report(recorder, **{'dropped[/flexjoint/run_state] malformed': 1})
+    plant.publish_steps(10)
+    plant.publish_state(state='finished', steps=10, clock_every=CLOCK_EVERY)
+    assert recorder.wait() == 0, recorder.output()
+    assert_steps_recorded(recorder.bag, 10)
+    assert _summary(recorder.bag)['dropped'] == {'/flexjoint/run_state': {'malformed': 1}}
+    assert 'bad run_state: steps -3' in recorder.output()
+
+
 def test_run_failed_closes_at_once_and_exits_1(graph):
     recorder, plant = graph()
     plant.publish_steps(10)
     plant.all_acked()
-    time.sleep(0.3)
+    # acknowledged is in the recorder's DDS queue, not yet written: wait for its count
+    plant.wait_for_report(recorder, **{'recorded[/plant/joint_states]': 10,
+                                       'recorded[/clock]': 1})
     plant.publish_state(state='failed', steps=100, clock_every=CLOCK_EVERY, reason='boom')
     assert recorder.wait() == 1, recorder.output()
     assert_steps_recorded(recorder.bag, 10)
@@ -378,7 +445,9 @@ def test_signal_mid_stream_closes_a_readable_bag(graph, signum):
     recorder, plant = graph()
     plant.publish_steps(200)
     plant.all_acked()
-    time.sleep(0.5)  # acked is received by DDS; give the callbacks time to write them
+    # acknowledged is received by DDS: wait until the recorder says it wrote them
+    plant.wait_for_report(recorder, **{'recorded[/plant/joint_states]': 200,
+                                       'recorded[/clock]': 20})
     plant.publish_steps(50)
     recorder.process.send_signal(signum)
     plant.publish_steps(50)
@@ -396,7 +465,10 @@ def test_sigkill_leaves_chunks_that_recover_salvages(graph, tmp_path):
     recorder, plant = graph(chunk_size_bytes=4096)
     plant.publish_steps(300)
     plant.all_acked()
-    time.sleep(2.5)  # longer than the recorder's flush period: the open chunk is written
+    plant.wait_for_report(recorder, **{'recorded[/plant/joint_states]': 300,
+                                       'recorded[/clock]': 30})
+    # the recorder writes its open chunk out once a second: kill once the file holds all
+    wait_on_disk(recorder, {'/plant/joint_states': 300, '/clock': 30})
     recorder.kill()
     assert not (recorder.bag / 'metadata.yaml').exists()
     with pytest.raises(BagError, match='flexjoint bag recover'):

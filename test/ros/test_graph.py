@@ -11,7 +11,6 @@ from pathlib import Path
 import signal
 import subprocess
 import sys
-import time
 
 import numpy as np
 import pytest
@@ -148,7 +147,6 @@ def test_external_subscriber_receives_every_estimate_in_order(tmp_path):
     sub = subprocess.Popen([sys.executable, '-c', SUBSCRIBER, str(N_STEPS)], env=sub_env,
                            stdout=subprocess.PIPE, text=True, start_new_session=True)
     try:
-        time.sleep(0.5)   # not needed for correctness: the run waits for the match
         run_cli(tmp_path / 'ext', '--domain-id', domain, '--wait-subscribers', '1',
                 environment=env)
         out, _ = sub.communicate(timeout=60)

@@ -17,7 +17,6 @@ import os
 from pathlib import Path
 import subprocess
 import sys
-import time
 
 from netns_helpers import in_namespace, two_hosts
 import numpy as np
@@ -33,6 +32,7 @@ from flexjoint_ros.tools.runner import free_domain_id
 REPO = Path(__file__).resolve().parents[2]
 DURATION_S = 0.05
 N_STEPS = int(round(DURATION_S / 1e-4)) + 1
+LISTEN_UNTIL_KILLED_S = 24 * 3600.0
 
 # The cell PC's side: nothing of flexjoint_ros, only rclpy and a ROS install's defaults.
 SUBSCRIBER = """
@@ -146,12 +146,14 @@ def test_subnet_run_reaches_a_subscriber_on_the_other_host(hosts, domain, tmp_pa
 
 
 def test_default_run_stays_on_its_host(hosts, domain, tmp_path):
-    far = start_subscriber(hosts[1], domain, 1, 60.0)
+    # listening longer than any run lasts: it exits only on a sample (or the kill below)
+    far = start_subscriber(hosts[1], domain, 1, LISTEN_UNTIL_KILLED_S)
     try:
-        started = time.monotonic()
         code, err = finish(run_in(hosts[0], tmp_path / 'bag', domain))
         assert code == 0, err[-3000:]
-        assert time.monotonic() - started < 60.0
+        # still listening when the run is over: no sample reached it, and it heard the
+        # whole run (an event, where a wall-clock bound on the run's length stood)
+        assert far.poll() is None, far.communicate()[0]
     finally:
         far.kill()   # still listening: it prints and exits as soon as one sample comes
     out, _ = far.communicate(timeout=30)
