@@ -22,7 +22,7 @@ export AMENT_PREFIX_PATH := $(abspath $(VENV))$(if $(AMENT_PREFIX_PATH),:$(AMENT
 export ROS_AUTOMATIC_DISCOVERY_RANGE ?= LOCALHOST
 export ROS_LOG_DIR ?= $(CURDIR)/log
 
-.PHONY: all bootstrap run test lint bench clean
+.PHONY: all bootstrap run test soak lint bench clean
 
 all: test
 
@@ -56,6 +56,11 @@ lint: $(REQ_STAMP)
 test: $(PKG_STAMP)
 	$(VENV)/bin/ruff check .
 	$(VPY) -m pytest
+
+# The tests that hold a wall-clock margin (marked soak, left out of every other run):
+# run them on a quiet machine (docs/decisions.md, "Flaky").
+soak: $(PKG_STAMP)
+	$(VPY) -m pytest --soak
 
 bench: $(PKG_STAMP)
 	@set -e; found=0; for f in bench/*.py; do \

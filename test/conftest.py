@@ -10,6 +10,28 @@ import pytest
 from run_helpers import record
 
 
+# -- soak: tests whose pass rests on a wall-clock margin (docs/decisions.md, "Flaky") -----
+# Deselected from every run but ``make soak`` (``pytest --soak``, which runs only them): a
+# loaded machine may fail them without a fault, and a suite that can fail so decides
+# nothing. Each says in a comment which margin it holds.
+def pytest_addoption(parser):
+    parser.addoption('--soak', action='store_true',
+                     help='run only the tests marked soak (wall-clock margins)')
+
+
+def pytest_configure(config):
+    config.addinivalue_line('markers', 'soak: holds a wall-clock margin; only make soak')
+
+
+def pytest_collection_modifyitems(config, items):
+    soak = config.getoption('--soak')
+    keep = [item for item in items if (item.get_closest_marker('soak') is not None) == soak]
+    dropped = [item for item in items if item not in keep]
+    if dropped:
+        config.hook.pytest_deselected(items=dropped)
+        items[:] = keep
+
+
 @pytest.fixture(scope='session')
 def recorded_run(tmp_path_factory):
     """

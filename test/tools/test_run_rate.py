@@ -2,6 +2,7 @@
 
 import re
 
+import pytest
 from run_helpers import record
 
 LOG_TIME = re.compile(r'\[INFO\] \[(\d+\.\d+)\] \[plant_simulator\]: (all nodes ready|finished)')
@@ -12,8 +13,17 @@ def stepping_wall_s(stderr: str) -> float:
     return times['finished'] - times['all nodes ready']
 
 
+def test_paced_run_never_runs_ahead_of_its_rate(tmp_path):
+    # 0.01 s of sim time at 0.005 x real time: 2 s of wall time at least, whatever the load
+    # (the plant holds each step until its paced time; a loaded machine only adds to it)
+    bag, result = record(tmp_path / 'paced', 0.01, '--rate', '0.005')
+    assert 1.95 <= stepping_wall_s(result.stderr), result.stderr[-2000:]
+
+
+@pytest.mark.soak
 def test_paced_run_takes_sim_time_over_rate(tmp_path):
-    # 0.01 s of sim time at 0.005 x real time: 2 s of wall time, far below the graph's speed
+    # Soak: the upper bound and the missing warning hold a wall-clock margin (a step 0.1 s
+    # late warns; 2 s of slack on the whole) that a loaded machine can take away.
     bag, result = record(tmp_path / 'paced', 0.01, '--rate', '0.005')
     assert 1.95 <= stepping_wall_s(result.stderr) < 4.0, result.stderr[-2000:]
     assert 'falling behind' not in result.stderr
