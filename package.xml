@@ -43,6 +43,8 @@
   <!-- test/bag/test_bag_roundtrip.py only: an independent decoder of our bags -->
   <test_depend>python3-mcap-ros2-support-pip</test_depend>
   <test_depend>python3-pytest</test_depend>
+  <!-- test/bag/test_bag_doctor.py: pymcap-cli doctor, an independent MCAP checker -->
+  <test_depend>python3-pymcap-cli-pip</test_depend>
   <test_depend>python3-hypothesis</test_depend>
 
   <export>

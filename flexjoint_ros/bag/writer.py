@@ -29,7 +29,7 @@ import operator
 import os
 from pathlib import Path
 
-from mcap.writer import CompressionType, LIBRARY_IDENTIFIER, Writer
+from mcap.writer import CompressionType, IndexType, LIBRARY_IDENTIFIER, Writer
 from rosbags.interfaces import Qos
 from rosbags.rosbag2.metadata import dump_qos_v9, parse_qos
 from rosbags.typesys import get_types_from_msg, get_typestore, Stores
@@ -150,6 +150,13 @@ class Connection:
     serialization_format: str = 'cdr'
 
 
+# The index groups of the summary: only those a bag has. A bag never holds attachments, and
+# mcap's Writer writes an empty AttachmentIndex group with a SummaryOffset to it when asked
+# for IndexType.ALL, which MCAP checkers (pymcap-cli doctor) report as an error; rosbag2's
+# own writer writes no such group either (docs/decisions.md, "Flaky").
+INDEX_TYPES = IndexType.CHUNK | IndexType.MESSAGE | IndexType.METADATA
+
+
 class _WriteThrough:
     """
     The output stream of the MCAP writer: every write reaches the OS before it returns.
@@ -211,7 +218,7 @@ class BagWriter:
         self._stream = _WriteThrough(self.mcap_path.open('xb'))
         self._mcap = Writer(self._stream, chunk_size=chunk_size_bytes,
                             compression=CompressionType.ZSTD, enable_crcs=True,
-                            enable_data_crcs=True)
+                            enable_data_crcs=True, index_types=INDEX_TYPES)
         self._mcap.start(profile=PROFILE, library=LIBRARY)
         self._schemas = {}          # msgtype -> schema id
         self._connections = {}
