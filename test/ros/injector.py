@@ -153,14 +153,45 @@ def random_injection(rng: random.Random, at: float = 0.0) -> Injection:
                      rng.randbytes(rng.randint(1, 200)))
 
 
+# The injector's writers announce a heartbeat this often (Fast DDS: 3 s), so that a lost
+# injection is repaired, and every reader acknowledges it, within tens of milliseconds.
+HEARTBEAT_PERIOD_NS = 10_000_000
+_WRITER_PROFILE = f"""  <data_writer profile_name="flexjoint_injector" is_default_profile="true">
+    <times>
+      <heartbeatPeriod><sec>0</sec><nanosec>{HEARTBEAT_PERIOD_NS}</nanosec></heartbeatPeriod>
+    </times>
+  </data_writer>
+</profiles>"""
+
+
+def _injector_profile(graph_profile: str) -> str:
+    """
+    Write the graph's Fast DDS profile plus a short writer heartbeat; return its path.
+
+    Test-only: the graph's own writers keep Fast DDS's 3 s (docs/decisions.md,
+    "Flaky"). rmw_fastrtps starts each writer from the default data_writer
+    profile and sets only the ROS QoS policies on it, so the period holds.
+    """
+    text = Path(graph_profile).read_text(encoding='utf-8')
+    if text.count('</profiles>') != 1:
+        raise ValueError(f'{graph_profile}: expected one </profiles>')
+    path = Path(tempfile.gettempdir()) / f'flexjoint_injector_{os.getpid()}.xml'
+    path.write_text(text.replace('</profiles>', _WRITER_PROFILE), encoding='utf-8')
+    return str(path)
+
+
 def join_run_domain(domain_id: int) -> dict:
     """
     Put this process in the graph's middleware setup on ``domain_id``; return the old env.
 
-    Call before ``rclpy.init``; :func:`restore_environment` undoes it.
+    The graph's transport, with the injector's short writer heartbeat. Call before
+    ``rclpy.init``; :func:`restore_environment` undoes it.
     """
     saved = dict(os.environ)
-    transport.apply_to_this_process(transport.graph_environment(domain_id=domain_id))
+    env = transport.graph_environment(domain_id=domain_id)
+    env['FASTRTPS_DEFAULT_PROFILES_FILE'] = _injector_profile(
+        env['FASTRTPS_DEFAULT_PROFILES_FILE'])
+    transport.apply_to_this_process(env)
     return saved
 
 
@@ -228,7 +259,7 @@ class Injector:
         self.unpublishable = []      # (Injection, error) that rmw refused to send
         self.stopped = False
         self.last_publish = None     # monotonic time of the last injection
-        self.acked_at_step = None    # latest step seen when all injections were acked
+        self.acked_at_step = None    # latest step seen when all injections so far were acked
         self.publishers = {topic: self.node.create_publisher(MSG_TYPE[topic], topic, qos.DEEP)
                            for topic in TOPICS if topic != CLOCK_TOPIC}
         self.motor_sub = None
@@ -315,11 +346,13 @@ class Injector:
     # -- injecting ---------------------------------------------------------------------
     def tick(self) -> None:
         """Publish the due injections (PER_TICK at most); stop at ``stop_step``, watch acks."""
+        # every injection so far acknowledged by every reader, while the run still runs
+        # (reset by the next injection)
+        if self.acked_at_step is None and self.last_publish is not None \
+                and not self.finished and self.all_acked():
+            self.acked_at_step = self.latest
         if self.stopped or self.finished or self.latest >= self.stop_step:
             self.stopped = True
-            if self.acked_at_step is None and self.publishers and not self.finished \
-                    and self.all_acked():
-                self.acked_at_step = self.latest
             return
         if self.latest < self.start_step:
             return
@@ -354,6 +387,7 @@ class Injector:
                 self.unpublishable.append((item, str(error)))
                 return False
             self.last_publish = time.monotonic()
+            self.acked_at_step = None
             counts = self.injected.setdefault(item.topic, {})
             counts[item.kind] = counts.get(item.kind, 0) + 1
             if self.source is None:
@@ -539,6 +573,7 @@ def run_with_injector(bag: Path, duration_s: float, plan=(), *, source=None,
                     stop_step=n_steps - stop_margin_steps, reference=reference)
     executor.add_node(node.node)
     env = dict(os.environ)
+    env['FASTRTPS_DEFAULT_PROFILES_FILE'] = str(transport.profile_path())   # the graph's own
     env['PYTHONPATH'] = str(REPO) + os.pathsep + env.get('PYTHONPATH', '')
     cmd = [sys.executable, '-m', 'flexjoint_ros.tools.cli', 'run', '--bag', str(bag),
            '--duration', repr(float(duration_s)), '--no-report', '--timeout', str(timeout_s),

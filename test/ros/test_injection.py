@@ -34,12 +34,15 @@ the recorder checks first, then off_period, past or future by the stamp).
 Counts are exact because every injection reaches the recorder, which records all
 eight topics: an injection waits until its publisher has matched every subscriber of
 the graph on its topic (the recorder among them); the QoS is reliable and deep like
-the graph's (the recorder's reader keeps 10000 samples a topic); and the injector stops
-1000 steps (about a second) before the end, so each injected sample is in the
-recorder's queue ahead of the last real sample of its topic, which the recorder waits
-for before it closes the bag. (Whether every reader had acknowledged all injections
-before the run finished is reported, not asserted: Fast DDS acknowledges on its
-heartbeat, often later.) ``/diagnostics`` is published at most every 0.2 s and once a
+the graph's (the recorder's reader keeps 10000 samples a topic); the injections go out
+in the first 60 % of the window, 2500 steps or more before the end; and the injector's
+writers announce a heartbeat every 10 ms (``injector.HEARTBEAT_PERIOD_NS``, a test-only
+Fast DDS profile; the default is 3 s), so a lost injection is repaired, and every
+reader has acknowledged it, within tens of milliseconds, where the graph needs seconds
+for those steps. A load slows both alike. That every reader acknowledged every
+injection before the run finished is asserted: each injection was then in the
+recorder's queue ahead of the last real samples of its topic, which the recorder waits
+for before it closes the bag. ``/diagnostics`` is published at most every 0.2 s and once a
 second, so the last counts a node published may miss its last drops: every node's
 count per topic is at most what was injected there (a node drops foreign messages
 only), and the recorder's shows drops.
@@ -254,6 +257,10 @@ def test_injected_traffic_changes_no_recorded_sample(clean_bag, reference, tmp_p
     assert sum(node.count(t) for t in TOPICS) >= len(KINDS), 'too few injections happened'
     if plan == malformed_flood():
         assert not node.pending, 'the flood must be sent whole\n' + describe(outcome, bag)
+    # the precondition of exact counts: every injection was in every reader's queue in time
+    assert node.acked_at_step is not None, (
+        'the injections were not acknowledged by every reader before the run finished\n'
+        + describe(outcome, bag))
     problems = bag_problems(clean_bag, bag)
     assert not problems, '\n'.join(problems) + '\n' + describe(outcome, bag)
     summary = run_summary(bag)
