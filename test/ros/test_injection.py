@@ -232,13 +232,15 @@ def malformed_flood() -> list:
                 items.append(Injection(topic, kind, variant=variant, values=(1.5, -2.5) * 3,
                                        payload=bytes(range(40))))
     # within the first 60 % of the window, 2500 steps or more before the end: a lost packet
-    # is repaired at its writer's next heartbeat (3 s in Fast DDS), and a flood sent up to
-    # 1000 steps (about a second) before the end once reached the recorder only after it
-    # had closed its bag (4 of 14 counted on one topic, no acknowledgement before the end)
+    # is repaired at its writer's next heartbeat (injector.HEARTBEAT_PERIOD_NS), long
+    # before the graph has made those steps
     return [dataclasses.replace(item, at=0.6 * i / len(items))
             for i, item in enumerate(items)]
 
 
+# A hang guard for four graph runs, not a margin: they took 66-85 s each (over the 300 s
+# per-test guard in all) at a load of 19 on 2 cores; the runs' own --timeout ends a hang.
+@pytest.mark.timeout(1200)
 @settings(max_examples=3, deadline=None, derandomize=True, database=None,
           phases=[Phase.explicit, Phase.generate], print_blob=False,
           suppress_health_check=list(HealthCheck))
