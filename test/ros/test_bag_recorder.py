@@ -357,6 +357,11 @@ def test_run_finished_closes_the_bag_with_every_message(graph):
 def test_a_short_bag_is_a_failed_run_naming_the_topic_and_the_missing_stamps(graph):
     recorder, plant = graph(drain_timeout_s=1.0)
     plant.publish_steps(20)
+    # all 20 written before the 1 s drain starts: a lost sample is repaired only at its
+    # writer's next heartbeat (3 s), which the short drain would not wait for
+    plant.all_acked()
+    plant.wait_for_report(recorder, **{'recorded[/plant/joint_states]': 20,
+                                       'recorded[/clock]': 2})
     plant.publish_state(state='finished', steps=30, clock_every=CLOCK_EVERY)
     assert recorder.wait() == 1, recorder.output()
     assert_steps_recorded(recorder.bag, 20)
