@@ -507,6 +507,8 @@ def test_plant_simulator_steps_in_lockstep_with_the_core(make_node, probe, execu
     reply(3)
     assert spin_until(executor, lambda: node.exit_code is not None)
     assert node.exit_code == 0
+    # acknowledged (the plant's exit) is in the probe's queue, not yet taken: spin for it
+    assert spin_until(executor, lambda: run_states(io)[-1].get('state') != 'running')
     assert run_states(io)[-1] == {'state': 'finished', 'steps': 4, 'clock_every': 10,
                                   'completed_steps': 4}
     # every step published (a step waiting over resend_after_s is published again)
