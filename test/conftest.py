@@ -4,10 +4,16 @@ Shared fixtures: small recorded bags per test session, made by the real runner.
 Each graph run costs 10-15 s of wall time on 2 cores, so modules that need the same
 run (same scenario, duration and options) share one here instead of recording their
 own. The bags are read-only: a test that writes into a bag's directory copies it first.
+The in-process paper loop is shared the same way (:func:`paper_loop`).
 """
+
+import dataclasses
 
 import pytest
 from run_helpers import record
+
+# The longest paper loop a core test needs (test_tracking's steady cut ends at 1.2 s).
+PAPER_LOOP_S = 1.2
 
 
 @pytest.fixture(scope='session')
@@ -30,6 +36,37 @@ def recorded_bag(recorded_run):
 def short_recorded_run(tmp_path_factory):
     """Record 0.3 s of the paper scenario (no cut yet); return (bag, CompletedProcess)."""
     return record(tmp_path_factory.mktemp('recorded_short') / 'short', 0.3)
+
+
+@pytest.fixture(scope='session')
+def paper_loop():
+    """
+    Return ``until(duration_s) -> (scenario, History)``: the paper loop cut to that length.
+
+    The loop is simulated once, to :data:`PAPER_LOOP_S` (about 4 s of CPU); a shorter run
+    is its first steps, since ``duration_s`` sets only the number of steps
+    (core/simulation.py; test_core_loop_prefix.py proves it on a short run).
+    """
+    from flexjoint_ros.core.scenario import load_scenario
+    from flexjoint_ros.core.simulation import simulate
+    from flexjoint_ros.core.timebase import ns_to_s, period_ns
+    history = simulate(load_scenario(overrides={'duration_s': PAPER_LOOP_S}))
+
+    def until(duration_s: float) -> tuple:
+        if duration_s > PAPER_LOOP_S:
+            raise ValueError(f'duration_s must be <= {PAPER_LOOP_S}, got {duration_s}')
+        scenario = load_scenario(overrides={'duration_s': duration_s})
+        # the step count of simulate(scenario)
+        dt_s = ns_to_s(period_ns(scenario.control_period_s))
+        return scenario, head(history, int(round(scenario.run_duration_s / dt_s)) + 1)
+    return until
+
+
+def head(history, n_steps: int):
+    """Return the first ``n_steps`` rows of every array of a History."""
+    return dataclasses.replace(history, **{
+        f.name: getattr(history, f.name)[:n_steps] for f in dataclasses.fields(history)
+        if getattr(history, f.name) is not None})
 
 
 @pytest.fixture

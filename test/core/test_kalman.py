@@ -32,7 +32,7 @@ from flexjoint_ros.core.robot import (
     RobotModel,
 )
 from flexjoint_ros.core.scenario import load_scenario
-from flexjoint_ros.core.simulation import measure, observe_measurements, simulate
+from flexjoint_ros.core.simulation import measure, observe_measurements
 from flexjoint_ros.tools.analysis import windows_of
 
 SCENARIO = load_scenario()
@@ -175,10 +175,9 @@ def test_bad_parameters_are_refused_by_name(name, value):
 
 
 @pytest.fixture(scope='module')
-def short_run():
+def short_run(paper_loop):
     """Run the paper loop to 0.8 s: ramp, first contact at 0.53 s, entry, 0.1 s of cut."""
-    scenario = load_scenario(overrides={'duration_s': 0.8})
-    return scenario, simulate(scenario)
+    return paper_loop(0.8)
 
 
 def test_encoder_only_goal_on_the_shortened_paper_scenario(short_run):

@@ -34,7 +34,7 @@ from flexjoint_ros.core.robot import (
     RobotModel,
 )
 from flexjoint_ros.core.scenario import load_scenario
-from flexjoint_ros.core.simulation import observe, simulate
+from flexjoint_ros.core.simulation import observe
 
 SCENARIO = load_scenario()
 MODEL = RobotModel(SCENARIO.robot)
@@ -102,10 +102,9 @@ def test_corrected_form_is_stable_with_poles_near_minus_a():
 
 
 @pytest.fixture(scope='module')
-def short_run():
+def short_run(paper_loop):
     """Run the closed loop through first contact and 0.4 s of cutting."""
-    scenario = load_scenario(overrides={'duration_s': 1.1})
-    return scenario, simulate(scenario)
+    return paper_loop(1.1)
 
 
 def test_decay_from_a_wrong_initial_state(short_run):

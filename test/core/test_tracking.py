@@ -12,14 +12,11 @@ import pytest
 
 from flexjoint_ros.core import metrics
 from flexjoint_ros.core.robot import jacobian_array, RobotModel
-from flexjoint_ros.core.scenario import load_scenario
-from flexjoint_ros.core.simulation import simulate
 
 
 @pytest.fixture(scope='module')
-def run():
-    scenario = load_scenario(overrides={'duration_s': 1.2})
-    return scenario, simulate(scenario)
+def run(paper_loop):
+    return paper_loop(1.2)
 
 
 def test_tool_error_is_the_static_joint_deflection(run):
