@@ -1,9 +1,12 @@
-"""Recording a run with the real runner, for the tests that need a bag."""
+"""Running the real runner into a bag, and a node process to its exit, for the tests."""
 
 import os
 from pathlib import Path
+import signal
 import subprocess
 import sys
+
+import pytest
 
 from flexjoint_ros.ros import transport
 
@@ -27,6 +30,29 @@ def record(bag: Path, duration_s: float, *extra, timeout_s: float = 260, check=T
     if check:
         assert result.returncode == 0, result.stderr[-4000:]
     return bag, result
+
+
+def run_node(node_name: str, args: list, domain_id: int,
+             timeout_s: float = 20.0) -> subprocess.CompletedProcess:
+    """
+    Run ``flexjoint_ros.nodes.<node_name>`` with ``args``; it must exit by itself.
+
+    A node still running after ``timeout_s`` is killed with its process group and the
+    test fails naming it.
+    """
+    environment = dict(os.environ, ROS_DOMAIN_ID=str(domain_id),
+                       PYTHONPATH=os.pathsep.join([str(REPO)] + [
+                           p for p in os.environ.get('PYTHONPATH', '').split(os.pathsep) if p]))
+    proc = subprocess.Popen([sys.executable, '-m', f'flexjoint_ros.nodes.{node_name}', *args],
+                            cwd=REPO, env=environment, stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True, start_new_session=True)
+    try:
+        stdout, stderr = proc.communicate(timeout=timeout_s)
+    except subprocess.TimeoutExpired:
+        os.killpg(proc.pid, signal.SIGKILL)
+        proc.communicate()
+        pytest.fail(f'{node_name} {args} still running after {timeout_s} s')
+    return subprocess.CompletedProcess(proc.args, proc.returncode, stdout, stderr)
 
 
 _LEASES = []

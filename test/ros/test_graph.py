@@ -13,6 +13,7 @@ import subprocess
 import sys
 import time
 
+import cell_controller
 import numpy as np
 import pytest
 from run_helpers import env as _env, leased_domain_id, record
@@ -113,30 +114,6 @@ def test_lossless_with_a_cpu_hog_beside_the_graph(tmp_path):
         assert counts['/' + topic] == N_STEPS, topic
 
 
-SUBSCRIBER = r"""
-import sys
-import rclpy
-from geometry_msgs.msg import WrenchStamped
-from rclpy.qos import QoSProfile, HistoryPolicy, ReliabilityPolicy
-rclpy.init()
-node = rclpy.create_node('cell_controller')
-stamps = []
-qos = QoSProfile(depth=10000, history=HistoryPolicy.KEEP_LAST,
-                 reliability=ReliabilityPolicy.RELIABLE)
-def on_estimate(m):
-    # a resent step repeats its estimate, byte for byte: a cell controller keys on the stamp
-    stamp = m.header.stamp.sec * 10**9 + m.header.stamp.nanosec
-    if not stamps or stamp > stamps[-1]:
-        stamps.append(stamp)
-node.create_subscription(WrenchStamped, '/estimated_wrench', on_estimate, qos)
-n = int(sys.argv[1])
-while rclpy.ok() and len(stamps) < n:
-    rclpy.spin_once(node, timeout_sec=0.1)
-print(len(stamps), stamps[0], stamps[-1],
-      all(b - a == 100000 for a, b in zip(stamps, stamps[1:])), flush=True)
-"""
-
-
 def test_external_subscriber_receives_every_estimate_in_order(tmp_path):
     """--wait-subscribers 1 holds step 0 until a cell controller has matched."""
     domain = str(leased_domain_id())
@@ -145,8 +122,8 @@ def test_external_subscriber_receives_every_estimate_in_order(tmp_path):
     # and UDP, default discovery): it must find the graph without our profile
     sub_env = dict(env, ROS_AUTOMATIC_DISCOVERY_RANGE='SUBNET')
     sub_env.pop('FASTRTPS_DEFAULT_PROFILES_FILE')
-    sub = subprocess.Popen([sys.executable, '-c', SUBSCRIBER, str(N_STEPS)], env=sub_env,
-                           stdout=subprocess.PIPE, text=True, start_new_session=True)
+    sub = subprocess.Popen([sys.executable, cell_controller.SCRIPT, str(N_STEPS), '60'],
+                           env=sub_env, stdout=subprocess.PIPE, text=True, start_new_session=True)
     try:
         time.sleep(0.5)   # not needed for correctness: the run waits for the match
         run_cli(tmp_path / 'ext', '--domain-id', domain, '--wait-subscribers', '1',
@@ -156,10 +133,10 @@ def test_external_subscriber_receives_every_estimate_in_order(tmp_path):
         if sub.poll() is None:
             os.killpg(sub.pid, signal.SIGKILL)
             sub.wait()
-    count, first, last, ordered = out.split()
-    assert int(count) == N_STEPS
-    assert int(first) == 0 and int(last) == (N_STEPS - 1) * 100000
-    assert ordered == 'True'
+    got = cell_controller.report(out)
+    assert got['received'] == N_STEPS
+    assert got['first'] == 0 and got['last'] == (N_STEPS - 1) * 100000
+    assert got['evenly'] is True
 
 
 def test_two_runs_at_once_do_not_cross_talk(tmp_path):

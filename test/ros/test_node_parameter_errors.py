@@ -5,13 +5,11 @@ The node executables are started as processes, the way a user or the runner
 starts them, with the standard config files and one bad source added.
 """
 
-import os
-import signal
 import subprocess
-import sys
 
 from conftest import node_cli_args, REPO
 import pytest
+import run_helpers
 from run_helpers import leased_domain_id
 
 from flexjoint_ros.core.scenario import parameter_files
@@ -22,19 +20,7 @@ EXIT_TIMEOUT_S = 20.0
 
 def run_node(node_name: str, args: list) -> subprocess.CompletedProcess:
     """Run ``flexjoint_ros.nodes.<node_name>`` with ``args``; it must exit by itself."""
-    env = dict(os.environ, ROS_DOMAIN_ID=DOMAIN_ID,
-               PYTHONPATH=os.pathsep.join([str(REPO)] + [
-                   p for p in os.environ.get('PYTHONPATH', '').split(os.pathsep) if p]))
-    proc = subprocess.Popen([sys.executable, '-m', f'flexjoint_ros.nodes.{node_name}', *args],
-                            cwd=REPO, env=env, stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True, start_new_session=True)
-    try:
-        stdout, stderr = proc.communicate(timeout=EXIT_TIMEOUT_S)
-    except subprocess.TimeoutExpired:
-        os.killpg(proc.pid, signal.SIGKILL)
-        proc.communicate()
-        pytest.fail(f'{node_name} {args} still running after {EXIT_TIMEOUT_S} s')
-    return subprocess.CompletedProcess(proc.args, proc.returncode, stdout, stderr)
+    return run_helpers.run_node(node_name, args, DOMAIN_ID, EXIT_TIMEOUT_S)
 
 
 def assert_fatal_line(result, *words):

@@ -18,14 +18,14 @@ import signal
 import subprocess
 import sys
 
-from conftest import node_cli_args, REPO, spin_for, spin_until
+from conftest import node_cli_args, spin_for, spin_until
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import WrenchStamped
 import numpy as np
 import pytest
 from rclpy.parameter import Parameter
 from rosgraph_msgs.msg import Clock as ClockMsg
-from run_helpers import leased_domain_id
+from run_helpers import leased_domain_id, run_node
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 import yaml
@@ -600,20 +600,10 @@ def test_plant_simulator_fails_at_start_naming_the_missing_node(make_node, probe
     ('robot.gear_ratios:=[157, 80]', ("'robot.gear_ratios'",)),
 ])
 def test_bad_parameter_stops_the_node_naming_it(override, names):
-    env = dict(os.environ, ROS_DOMAIN_ID=DOMAIN_ID,
-               PYTHONPATH=os.pathsep.join([str(REPO)] + [
-                   p for p in os.environ.get('PYTHONPATH', '').split(os.pathsep) if p]))
-    command = [sys.executable, '-m', 'flexjoint_ros.nodes.observer'] + node_cli_args(
-        'observer', override)
-    proc = subprocess.Popen(command, cwd=REPO, env=env, stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True, start_new_session=True)
-    try:
-        _, stderr = proc.communicate(timeout=PROCESS_EXIT_TIMEOUT_S)
-    except subprocess.TimeoutExpired:
-        os.killpg(proc.pid, signal.SIGKILL)
-        proc.communicate()
-        pytest.fail(f'observer with {override} still running after {PROCESS_EXIT_TIMEOUT_S} s')
-    assert proc.returncode == 2, stderr
+    result = run_node('observer', node_cli_args('observer', override), DOMAIN_ID,
+                      PROCESS_EXIT_TIMEOUT_S)
+    stderr = result.stderr
+    assert result.returncode == 2, stderr
     assert 'FATAL' in stderr, stderr
     for name in names:
         assert name in stderr, stderr

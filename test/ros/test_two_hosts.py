@@ -19,6 +19,7 @@ import subprocess
 import sys
 import time
 
+import cell_controller
 from netns_helpers import in_namespace, two_hosts
 import numpy as np
 import pytest
@@ -34,31 +35,6 @@ REPO = Path(__file__).resolve().parents[2]
 DURATION_S = 0.05
 N_STEPS = int(round(DURATION_S / 1e-4)) + 1
 
-# The cell PC's side: nothing of flexjoint_ros, only rclpy and a ROS install's defaults.
-SUBSCRIBER = """
-import sys, time
-import rclpy
-from geometry_msgs.msg import WrenchStamped
-from rclpy.qos import QoSProfile, ReliabilityPolicy, HistoryPolicy
-want, listen_s = int(sys.argv[1]), float(sys.argv[2])
-rclpy.init()
-node = rclpy.create_node('cell_controller')
-stamps = []
-qos = QoSProfile(depth=10000, reliability=ReliabilityPolicy.RELIABLE,
-                 history=HistoryPolicy.KEEP_LAST)
-def on_estimate(m):
-    # a resent step repeats its estimate, byte for byte: a cell controller keys on the stamp
-    stamp = m.header.stamp.sec * 10**9 + m.header.stamp.nanosec
-    if not stamps or stamp > stamps[-1]:
-        stamps.append(stamp)
-node.create_subscription(WrenchStamped, '/estimated_wrench', on_estimate, qos)
-print('subscribed', flush=True)
-deadline = time.monotonic() + listen_s
-while time.monotonic() < deadline and len(stamps) < want:
-    rclpy.spin_once(node, timeout_sec=0.05)
-print('received', len(stamps), 'in_order', stamps == sorted(set(stamps)), flush=True)
-"""
-
 
 def cell_env(domain: int) -> dict:
     """Return a cell PC's environment: the domain, Fast DDS, no flexjoint settings."""
@@ -71,7 +47,8 @@ def cell_env(domain: int) -> dict:
 
 
 def start_subscriber(namespace: str, domain: int, want: int, listen_s: float):
-    proc = subprocess.Popen(in_namespace(namespace, [sys.executable, '-c', SUBSCRIBER,
+    # the cell PC's side: nothing of flexjoint_ros, only rclpy and a ROS install's defaults
+    proc = subprocess.Popen(in_namespace(namespace, [sys.executable, cell_controller.SCRIPT,
                                                       str(want), str(listen_s)]),
                             env=cell_env(domain), stdout=subprocess.PIPE, text=True)
     assert proc.stdout.readline().strip() == 'subscribed'
