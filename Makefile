@@ -1,4 +1,4 @@
-# Entry points for people and CI: make run | test | lint | bench | clean.
+# Entry points for people and CI: make run | test | test-fast | lint | bench | clean.
 # Everything runs from a project-local .venv, built on first use from requirements.txt
 # (ROS 2 Jazzy from PyPI wheels), with this package installed into it non-editably, so
 # that its ament index entry and share/flexjoint_ros/ (package.xml, config/) exist.
@@ -22,7 +22,7 @@ export AMENT_PREFIX_PATH := $(abspath $(VENV))$(if $(AMENT_PREFIX_PATH),:$(AMENT
 export ROS_AUTOMATIC_DISCOVERY_RANGE ?= LOCALHOST
 export ROS_LOG_DIR ?= $(CURDIR)/log
 
-.PHONY: all bootstrap run test lint bench clean
+.PHONY: all bootstrap run test test-fast lint bench clean
 
 all: test
 
@@ -56,6 +56,11 @@ lint: $(REQ_STAMP)
 test: $(PKG_STAMP)
 	$(VENV)/bin/ruff check .
 	$(VPY) -m pytest
+
+# The edit-test loop: core, bag and tools without a graph run (markers in pyproject.toml).
+# `make test` (and .ci/run) still runs everything.
+test-fast: $(PKG_STAMP)
+	$(VPY) -m pytest -q -m 'not graph and not slow' test/core test/bag test/tools
 
 bench: $(PKG_STAMP)
 	@set -e; found=0; for f in bench/*.py; do \

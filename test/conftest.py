@@ -12,18 +12,32 @@ import dataclasses
 import pytest
 from run_helpers import record
 
+RECORDED_S = 0.7            # sim time of recorded_run
+# The bags recorded through the graph for the session: a test
+# using one is marked ``graph`` here, so that none runs in make test-fast by mistake.
+GRAPH_FIXTURES = {'recorded_run', 'recorded_bag', 'short_recorded_run'}
 # The longest paper loop a core test needs (test_tracking's steady cut ends at 1.2 s).
 PAPER_LOOP_S = 1.2
+
+
+def pytest_collection_modifyitems(items):
+    """Mark ``graph`` every test that uses a recorded bag (fixtures are transitive here)."""
+    for item in items:
+        if GRAPH_FIXTURES.intersection(getattr(item, 'fixturenames', ())):
+            item.add_marker(pytest.mark.graph)
 
 
 @pytest.fixture(scope='session')
 def recorded_run(tmp_path_factory):
     """
-    Record 0.62 s of the paper scenario (first contact, 90 ms of cut) through the graph.
+    Record 0.7 s of the paper scenario through the graph: every window holds samples.
 
-    Return (bag, CompletedProcess of the run): the run's stdout holds the paper table.
+    First contact is at 0.53 s, steady_cut starts at 0.695 s. Return (bag,
+    CompletedProcess of the run): the run's stdout holds the paper table. test_graph,
+    test_report_and_replay, test_sweep and test_injection (its clean run is this bag's
+    first 0.5 s) share it.
     """
-    return record(tmp_path_factory.mktemp('recorded') / 'paper_short', 0.62)
+    return record(tmp_path_factory.mktemp('recorded') / 'paper_0p7', RECORDED_S)
 
 
 @pytest.fixture(scope='session')

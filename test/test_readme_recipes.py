@@ -19,6 +19,8 @@ from flexjoint_ros.bag import reader
 from flexjoint_ros.ros import topics
 from flexjoint_ros.tools.runner import free_domain_id
 
+pytestmark = pytest.mark.graph
+
 REPO = Path(__file__).resolve().parents[1]
 MARKER = '<!-- live-replay recipe'
 

@@ -40,6 +40,8 @@ from flexjoint_ros.bag import (
 )
 from flexjoint_ros.ros import transport
 
+pytestmark = pytest.mark.graph   # the recorder as a process on DDS
+
 REPO = Path(__file__).resolve().parents[2]
 PERIOD_NS = 100_000
 CLOCK_EVERY = 10

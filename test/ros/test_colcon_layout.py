@@ -31,6 +31,8 @@ from rclpy.executors import SingleThreadedExecutor
 
 from flexjoint_ros.ros import transport
 
+pytestmark = [pytest.mark.slow, pytest.mark.graph]   # a colcon build; nodes from it
+
 REPO = Path(__file__).resolve().parents[2]
 PACKAGE = 'flexjoint_ros'
 EXECUTABLES = [

@@ -86,6 +86,7 @@ def test_a_bad_correction_stops_the_controller_naming_it(override, words):
 
 
 @pytest.mark.parametrize('mode', ['estimated', 'truth'])
+@pytest.mark.graph
 def test_the_corrected_graph_records_the_core_loop_bit_for_bit(tmp_path, mode):
     """With the correction on, the observer (or the force model) is on the critical path."""
     bag, result = record(tmp_path / 'bag', 0.62, '--correction', mode)

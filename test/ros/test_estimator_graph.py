@@ -15,6 +15,8 @@ from flexjoint_ros.core.simulation import simulate
 from flexjoint_ros.tools.bagdata import history_of, run_info, scenario_of
 from flexjoint_ros.tools.replay import replay
 
+pytestmark = pytest.mark.graph
+
 DURATION_S = 0.03
 N_STEPS = int(round(DURATION_S / 1e-4)) + 1
 

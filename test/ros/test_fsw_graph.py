@@ -3,6 +3,7 @@
 from pathlib import Path
 
 import numpy as np
+import pytest
 from run_helpers import leased_domain_id, record
 import yaml
 
@@ -13,6 +14,8 @@ from flexjoint_ros.ros import topics
 from flexjoint_ros.tools.bagdata import history_of, scenario_of
 from flexjoint_ros.tools.replay import replay, write_replay_bag
 from flexjoint_ros.tools.report import write_report
+
+pytestmark = pytest.mark.graph
 
 REPO = Path(__file__).resolve().parents[2]
 

@@ -26,9 +26,12 @@ from flexjoint_ros.tools.analysis import format_table, paper_table
 from flexjoint_ros.tools.bagdata import history_of, run_info, scenario_of
 from flexjoint_ros.tools.param_changes import parameter_changes
 
+pytestmark = pytest.mark.graph
+
 REPO = Path(__file__).resolve().parents[2]
-# first contact at 0.531 s: 0.62 s gives the entry and more than 50 ms of cutting
-DURATION_S = 0.62
+# first contact at 0.531 s: 0.7 s gives the entry, the steady cut and more than 50 ms of
+# cutting (the session's run, conftest.recorded_run)
+DURATION_S = 0.7
 N_STEPS = int(round(DURATION_S / 1e-4)) + 1
 
 
@@ -40,7 +43,7 @@ def run_cli(bag: Path, *extra, timeout=240, check=True, environment=None):
 
 @pytest.fixture(scope='module')
 def multi_bag(recorded_run):
-    """Return the session's 0.62 s multi-process run: the command run_cli would run."""
+    """Return the session's 0.7 s multi-process run: the command run_cli would run."""
     return recorded_run
 
 

@@ -12,6 +12,7 @@ import threading
 import time
 
 import numpy as np
+import pytest
 import rclpy
 from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
@@ -25,6 +26,8 @@ from flexjoint_ros.ros import qos, topics, transport
 from flexjoint_ros.ros.convert import joint_state, stamp_to_ns
 from flexjoint_ros.tools.bagdata import history_of, scenario_of
 from flexjoint_ros.tools.runner import free_domain_id
+
+pytestmark = pytest.mark.graph
 
 DURATION_S = 0.3
 N_STEPS = int(round(DURATION_S / 1e-4)) + 1

@@ -44,10 +44,10 @@ second, so the last counts a node published may miss its last drops: every node'
 count per topic is at most what was injected there (a node drops foreign messages
 only), and the recorder's shows drops.
 
-Runs are short (0.5 s of sim time, 5001 steps, stale stamps from step 2000 on): one
-clean reference run per module and four injected runs (an explicit flood of every
-malformed variant at the expected stamps, then three drawn plans), derandomized, no
-shrinking (each example is a graph run).
+Runs are short (0.5 s of sim time, 5001 steps, stale stamps from step 2000 on): the
+clean reference is the first 0.5 s of the session's recorded run, and four injected
+runs (an explicit flood of every malformed variant at the expected stamps, then three
+drawn plans), derandomized, no shrinking (each example is a graph run).
 """
 
 import dataclasses
@@ -70,7 +70,6 @@ import pytest
 import rclpy
 from rclpy.context import Context
 from rclpy.serialization import serialize_message
-from run_helpers import record
 import yaml
 
 from flexjoint_ros.bag import cdr, reader
@@ -118,6 +117,12 @@ def _messages(bag, topic: str) -> list:
     return [(int(raw.log_time_ns[i]), bytes(raw.message(i))) for i in order]
 
 
+def _clean_messages(clean, topic: str) -> list:
+    """Return :func:`_messages` of the clean bag up to this module's last step."""
+    return [(stamp, data) for stamp, data in _messages(clean, topic)
+            if stamp < N_STEPS * DT_NS]
+
+
 def _expected_stamps(topic: str) -> list:
     every = 10 if topic == injector.CLOCK_TOPIC else 1
     return [k * DT_NS for k in range(0, N_STEPS, every)]
@@ -127,7 +132,7 @@ def bag_problems(clean, bag) -> list:
     """Return every difference of ``bag`` from ``clean`` on the stepped topics, as lines."""
     problems = []
     for topic in RECORDED_STEPPED:
-        ours, theirs = _messages(bag, topic), _messages(clean, topic)
+        ours, theirs = _messages(bag, topic), _clean_messages(clean, topic)
         stamps = [s for s, _ in ours]
         expected = _expected_stamps(topic)
         if stamps != expected:
@@ -195,9 +200,14 @@ def describe(outcome, bag) -> str:
 
 
 @pytest.fixture(scope='module')
-def clean_bag(tmp_path_factory):
-    bag, _ = record(tmp_path_factory.mktemp('clean') / 'clean', DURATION_S)
-    return bag
+def clean_bag(recorded_bag):
+    """
+    Return the clean run: the session's 0.7 s bag (conftest.recorded_run).
+
+    Its first N_STEPS steps are a clean 0.5 s run's, message for message (the duration
+    sets only the number of steps): :func:`_clean_messages` reads only those.
+    """
+    return recorded_bag
 
 
 @pytest.fixture(scope='module')
@@ -205,7 +215,7 @@ def reference(clean_bag):
     """Return the clean run's bytes, {topic: {step: bytes}}: what ``repeat`` resends."""
     out = {}
     for topic in RECORDED_STEPPED:
-        messages = _messages(clean_bag, topic)
+        messages = _clean_messages(clean_bag, topic)
         assert [s for s, _ in messages] == _expected_stamps(topic), f'clean run: {topic}'
         out[topic] = {stamp // DT_NS: data for stamp, data in messages}
     return out

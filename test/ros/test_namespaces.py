@@ -28,6 +28,8 @@ from flexjoint_ros.tools.param_changes import parameter_changes
 from flexjoint_ros.tools.play import topic_names
 from flexjoint_ros.tools.replay import replay, write_replay_bag
 
+pytestmark = pytest.mark.graph
+
 REPO = Path(__file__).resolve().parents[2]
 ROBOTS = {'/robot1': 0.03, '/robot2': 0.04}   # namespace: sim seconds
 FIELDS = ('stamp_ns', 'state', 'measured_q_m', 'measured_qd_m', 'gamma_m', 'force', 'q_ref',

@@ -197,6 +197,7 @@ def retuned_bag(tmp_path_factory):
     return bag
 
 
+@pytest.mark.graph
 def test_replay_with_the_recorded_tuning_reproduces_a_retuned_run(retuned_bag):
     recorded = history_of(retuned_bag)
     result = replay(retuned_bag)
@@ -207,6 +208,7 @@ def test_replay_with_the_recorded_tuning_reproduces_a_retuned_run(retuned_bag):
     assert np.array_equal(f_hat, recorded.est_force)
 
 
+@pytest.mark.graph
 def test_the_change_is_recorded_with_the_step_it_applied_from(retuned_bag):
     changes = parameter_changes(retuned_bag)
     assert [(c['node'], c['parameters']) for c in changes] == [
@@ -224,6 +226,7 @@ def test_the_change_is_recorded_with_the_step_it_applied_from(retuned_bag):
     assert not np.array_equal(f_hat[k], recorded.est_force[k])
 
 
+@pytest.mark.graph
 def test_replay_json_the_table_and_the_summary_name_the_change(retuned_bag):
     result = replay(retuned_bag)
     assert result['tuning']['observer.a'] == 2000.0   # the start tuning (run_info)

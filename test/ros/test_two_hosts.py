@@ -31,6 +31,8 @@ from flexjoint_ros.ros import topics
 from flexjoint_ros.tools.bagdata import history_of, scenario_of
 from flexjoint_ros.tools.runner import free_domain_id
 
+pytestmark = pytest.mark.graph
+
 REPO = Path(__file__).resolve().parents[2]
 DURATION_S = 0.05
 N_STEPS = int(round(DURATION_S / 1e-4)) + 1

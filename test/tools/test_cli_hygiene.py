@@ -59,6 +59,7 @@ def test_a_failed_run_leaves_no_temporary_directory(tmp_path, monkeypatch):
     assert _leftover_run_dirs(tmp_path / 'bag') == []
 
 
+@pytest.mark.graph
 def test_ctrl_c_of_a_run_exits_130_and_says_so_in_one_line(tmp_path):
     bag = tmp_path / 'ctrl_c'
     code, stderr = interrupted_run(bag, signal.SIGINT, 0.05)

@@ -21,6 +21,8 @@ from flexjoint_ros.bag._mcap import IndexedMcap
 from flexjoint_ros.tools.bagdata import history_of
 from flexjoint_ros.tools.replay import replay
 
+pytestmark = pytest.mark.graph       # every test reads the interrupted run's bag
+
 PLANNED = 10001                      # steps of the 1 s run
 STOP_AT_S = 0.66                     # past first contact: every window holds samples
 EARLY = re.compile(r'bag ends early: using the 0\.000-(\d+\.\d{4}) s every topic holds '

@@ -2,7 +2,10 @@
 
 import re
 
+import pytest
 from run_helpers import record
+
+pytestmark = pytest.mark.graph
 
 LOG_TIME = re.compile(r'\[INFO\] \[(\d+\.\d+)\] \[plant_simulator\]: (all nodes ready|finished)')
 

@@ -91,6 +91,7 @@ sys.exit(main(sys.argv[1:]))
 """
 
 
+@pytest.mark.graph
 def test_a_node_refusing_at_start_ends_the_run_with_2_and_removes_its_empty_bag(tmp_path):
     bag = tmp_path / 'bag'
     scenario = scenario_with(tmp_path, extra=SHARED + '    expected_subscribers: [nonsense]\n')

@@ -1,8 +1,8 @@
 """
 ``flexjoint sweep`` on a bag recorded by the real graph: rows equal replay, files agree.
 
-The bag is made once for the module by ``flexjoint run --duration 0.7
---no-report`` through the node graph: first contact at 0.53 s, so every
+The bag is the session's (conftest.recorded_bag: ``flexjoint run --duration 0.7
+--no-report`` through the node graph): first contact at 0.53 s, so every
 window (entry, steady_cut, whole_cut) holds samples.
 """
 
@@ -22,14 +22,6 @@ from flexjoint_ros.tools.sweep import grid_points, parse_grid, sweep
 
 REPO = Path(__file__).resolve().parents[2]
 RTOL = 1e-12
-
-
-@pytest.fixture(scope='module')
-def recorded_bag(tmp_path_factory):
-    """Record 0.7 s of the paper scenario through the graph (the real runner)."""
-    from run_helpers import record
-    bag, _ = record(tmp_path_factory.mktemp('sweep_bag') / 'paper_0p7', 0.7)
-    return bag
 
 
 def cli(*args, timeout=180):
