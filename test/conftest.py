@@ -4,10 +4,20 @@ Shared fixtures: small recorded bags per test session, made by the real runner.
 Each graph run costs 10-15 s of wall time on 2 cores, so modules that need the same
 run (same scenario, duration and options) share one here instead of recording their
 own. The bags are read-only: a test that writes into a bag's directory copies it first.
+The in-process paper loop is shared the same way (:func:`paper_loop`).
 """
+
+import dataclasses
 
 import pytest
 from run_helpers import record
+
+RECORDED_S = 0.7            # sim time of recorded_run
+# The bags recorded through the graph for the session: a test
+# using one is marked ``graph`` here, so that none runs in make test-fast by mistake.
+GRAPH_FIXTURES = {'recorded_run', 'recorded_bag', 'short_recorded_run'}
+# The longest paper loop a core test needs (test_tracking's steady cut ends at 1.2 s).
+PAPER_LOOP_S = 1.2
 
 
 # -- soak: tests whose pass rests on a wall-clock margin (docs/decisions.md, "Flaky") -----
@@ -24,6 +34,10 @@ def pytest_configure(config):
 
 
 def pytest_collection_modifyitems(config, items):
+    """Mark ``graph`` every test that uses a recorded bag; keep soak tests for --soak only."""
+    for item in items:
+        if GRAPH_FIXTURES.intersection(getattr(item, 'fixturenames', ())):
+            item.add_marker(pytest.mark.graph)
     soak = config.getoption('--soak')
     keep = [item for item in items if (item.get_closest_marker('soak') is not None) == soak]
     dropped = [item for item in items if item not in keep]
@@ -35,11 +49,14 @@ def pytest_collection_modifyitems(config, items):
 @pytest.fixture(scope='session')
 def recorded_run(tmp_path_factory):
     """
-    Record 0.62 s of the paper scenario (first contact, 90 ms of cut) through the graph.
+    Record 0.7 s of the paper scenario through the graph: every window holds samples.
 
-    Return (bag, CompletedProcess of the run): the run's stdout holds the paper table.
+    First contact is at 0.53 s, steady_cut starts at 0.695 s. Return (bag,
+    CompletedProcess of the run): the run's stdout holds the paper table. test_graph,
+    test_report_and_replay, test_sweep and test_injection (its clean run is this bag's
+    first 0.5 s) share it.
     """
-    return record(tmp_path_factory.mktemp('recorded') / 'paper_short', 0.62)
+    return record(tmp_path_factory.mktemp('recorded') / 'paper_0p7', RECORDED_S)
 
 
 @pytest.fixture(scope='session')
@@ -52,6 +69,37 @@ def recorded_bag(recorded_run):
 def short_recorded_run(tmp_path_factory):
     """Record 0.3 s of the paper scenario (no cut yet); return (bag, CompletedProcess)."""
     return record(tmp_path_factory.mktemp('recorded_short') / 'short', 0.3)
+
+
+@pytest.fixture(scope='session')
+def paper_loop():
+    """
+    Return ``until(duration_s) -> (scenario, History)``: the paper loop cut to that length.
+
+    The loop is simulated once, to :data:`PAPER_LOOP_S` (about 4 s of CPU); a shorter run
+    is its first steps, since ``duration_s`` sets only the number of steps
+    (core/simulation.py; test_core_loop_prefix.py proves it on a short run).
+    """
+    from flexjoint_ros.core.scenario import load_scenario
+    from flexjoint_ros.core.simulation import simulate
+    from flexjoint_ros.core.timebase import ns_to_s, period_ns
+    history = simulate(load_scenario(overrides={'duration_s': PAPER_LOOP_S}))
+
+    def until(duration_s: float) -> tuple:
+        if duration_s > PAPER_LOOP_S:
+            raise ValueError(f'duration_s must be <= {PAPER_LOOP_S}, got {duration_s}')
+        scenario = load_scenario(overrides={'duration_s': duration_s})
+        # the step count of simulate(scenario)
+        dt_s = ns_to_s(period_ns(scenario.control_period_s))
+        return scenario, head(history, int(round(scenario.run_duration_s / dt_s)) + 1)
+    return until
+
+
+def head(history, n_steps: int):
+    """Return the first ``n_steps`` rows of every array of a History."""
+    return dataclasses.replace(history, **{
+        f.name: getattr(history, f.name)[:n_steps] for f in dataclasses.fields(history)
+        if getattr(history, f.name) is not None})
 
 
 @pytest.fixture
