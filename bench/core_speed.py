@@ -11,8 +11,8 @@ import pstats
 import sys
 import time
 
-from flexjoint_ros.core.scenario import load_scenario
 from flexjoint_ros.core.simulation import simulate
+from flexjoint_ros.param_files import load_scenario
 
 SIM_S = 2.0
 

@@ -20,8 +20,9 @@ import numpy as np
 
 from flexjoint_ros.core.metrics import tool_errors
 from flexjoint_ros.core.robot import RobotModel
-from flexjoint_ros.core.scenario import ENCODER_CASES, load_scenario
+from flexjoint_ros.core.scenario import ENCODER_CASES
 from flexjoint_ros.core.simulation import simulate
+from flexjoint_ros.param_files import load_scenario
 from flexjoint_ros.tools.analysis import windows_of
 
 MODES = ('none', 'estimated', 'truth')

@@ -24,8 +24,8 @@ import numpy as np
 
 from flexjoint_ros.core import metrics
 from flexjoint_ros.core.observer import ObserverParams
-from flexjoint_ros.core.scenario import load_scenario
 from flexjoint_ros.core.simulation import measure, observe_measurements, simulate
+from flexjoint_ros.param_files import load_scenario
 from flexjoint_ros.tools.analysis import windows_of
 
 # estimator label: observer parameters (the rest from config/observer.yaml's defaults)

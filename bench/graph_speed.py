@@ -466,7 +466,6 @@ def micro() -> dict:
     from flexjoint_ros.core.observer import HighGainObserver
     from flexjoint_ros.core.plant import elastic_torque, step as plant_step
     from flexjoint_ros.core.robot import RobotModel
-    from flexjoint_ros.core.scenario import load_scenario
     from flexjoint_ros.core.simulation import (
         initial_state_of_path,
         make_encoder,
@@ -474,6 +473,7 @@ def micro() -> dict:
         tool_point,
     )
     from flexjoint_ros.core.trajectory import joint_reference
+    from flexjoint_ros.param_files import load_scenario
     from flexjoint_ros.ros.convert import joint_state, read_joint_state, read_wrench, wrench
     from flexjoint_ros.ros.wire import JointStateCodec, stamp_ns, WrenchCodec
 

@@ -39,9 +39,9 @@ import numpy as np
 from flexjoint_ros.core import metrics, model_error, observer
 from flexjoint_ros.core.kalman import KALMAN_METHODS
 from flexjoint_ros.core.observer import ObserverParams
-from flexjoint_ros.core.scenario import load_scenario
 from flexjoint_ros.core.simulation import measure, observe_measurements, simulate
 from flexjoint_ros.core.timebase import ns_to_s, period_ns
+from flexjoint_ros.param_files import load_scenario
 from flexjoint_ros.tools.analysis import windows_of
 from flexjoint_ros.tools.model_error_plot import plot_model_error
 

@@ -21,7 +21,7 @@ from launch_ros.actions import Node
 
 from launch import LaunchDescription
 
-# the runner's order (flexjoint_ros.core.scenario.NODE_NAMES); the recorded topics are
+# the runner's order (flexjoint_ros.param_files.NODE_NAMES); the recorded topics are
 # relative, as the runner's (tools/runner.recorded_topics): the recorder resolves them
 NODES = ('plant_simulator', 'encoder_quantizer', 'axis_controller', 'process_force',
          'observer', 'bag_recorder')

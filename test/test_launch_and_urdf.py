@@ -15,7 +15,7 @@ import xml.etree.ElementTree as ET
 import pytest
 import yaml
 
-from flexjoint_ros.core.scenario import NODE_NAMES, parameter_files
+from flexjoint_ros.param_files import NODE_NAMES, parameter_files
 from flexjoint_ros.tools import runner
 
 REPO = Path(__file__).resolve().parents[1]

@@ -16,7 +16,7 @@ import sys
 import rclpy
 import rclpy.logging
 
-from ..core.scenario import flatten, read_parameter_file
+from ..param_files import flatten, read_parameter_file
 from .parameters import ParameterError
 
 # ROS arguments that take a value (rcl's arguments.c); the others are flags.

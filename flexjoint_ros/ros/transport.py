@@ -22,7 +22,7 @@ meet a plant that lives a few seconds (docs/results.md, bench/split_discovery.py
 import os
 from pathlib import Path
 
-from ..core.scenario import config_dir
+from ..param_files import config_dir
 
 PROFILE_NAME = 'fastdds_loopback.xml'
 SUBNET_PROFILE_NAME = 'fastdds_subnet.xml'

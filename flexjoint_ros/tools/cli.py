@@ -26,8 +26,8 @@ def _progress(step: int, n_steps: int, started=[None]) -> None:  # noqa: B006 - 
 
 def cmd_paper_table(args) -> int:
     """Simulate in process and print the paper table (and plots with --plots)."""
-    from ..core.scenario import load_scenario
     from ..core.simulation import simulate
+    from ..param_files import load_scenario
     from .analysis import format_table, paper_table
 
     overrides = {'duration_s': args.duration} if args.duration else {}
@@ -115,7 +115,7 @@ def cmd_report(args) -> int:
 
 def cmd_run(args) -> int:
     """Run the node graph, record the bag, print the table from the bag."""
-    from ..core.scenario import load_scenario
+    from ..param_files import load_scenario
     from .analysis import format_table, paper_table
     from .bagdata import history_of, scenario_of
     from .runner import run_graph, RunError

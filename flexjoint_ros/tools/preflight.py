@@ -14,7 +14,7 @@ import importlib
 from pathlib import Path
 import tempfile
 
-from ..core.scenario import NODE_NAMES
+from ..param_files import NODE_NAMES
 from ..ros.parameter_check import parameter_sources, refuse_unknown_parameters
 from ..ros.parameters import ParameterError
 

@@ -18,9 +18,10 @@ from ..bag.writer import BagWriter, typestore
 from ..core import metrics, model_error
 from ..core.observer import ObserverParams
 from ..core.robot import RobotParams
-from ..core.scenario import ENCODER_CASES, load_parameter_files, yaml_error_line
+from ..core.scenario import ENCODER_CASES
 from ..core.simulation import measure, observe_measurements
 from ..core.timebase import ns_to_s, period_ns
+from ..param_files import load_parameter_files, yaml_error_line
 from ..ros import topics
 from .analysis import windows_of
 from .bagdata import history_of, namespace_of, run_info, scenario_of, topic_of

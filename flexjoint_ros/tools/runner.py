@@ -22,7 +22,7 @@ import time
 import yaml
 
 from .. import __version__
-from ..core.scenario import NODE_NAMES, node_parameters, node_section, parameter_files
+from ..param_files import NODE_NAMES, node_parameters, node_section, parameter_files
 from ..ros import topics, transport
 from .preflight import check_run, NodeRefusedError, RefusedRunError
 

@@ -1,12 +1,16 @@
 """
-Importing every module of flexjoint_ros.core pulls in nothing but the standard library and numpy.
+The core imports nothing but the standard library, numpy and scipy, at any depth.
 
-The core is numpy only (docs/DESIGN layers): no ROS, message, bag or node package,
-and none of the package's own ROS layers. What "allowed" means is a short list
-(stdlib, numpy, scipy, yaml, flexjoint_ros.core), not a guess at what ROS modules
-are called; the probe is checked to flag a real ROS import.
+The core is numpy only (README layers): no ROS, message, bag or node package, none
+of the package's own ROS layers, and not the install layout (ament_index). What
+"allowed" means is a short list (stdlib, numpy, scipy, flexjoint_ros.core), not a
+guess at what ROS modules are called. Two checks: importing every core module in a
+fresh interpreter adds no other module to sys.modules, and the core's source has no
+import statement of another module anywhere, so an import inside a function (which
+the first check never runs) is caught too. Each check is shown to flag a real import.
 """
 
+import ast
 import json
 import os
 from pathlib import Path
@@ -29,7 +33,7 @@ for info in pkgutil.walk_packages(core.__path__, core.__name__ + '.'):
     names.append(info.name)
 for extra in {extra!r}:
     importlib.import_module(extra)
-ALLOWED = {{'numpy', 'scipy', 'yaml'}}
+ALLOWED = {{'numpy', 'scipy'}}
 import os, sysconfig
 STDLIB = sysconfig.get_path('stdlib') + os.sep   # not platstdlib: a venv's holds site-packages
 def allowed(name):
@@ -80,3 +84,81 @@ def test_the_probe_flags_a_real_ros_or_bag_import(extra):
     refused = _probe([extra])['refused']
     assert extra.split('.')[0] in {name.split('.')[0] for name in refused}
     assert all(not name.startswith('flexjoint_ros.core') for name in refused)
+
+
+# -- the source: every import statement, at any depth (a lazy import never runs above) ----------
+
+CORE = 'flexjoint_ros.core'
+ALLOWED_TOP = {'numpy', 'scipy'}
+
+
+def imported_modules(source: str, package: str = CORE) -> list:
+    """
+    Return (line, module) for every import in ``source``: statements and literal calls.
+
+    ``from X import y`` counts as ``X.y`` (``from .. import bag`` is ``flexjoint_ros.bag``);
+    ``importlib.import_module`` / ``__import__`` with anything but a string literal is
+    ``<dynamic>``, which no allow-list admits.
+    """
+    out = []
+    for node in ast.walk(ast.parse(source)):
+        if isinstance(node, ast.Import):
+            out += [(node.lineno, alias.name) for alias in node.names]
+        elif isinstance(node, ast.ImportFrom):
+            base = node.module or ''
+            if node.level:
+                parent = package.rsplit('.', node.level - 1)[0] if node.level > 1 else package
+                base = f'{parent}.{base}' if base else parent
+            out += [(node.lineno, base if alias.name == '*' else f'{base}.{alias.name}')
+                    for alias in node.names]
+        elif isinstance(node, ast.Call):
+            func = node.func
+            name = func.attr if isinstance(func, ast.Attribute) else getattr(func, 'id', '')
+            if name in ('import_module', '__import__'):
+                arg = node.args[0] if node.args else None
+                literal = isinstance(arg, ast.Constant) and isinstance(arg.value, str)
+                out.append((node.lineno, arg.value if literal else '<dynamic>'))
+    return out
+
+
+def allowed_module(name: str) -> bool:
+    top = name.split('.')[0]
+    return (top in sys.stdlib_module_names or top in ALLOWED_TOP
+            or name == CORE or name.startswith(CORE + '.'))
+
+
+def refused_imports(source: str) -> list:
+    return [(line, name) for line, name in imported_modules(source) if not allowed_module(name)]
+
+
+def test_core_source_imports_no_ros_at_any_depth():
+    refused = {}
+    for path in sorted((REPO / 'flexjoint_ros' / 'core').glob('*.py')):
+        found = refused_imports(path.read_text(encoding='utf-8'))
+        if found:
+            refused[path.name] = found
+    assert refused == {}
+
+
+@pytest.mark.parametrize('source, refused', [
+    ('def config_dir():\n'
+     '    from ament_index_python.packages import get_package_share_directory\n',
+     'ament_index_python.packages.get_package_share_directory'),
+    ('class A:\n    def f(self):\n        import rclpy\n', 'rclpy'),
+    ('from ..ros import wire\n', 'flexjoint_ros.ros.wire'),
+    ('from .. import bag\n', 'flexjoint_ros.bag'),
+    ('import yaml\n', 'yaml'),
+    ('import importlib\nimportlib.import_module("rclpy.node")\n', 'rclpy.node'),
+    ('name = "rclpy"\n__import__(name)\n', '<dynamic>'),
+])
+def test_the_source_scan_flags_a_lazy_or_relative_import(source, refused):
+    assert [name for _, name in refused_imports(source)] == [refused]
+
+
+def test_the_source_scan_admits_the_core_numpy_and_stdlib():
+    source = ('import math\nimport numpy as np\nimport scipy.linalg\n'
+              'from . import validation as check\nfrom .robot import RobotParams\n'
+              'def f():\n    from dataclasses import field\n')
+    assert imported_modules(source)[3:5] == [(4, 'flexjoint_ros.core.validation'),
+                                             (5, 'flexjoint_ros.core.robot.RobotParams')]
+    assert refused_imports(source) == []

@@ -17,9 +17,9 @@ from flexjoint_ros.core import linearization as lin
 from flexjoint_ros.core.correction import CorrectionParams, link_deflection
 from flexjoint_ros.core.metrics import tool_errors
 from flexjoint_ros.core.robot import jacobian_array, RobotModel
-from flexjoint_ros.core.scenario import load_scenario
 from flexjoint_ros.core.simulation import ClosedLoop, simulate
 from flexjoint_ros.core.trajectory import joint_reference_with_acceleration
+from flexjoint_ros.param_files import load_scenario
 from flexjoint_ros.tools.analysis import windows_of
 
 SCENARIO = load_scenario()

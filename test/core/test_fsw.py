@@ -12,9 +12,9 @@ import yaml
 from flexjoint_ros.core import metrics
 from flexjoint_ros.core.fsw import check_holdable, FswModel, FswParams, holding_torques
 from flexjoint_ros.core.robot import RobotParams
-from flexjoint_ros.core.scenario import load_parameter_files, load_scenario
 from flexjoint_ros.core.simulation import simulate
 from flexjoint_ros.core.trajectory import LinePath
+from flexjoint_ros.param_files import load_parameter_files, load_scenario
 
 REPO = Path(__file__).resolve().parents[2]
 SCENARIO = REPO / 'config' / 'scenario_fsw.yaml'

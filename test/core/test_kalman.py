@@ -31,8 +31,8 @@ from flexjoint_ros.core.robot import (
     jacobian_transpose_times,
     RobotModel,
 )
-from flexjoint_ros.core.scenario import load_scenario
 from flexjoint_ros.core.simulation import measure, observe_measurements, simulate
+from flexjoint_ros.param_files import load_scenario
 from flexjoint_ros.tools.analysis import windows_of
 
 SCENARIO = load_scenario()

@@ -24,9 +24,9 @@ import pytest
 from flexjoint_ros.core import model_error
 from flexjoint_ros.core.kalman import KalmanObserver, make_observer
 from flexjoint_ros.core.robot import inertia_array, jacobian_array, RobotModel, RobotParams
-from flexjoint_ros.core.scenario import load_scenario
 from flexjoint_ros.core.simulation import measure, observe_measurements, simulate
 from flexjoint_ros.core.timebase import ns_to_s, period_ns
+from flexjoint_ros.param_files import load_scenario
 from flexjoint_ros.tools.analysis import windows_of
 
 TRUE = RobotParams()

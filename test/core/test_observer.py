@@ -33,8 +33,8 @@ from flexjoint_ros.core.robot import (
     link_acceleration,
     RobotModel,
 )
-from flexjoint_ros.core.scenario import load_scenario
 from flexjoint_ros.core.simulation import observe, simulate
+from flexjoint_ros.param_files import load_scenario
 
 SCENARIO = load_scenario()
 MODEL = RobotModel(SCENARIO.robot)

@@ -15,9 +15,9 @@ from flexjoint_ros.core import metrics
 from flexjoint_ros.core.observer import HighGainObserver, ObserverParams
 from flexjoint_ros.core.observer_batch import BatchObserver, observe_batch, observe_batch_metrics
 from flexjoint_ros.core.robot import RobotModel
-from flexjoint_ros.core.scenario import load_scenario
 from flexjoint_ros.core.simulation import observe_measurements, simulate
 from flexjoint_ros.core.timebase import ns_to_s, period_ns
+from flexjoint_ros.param_files import load_scenario
 from flexjoint_ros.tools.analysis import windows_of
 
 RTOL = 1e-12

@@ -12,8 +12,8 @@ import pytest
 
 from flexjoint_ros.core import metrics
 from flexjoint_ros.core.robot import jacobian_array, RobotModel
-from flexjoint_ros.core.scenario import load_scenario
 from flexjoint_ros.core.simulation import simulate
+from flexjoint_ros.param_files import load_scenario
 
 
 @pytest.fixture(scope='module')

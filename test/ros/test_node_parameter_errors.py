@@ -14,7 +14,7 @@ from conftest import node_cli_args, REPO
 import pytest
 from run_helpers import leased_domain_id
 
-from flexjoint_ros.core.scenario import parameter_files
+from flexjoint_ros.param_files import parameter_files
 
 DOMAIN_ID = str(leased_domain_id())
 EXIT_TIMEOUT_S = 20.0

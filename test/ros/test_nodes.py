@@ -36,7 +36,6 @@ from flexjoint_ros.core.milling import MillingModel
 from flexjoint_ros.core.observer import HighGainObserver
 from flexjoint_ros.core.plant import elastic_torque, step as plant_step
 from flexjoint_ros.core.robot import inverse_kinematics, jacobian, RobotModel
-from flexjoint_ros.core.scenario import load_scenario
 from flexjoint_ros.core.simulation import initial_state_of_path, simulate, tool_point
 from flexjoint_ros.core.timebase import ns_to_s, period_ns
 from flexjoint_ros.core.trajectory import joint_reference
@@ -45,6 +44,7 @@ from flexjoint_ros.nodes.encoder_quantizer import EncoderQuantizerNode
 from flexjoint_ros.nodes.observer import ObserverNode
 from flexjoint_ros.nodes.plant_simulator import PlantSimulatorNode
 from flexjoint_ros.nodes.process_force import ProcessForceNode
+from flexjoint_ros.param_files import load_scenario
 from flexjoint_ros.ros import qos, topics, transport
 from flexjoint_ros.ros.convert import joint_state, stamp_to_ns, wrench
 

@@ -30,9 +30,10 @@ from flexjoint_ros.core.milling import MillingParams, Workpiece
 from flexjoint_ros.core.node_settings import check_setting, NodeSettings
 from flexjoint_ros.core.observer import ObserverParams
 from flexjoint_ros.core.robot import RobotParams
-from flexjoint_ros.core.scenario import NODE_NAMES, Scenario
+from flexjoint_ros.core.scenario import Scenario
 from flexjoint_ros.core.timeouts import PlantTimeouts
 from flexjoint_ros.core.trajectory import LinePath
+from flexjoint_ros.param_files import NODE_NAMES
 from flexjoint_ros.ros.parameters import ParameterError
 
 GROUPS = {'robot': RobotParams, 'observer': ObserverParams, 'controller': ControllerParams,

@@ -29,11 +29,11 @@ from std_msgs.msg import String
 import yaml
 
 from flexjoint_ros.core.observer import ObserverParams
-from flexjoint_ros.core.scenario import load_scenario
 from flexjoint_ros.core.simulation import observe_measurements, simulate
 from flexjoint_ros.nodes.axis_controller import AxisControllerNode
 from flexjoint_ros.nodes.observer import ObserverNode
 from flexjoint_ros.nodes.process_force import ProcessForceNode
+from flexjoint_ros.param_files import load_scenario
 from flexjoint_ros.ros import qos, topics
 from flexjoint_ros.ros.convert import joint_state, stamp_to_ns
 from flexjoint_ros.tools.analysis import format_table, paper_table

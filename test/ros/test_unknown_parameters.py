@@ -11,7 +11,7 @@ import importlib
 from conftest import node_cli_args, parameter_files
 import pytest
 
-from flexjoint_ros.core.scenario import load_parameter_files, NODE_NAMES
+from flexjoint_ros.param_files import load_parameter_files, NODE_NAMES
 from flexjoint_ros.ros.parameter_check import refuse_unknown_parameters, section_scope
 from flexjoint_ros.ros.parameters import ParameterError
 

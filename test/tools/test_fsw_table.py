@@ -48,8 +48,8 @@ def test_fsw_paper_table_json_has_the_weld_windows():
 def test_the_weld_figure_keeps_its_legends_off_the_data():
     from flexjoint_ros.core import metrics
     from flexjoint_ros.core.robot import RobotModel
-    from flexjoint_ros.core.scenario import load_scenario
     from flexjoint_ros.core.simulation import simulate
+    from flexjoint_ros.param_files import load_scenario
     from flexjoint_ros.tools import plots
     from flexjoint_ros.tools.analysis import case_estimates, windows_of
 
@@ -76,8 +76,8 @@ def test_the_weld_figure_keeps_its_legends_off_the_data():
 
 def test_the_weld_tool_path_zooms_on_the_seam_and_names_the_poses_apart():
     from flexjoint_ros.core.robot import forward_kinematics_array, RobotModel
-    from flexjoint_ros.core.scenario import load_scenario
     from flexjoint_ros.core.simulation import simulate
+    from flexjoint_ros.param_files import load_scenario
     from flexjoint_ros.tools import plots
     from flexjoint_ros.tools.analysis import windows_of
 
@@ -105,8 +105,8 @@ def test_the_weld_tool_path_zooms_on_the_seam_and_names_the_poses_apart():
 
 def test_the_weld_figures_name_their_shading_and_compare_cases_on_one_symlog_scale(
         tmp_path, kept_figures):
-    from flexjoint_ros.core.scenario import load_scenario
     from flexjoint_ros.core.simulation import simulate
+    from flexjoint_ros.param_files import load_scenario
     from flexjoint_ros.tools import plots
     from flexjoint_ros.tools.analysis import case_estimates, windows_of
 

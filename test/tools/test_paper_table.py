@@ -7,8 +7,8 @@ import sys
 import numpy as np
 import pytest
 
-from flexjoint_ros.core.scenario import load_scenario
 from flexjoint_ros.core.simulation import simulate
+from flexjoint_ros.param_files import load_scenario
 from flexjoint_ros.tools.analysis import CASES, paper_table
 
 METRICS = ('q_err_max_rad', 'q_err_rms_rad', 'qd_err_max_rad_s', 'qd_err_rms_rad_s',

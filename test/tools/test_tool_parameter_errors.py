@@ -113,7 +113,7 @@ def test_an_exponent_without_a_dot_is_a_number_as_in_the_readme():
         'observer.kalman_force_rate_psd_n2_s3': 3e5, 'observer.method': 'kalman'}
 
 
-# -- a refused value names its group and its file (core/scenario.load_scenario) --------------
+# -- a refused value names its group and its file (param_files.load_scenario) ----------------
 
 def _node_file(tmp_path: Path, node: str, body: str) -> Path:
     path = tmp_path / f'{node}_extra.yaml'
@@ -123,7 +123,7 @@ def _node_file(tmp_path: Path, node: str, body: str) -> Path:
 
 @pytest.mark.parametrize('group', ['fsw', 'milling', 'path', 'observer', 'controller'])
 def test_a_refused_group_value_names_the_group_field_and_the_file(tmp_path, group):
-    from flexjoint_ros.core.scenario import load_scenario
+    from flexjoint_ros.param_files import load_scenario
     scenario, extra = None, ()
     if group == 'fsw':
         text = (CONFIG / 'scenario_fsw.yaml').read_text(encoding='utf-8')
