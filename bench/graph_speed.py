@@ -462,6 +462,7 @@ def micro() -> dict:
     from sensor_msgs.msg import JointState
 
     from flexjoint_ros.bag.cdr import decode_joint_state, decode_wrench_stamped
+    from flexjoint_ros.codec import stamp_ns
     from flexjoint_ros.core.controller import CascadeController, gains_from_bandwidths
     from flexjoint_ros.core.observer import HighGainObserver
     from flexjoint_ros.core.plant import elastic_torque, step as plant_step
@@ -475,7 +476,7 @@ def micro() -> dict:
     from flexjoint_ros.core.trajectory import joint_reference
     from flexjoint_ros.param_files import load_scenario
     from flexjoint_ros.ros.convert import joint_state, read_joint_state, read_wrench, wrench
-    from flexjoint_ros.ros.wire import JointStateCodec, stamp_ns, WrenchCodec
+    from flexjoint_ros.ros.wire import JointStateCodec, WrenchCodec
 
     sc = load_scenario()
     model = RobotModel(sc.robot)
@@ -504,7 +505,7 @@ def micro() -> dict:
         'deserialize JointState': lambda: deserialize_message(js_bytes, JointState),
         'serialize WrenchStamped': lambda: serialize_message(ws),
         'deserialize WrenchStamped': lambda: deserialize_message(ws_bytes, WrenchStamped),
-        'recorder: wire.stamp_ns of raw bytes': lambda: stamp_ns(js_bytes),
+        'recorder: codec.stamp_ns of raw bytes': lambda: stamp_ns(js_bytes),
         'plant: core.plant.step (RK4)':
             lambda: plant_step(model, x, gamma, (1.0, 2.0), 1e-4, sc.plant_substeps),
         'plant: elastic_torque': lambda: elastic_torque(model, x),

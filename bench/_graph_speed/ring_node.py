@@ -49,10 +49,10 @@ from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 
+from flexjoint_ros.codec import stamp_ns as raw_stamp_ns
 from flexjoint_ros.ros import qos, topics
 from flexjoint_ros.ros.lockstep import Readiness
 from flexjoint_ros.ros.spin import make_executor
-from flexjoint_ros.ros.wire import stamp_ns as raw_stamp_ns
 
 ROLES = ('plant', 'encoder', 'controller', 'force', 'observer', 'recorder')
 NAMES = ['joint1', 'joint2']

@@ -1,12 +1,12 @@
 """
-CDR for the bag reader: rosbags' deserializer for the general path, wire's layouts for numpy.
+CDR for the bag reader: rosbags' deserializer for the general path, codec layouts for numpy.
 
 No CDR is parsed by hand here. A message is decoded by rosbags' ROS 2 Jazzy typestore
 (its generated deserializer, called through ``get_msgdef``, so that the trailing bytes
 rclpy may leave after a message are ignored as rclpy and Fast DDS ignore them; rosbags'
 ``deserialize_cdr`` refuses more than 3). Where the values sit in the bytes (the
-:class:`~flexjoint_ros.ros.wire.Layout` the reader's batch decode uses) and the stamp come
-from :mod:`flexjoint_ros.ros.wire`, the one hand-written description of the format.
+:class:`~flexjoint_ros.codec.Layout` the reader's batch decode uses) and the stamp come
+from :mod:`flexjoint_ros.codec`, the one hand-written description of the format.
 
 Only little-endian plain CDR (encapsulation ``00 01``) is read, as ROS 2 writes it.
 """
@@ -15,7 +15,7 @@ import dataclasses
 import struct
 from typing import NamedTuple
 
-from ..ros.wire import (
+from ..codec import (
     ENCAPSULATION_SIZE,
     joint_state_layout as _joint_state_layout,
     Layout,

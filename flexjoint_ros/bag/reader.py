@@ -4,7 +4,7 @@ Reading rosbag2/MCAP bags into numpy arrays, fast.
 A topic's messages come out of the MCAP indexes as one byte array (see ``_mcap``); the
 messages that share a byte layout (for a run: all of them) are then decoded at once by
 numpy views at the offsets of the first one's layout (:mod:`flexjoint_ros.bag.cdr`:
-decoded by rosbags, laid out by :mod:`flexjoint_ros.ros.wire`). Messages whose layout
+decoded by rosbags, laid out by :mod:`flexjoint_ros.codec`). Messages whose layout
 differs fall back to the per-message decoder (rosbags). Results are in log-time order
 (stable, so equal log times keep their recorded order).
 
@@ -23,7 +23,7 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from ..ros.wire import stamps_ns
+from ..codec import stamps_ns
 from . import _mcap, cdr
 from .errors import BagError
 

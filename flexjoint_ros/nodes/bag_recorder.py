@@ -56,16 +56,16 @@ import yaml
 
 from ..bag import BagError, BagWriter
 from ..bag.writer import log_time_source
+from ..codec import MessageError, stamp_ns
 from ..core.timebase import period_ns
 from ..ros import qos, topics
-from ..ros.convert import MessageError
 from ..ros.diagnostics import DropCounter
 from ..ros.lockstep import FOREIGN, MALFORMED, NEXT, OFF_PERIOD, PAST, Readiness, REPEAT, StepGate
 from ..ros.parameter_check import arguments_of, init_process, refuse_unknown_parameters
 from ..ros.parameters import declare_scenario_field, declare_setting, ParameterError
 from ..ros.spin import make_executor, spin_for, StopSignals
 from ..ros.topics import JOINT_STATE_TYPE, WRENCH_TYPE
-from ..ros.wire import JointStateCodec, stamp_ns, WrenchCodec
+from ..ros.wire import JointStateCodec, WrenchCodec
 
 NODE_NAME = 'bag_recorder'
 CLOCK_TYPE = 'rosgraph_msgs/msg/Clock'

@@ -7,10 +7,10 @@ publishes (STYLE.md).
 
 from rclpy.node import Node
 
+from ..codec import MessageError
 from ..core.robot import RobotParams
 from ..core.timebase import ns_to_s, period_ns
 from ..ros import lockstep, qos, topics
-from ..ros.convert import MessageError
 from ..ros.diagnostics import DropCounter
 from ..ros.lockstep import StepGate
 from ..ros.parameters import (

@@ -51,11 +51,11 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 
 from ..bag import reader
+from ..codec import stamp_ns as cdr_stamp_ns  # the header stamp of serialized bytes
 from ..core.timebase import ns_to_s
 from ..ros import qos, topics
 from ..ros.convert import ns_to_stamp
 from ..ros.spin import make_executor
-from ..ros.wire import stamp_ns as cdr_stamp_ns  # the header stamp of serialized bytes
 
 # relative names (ros/topics.py): the bag's namespace applies when reading, the player's
 # when publishing

@@ -17,6 +17,7 @@ from bag_helpers import (
     WRENCH_STAMPED,
     wrench_stamped,
 )
+from import_helpers import imported_modules, package_imports
 from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
 import numpy as np
@@ -244,6 +245,20 @@ def test_the_bag_package_imports_no_rclpy():
     result = subprocess.run([sys.executable, '-c', code], cwd=REPO, capture_output=True,
                             text=True, timeout=60)
     assert result.returncode == 0, result.stdout + result.stderr
+
+
+def test_the_bag_package_imports_nothing_from_ros_at_any_depth():
+    # bag/ sits below the recorder node and the tools, beside ros/: the CDR layouts it
+    # shares with the graph's codecs come from flexjoint_ros.codec, not from ros/wire
+    def from_ros(imports):
+        return [(line, name) for line, name in imports
+                if name.startswith(('flexjoint_ros.ros', 'flexjoint_ros.nodes', 'rclpy'))]
+
+    lazy = imported_modules('def f():\n    from ..ros.wire import stamps_ns\n',
+                            'flexjoint_ros.bag')
+    assert from_ros(lazy) == [(2, 'flexjoint_ros.ros.wire.stamps_ns')]
+    found = package_imports(REPO / 'flexjoint_ros' / 'bag', 'flexjoint_ros.bag')
+    assert {file: from_ros(imports) for file, imports in found.items() if from_ros(imports)} == {}
 
 
 def _rosbags_reference(src: Path, path: Path) -> None:

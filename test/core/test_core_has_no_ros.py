@@ -10,13 +10,13 @@ import statement of another module anywhere, so an import inside a function (whi
 the first check never runs) is caught too. Each check is shown to flag a real import.
 """
 
-import ast
 import json
 import os
 from pathlib import Path
 import subprocess
 import sys
 
+from import_helpers import imported_modules, package_imports
 import pytest
 
 REPO = Path(__file__).resolve().parents[2]
@@ -92,35 +92,6 @@ CORE = 'flexjoint_ros.core'
 ALLOWED_TOP = {'numpy', 'scipy'}
 
 
-def imported_modules(source: str, package: str = CORE) -> list:
-    """
-    Return (line, module) for every import in ``source``: statements and literal calls.
-
-    ``from X import y`` counts as ``X.y`` (``from .. import bag`` is ``flexjoint_ros.bag``);
-    ``importlib.import_module`` / ``__import__`` with anything but a string literal is
-    ``<dynamic>``, which no allow-list admits.
-    """
-    out = []
-    for node in ast.walk(ast.parse(source)):
-        if isinstance(node, ast.Import):
-            out += [(node.lineno, alias.name) for alias in node.names]
-        elif isinstance(node, ast.ImportFrom):
-            base = node.module or ''
-            if node.level:
-                parent = package.rsplit('.', node.level - 1)[0] if node.level > 1 else package
-                base = f'{parent}.{base}' if base else parent
-            out += [(node.lineno, base if alias.name == '*' else f'{base}.{alias.name}')
-                    for alias in node.names]
-        elif isinstance(node, ast.Call):
-            func = node.func
-            name = func.attr if isinstance(func, ast.Attribute) else getattr(func, 'id', '')
-            if name in ('import_module', '__import__'):
-                arg = node.args[0] if node.args else None
-                literal = isinstance(arg, ast.Constant) and isinstance(arg.value, str)
-                out.append((node.lineno, arg.value if literal else '<dynamic>'))
-    return out
-
-
 def allowed_module(name: str) -> bool:
     top = name.split('.')[0]
     return (top in sys.stdlib_module_names or top in ALLOWED_TOP
@@ -128,16 +99,15 @@ def allowed_module(name: str) -> bool:
 
 
 def refused_imports(source: str) -> list:
-    return [(line, name) for line, name in imported_modules(source) if not allowed_module(name)]
+    return [(line, name) for line, name in imported_modules(source, CORE)
+            if not allowed_module(name)]
 
 
 def test_core_source_imports_no_ros_at_any_depth():
-    refused = {}
-    for path in sorted((REPO / 'flexjoint_ros' / 'core').glob('*.py')):
-        found = refused_imports(path.read_text(encoding='utf-8'))
-        if found:
-            refused[path.name] = found
-    assert refused == {}
+    found = package_imports(REPO / 'flexjoint_ros' / 'core', CORE)
+    refused = {file: [(line, name) for line, name in imports if not allowed_module(name)]
+               for file, imports in found.items()}
+    assert {file: names for file, names in refused.items() if names} == {}
 
 
 @pytest.mark.parametrize('source, refused', [
@@ -159,6 +129,6 @@ def test_the_source_scan_admits_the_core_numpy_and_stdlib():
     source = ('import math\nimport numpy as np\nimport scipy.linalg\n'
               'from . import validation as check\nfrom .robot import RobotParams\n'
               'def f():\n    from dataclasses import field\n')
-    assert imported_modules(source)[3:5] == [(4, 'flexjoint_ros.core.validation'),
+    assert imported_modules(source, CORE)[3:5] == [(4, 'flexjoint_ros.core.validation'),
                                              (5, 'flexjoint_ros.core.robot.RobotParams')]
     assert refused_imports(source) == []

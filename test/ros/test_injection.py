@@ -74,8 +74,8 @@ from run_helpers import record
 import yaml
 
 from flexjoint_ros.bag import cdr, reader
+from flexjoint_ros.codec import MessageError
 from flexjoint_ros.ros import topics
-from flexjoint_ros.ros.convert import MessageError
 from flexjoint_ros.ros.wire import JointStateCodec, WrenchCodec
 from flexjoint_ros.tools import runner
 

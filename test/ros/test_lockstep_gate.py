@@ -233,7 +233,7 @@ def test_diagnostics_stay_bounded_under_a_flood(make_node, probe, executor, floo
 
 def test_a_non_finite_torque_marks_a_wrench_as_not_the_graphs():
     """An injected wrench with a finite force and a NaN torque was taken as the force."""
-    from flexjoint_ros.ros.convert import MessageError
+    from flexjoint_ros.codec import MessageError
     from flexjoint_ros.ros.wire import WrenchCodec
     codec = WrenchCodec('tool0')
     good = codec.encode(DT_NS, (1.0, 2.0))

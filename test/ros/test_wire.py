@@ -8,7 +8,8 @@ import pytest
 from rclpy.serialization import deserialize_message, serialize_message
 from sensor_msgs.msg import JointState
 
-from flexjoint_ros.ros.convert import joint_state, MessageError, wrench
+from flexjoint_ros.codec import MessageError
+from flexjoint_ros.ros.convert import joint_state, wrench
 from flexjoint_ros.ros.wire import JointStateCodec, WrenchCodec
 
 NAMES = ('joint1', 'joint2')
@@ -95,16 +96,17 @@ def test_truncated_and_foreign_bytes_are_refused():
         WrenchCodec(FRAME).decode(serialize_message(other))
 
 
-def test_ros_imports_no_bag_and_wire_no_rclpy():
-    # ros/ sits below the bag package's users, and bag/ uses wire: one-way, no rclpy in wire.
+def test_ros_imports_no_bag_and_codec_no_rclpy():
+    # ros/ sits below the bag package's users, and bag/ uses the codec: no rclpy in codec.
     import subprocess
     import sys
 
-    code = ('import sys, flexjoint_ros.ros.wire; '
+    code = ('import sys, flexjoint_ros.codec; '
             "assert not [m for m in sys.modules if m.split('.')[0] in "
-            "('rclpy', 'sensor_msgs', 'geometry_msgs')], 'wire imports rclpy'; "
-            'import flexjoint_ros.ros.convert, flexjoint_ros.ros.lockstep, '
-            'flexjoint_ros.ros.parameters, flexjoint_ros.ros.diagnostics, '
+            "('rclpy', 'sensor_msgs', 'geometry_msgs')], 'codec imports rclpy'; "
+            'import flexjoint_ros.ros.wire, flexjoint_ros.ros.convert, '
+            'flexjoint_ros.ros.lockstep, flexjoint_ros.ros.parameters, '
+            'flexjoint_ros.ros.diagnostics, '
             'flexjoint_ros.ros.spin, flexjoint_ros.ros.param_log; '
             "bad = [m for m in sys.modules if m.startswith('flexjoint_ros.bag')]; "
             'print(bad); sys.exit(1 if bad else 0)')
