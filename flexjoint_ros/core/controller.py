@@ -21,7 +21,7 @@ Both loops are discrete at the control period (integrators by backward Euler);
 the test measures the bandwidths from simulated responses.
 """
 
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 
 from . import validation as check
 
@@ -43,7 +43,7 @@ def position_loop_gains(omega_1: float, omega_01: float, gear_ratio: float) -> t
 
 
 @dataclass(frozen=True)
-class ControllerParams:
+class ControllerParams(check.ParameterGroup):
     """Bandwidth targets of both loops per axis; each field is a ROS parameter."""
 
     velocity_bandwidth_rad_s: tuple = check.param(
@@ -66,12 +66,6 @@ class ControllerParams:
                     'position_bandwidth_rad_s must be below velocity_bandwidth_rad_s '
                     f'(axis {axis + 1}: {w1[axis]} >= {w0[axis]})')
         return self
-
-    @classmethod
-    def from_dict(cls, values: dict) -> 'ControllerParams':
-        names = {f.name for f in fields(cls)}
-        return cls(**{k: tuple(float(x) for x in v) for k, v in values.items()
-                      if k in names}).validate()
 
 
 @dataclass(frozen=True)

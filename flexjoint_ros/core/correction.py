@@ -29,7 +29,7 @@ factor that ramps over ``blend_s`` (0 -> 1 when a correction is switched on,
 moves by at most offset * dt / blend_s per step instead of jumping.
 """
 
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 import math
 
 from . import validation as check
@@ -43,7 +43,7 @@ _RATE_STEP_S = 1e-5
 
 
 @dataclass(frozen=True)
-class CorrectionParams:
+class CorrectionParams(check.ParameterGroup):
     """The tool-path correction of the axis controller; each field is a ROS parameter."""
 
     mode: str = check.param('none', 'tool-path correction: none (the paper loop) | estimated '
@@ -70,16 +70,6 @@ class CorrectionParams:
             raise ValueError(f'inverse_dynamics must be true or false, got '
                              f'{self.inverse_dynamics!r}')
         return self
-
-    @classmethod
-    def from_dict(cls, values: dict) -> 'CorrectionParams':
-        names = {f.name for f in fields(cls)}
-        kwargs = {k: v for k, v in values.items() if k in names}
-        for key in ('force_filter_rad_s', 'blend_s', 'force_limit_n'):
-            if key in kwargs and isinstance(kwargs[key], (int, float)) \
-                    and not isinstance(kwargs[key], bool):
-                kwargs[key] = float(kwargs[key])
-        return cls(**kwargs).validate()
 
     @property
     def needs_force(self) -> bool:

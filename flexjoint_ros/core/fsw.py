@@ -37,7 +37,7 @@ F_a cos(tilt) acts out of the plane (the axis the model does not have) and is
 what the paper's cell measures with its force sensor.
 """
 
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 import math
 
 from . import validation as check
@@ -66,7 +66,7 @@ MATERIALS = {
 
 
 @dataclass(frozen=True)
-class FswParams:
+class FswParams(check.ParameterGroup):
     """One FSW seam's process and tool; each field is a ROS parameter ``fsw.*``."""
 
     material: str = check.param('aa6061', 'workpiece material: aa6061 | aa2024 | aa1050 '
@@ -143,11 +143,6 @@ class FswParams:
                              f'({length})')
         check.scalar('command_limit_v', self.command_limit_v, positive=True)
         return self
-
-    @classmethod
-    def from_dict(cls, values: dict) -> 'FswParams':
-        names = {f.name for f in fields(cls)}
-        return cls(**{k: v for k, v in values.items() if k in names}).validate()
 
 
 def smoothstep(tau: float) -> float:

@@ -21,7 +21,7 @@ tool circle inside the stock and in front of the tool (0 <= phi <= pi, where h
 (docs/paper_corrections.md).
 """
 
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 import math
 
 from . import validation as check
@@ -31,7 +31,7 @@ MATERIAL_SIDES = ('left', 'right')
 
 
 @dataclass(frozen=True)
-class MillingParams:
+class MillingParams(check.ParameterGroup):
     """Table 2 machining conditions; each field is a ROS parameter of process_force."""
 
     tool_radius_m: float = check.param(0.010, 'R_t: tool radius (Table 2: 20 mm diameter)', 'm',
@@ -61,14 +61,9 @@ class MillingParams:
         check.choice('spindle_direction', self.spindle_direction, SPINDLE_DIRECTIONS)
         return self
 
-    @classmethod
-    def from_dict(cls, values: dict) -> 'MillingParams':
-        names = {f.name for f in fields(cls)}
-        return cls(**{k: v for k, v in values.items() if k in names}).validate()
-
 
 @dataclass(frozen=True)
-class Workpiece:
+class Workpiece(check.ParameterGroup):
     """
     Stock as a rectangle in the coordinates of the tool line.
 
@@ -104,13 +99,6 @@ class Workpiece:
         check.scalar('stock_depth_m', self.stock_depth_m, positive=True)
         check.choice('material_side', self.material_side, MATERIAL_SIDES)
         return self
-
-    @classmethod
-    def from_dict(cls, values: dict) -> 'Workpiece':
-        names = {f.name for f in fields(cls)}
-        kwargs = {k: (tuple(float(x) for x in v) if isinstance(v, (list, tuple)) else v)
-                  for k, v in values.items() if k in names}
-        return cls(**kwargs).validate()
 
     def side_normal(self) -> tuple:
         """Return the unit vector from the tool line toward the material."""
@@ -206,4 +194,3 @@ class MillingModel:
         f_normal = scale * (kr * p_int - q_int)
         return (f_feed * self.e_f[0] + f_normal * self.e_n[0],
                 f_feed * self.e_f[1] + f_normal * self.e_n[1])
-

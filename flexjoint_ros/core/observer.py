@@ -29,7 +29,7 @@ follow it (motor position interpolated by a cubic Hermite through the two
 samples and their speeds, the speed linearly), never a held measurement.
 """
 
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 import math
 from typing import NamedTuple
 
@@ -50,7 +50,7 @@ METHODS = ('hgo', 'kalman', 'ekf')
 
 
 @dataclass(frozen=True)
-class ObserverParams:
+class ObserverParams(check.ParameterGroup):
     """
     Observer tuning (paper names) and bounds of eq. 34; each field is a ROS parameter.
 
@@ -121,11 +121,6 @@ class ObserverParams:
         check.scalar('kalman_speed_noise_rad_s', self.kalman_speed_noise_rad_s,
                      nonnegative=True)
         return self
-
-    @classmethod
-    def from_dict(cls, values: dict) -> 'ObserverParams':
-        names = {f.name for f in fields(cls)}
-        return cls(**{k: v for k, v in values.items() if k in names}).validate()
 
     def gains(self) -> tuple:
         """Gamma_G L of eqs. 30 and 35: (G L1, G^2 L2, G^3 L3, G^4 L4), all poles at -G a."""
@@ -401,4 +396,3 @@ def _measurement_at(point, qa1, qa2, va1, va2, qb1, qb2, vb1, vb2) -> tuple:
     q1, v1 = measurement(tau, weights, qa1, va1, qb1, vb1)
     q2, v2 = measurement(tau, weights, qa2, va2, qb2, vb2)
     return (q1, q2), (v1, v2)
-

@@ -15,7 +15,7 @@ Hot-path functions take and return plain floats (scalar math is several times
 faster than numpy on 2x2 arrays); ``*_array`` variants are for whole histories.
 """
 
-from dataclasses import asdict, dataclass, fields
+from dataclasses import asdict, dataclass
 import math
 from typing import NamedTuple
 
@@ -25,7 +25,7 @@ from . import validation as check
 
 
 @dataclass(frozen=True)
-class RobotParams:
+class RobotParams(check.ParameterGroup):
     """
     Table 1 of the paper, with the two corrections of docs/paper_corrections.md.
 
@@ -80,21 +80,6 @@ class RobotParams:
         if self.link_inertia_kg_m2 is not None:
             check.pair('link_inertia_kg_m2', self.link_inertia_kg_m2, nonnegative=True)
         return self
-
-    @classmethod
-    def from_dict(cls, values: dict) -> 'RobotParams':
-        """Build from a parameter dict, ignoring keys that are not robot fields."""
-        names = {f.name for f in fields(cls)}
-        kwargs = {}
-        for key, value in values.items():
-            if key not in names:
-                continue
-            if isinstance(value, (list, tuple)):
-                value = tuple(float(v) for v in value)
-            if key == 'link_inertia_kg_m2' and value is not None and len(value) == 0:
-                value = None
-            kwargs[key] = value
-        return cls(**kwargs).validate()
 
     def to_dict(self) -> dict:
         """Return the fields as plain lists/floats (YAML and ROS parameter friendly)."""

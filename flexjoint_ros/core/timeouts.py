@@ -30,7 +30,7 @@ def check_timeout(name: str, value) -> float:
 
 
 @dataclass(frozen=True)
-class PlantTimeouts:
+class PlantTimeouts(check.ParameterGroup):
     """The plant's steady-clock waits, s (docs/interfaces.md, Time and lockstep)."""
 
     reply_timeout_s: float = check.param(
@@ -51,9 +51,3 @@ class PlantTimeouts:
         for f in fields(self):
             check_timeout(f.name, getattr(self, f.name))
         return self
-
-    @classmethod
-    def from_dict(cls, values: dict) -> 'PlantTimeouts':
-        """Build from a parameter dict, ignoring keys that are not timeouts."""
-        names = {f.name for f in fields(cls)}
-        return cls(**{k: v for k, v in values.items() if k in names}).validate()

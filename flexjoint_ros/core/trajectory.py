@@ -8,7 +8,7 @@ before and after. Joint references follow by inverse kinematics and
 qd_ref = J^-1 pd_ref.
 """
 
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 import math
 
 from . import validation as check
@@ -16,7 +16,7 @@ from .robot import inverse_kinematics, jacobian, jacobian_rate_times, RobotModel
 
 
 @dataclass(frozen=True)
-class LinePath:
+class LinePath(check.ParameterGroup):
     """Straight tool line; each field is a scenario parameter."""
 
     line_origin_m: tuple = check.param((0.45, -0.26), 'start of the tool line in base_link',
@@ -46,13 +46,6 @@ class LinePath:
             raise ValueError(f'length_m ({length}) is shorter than the two ramps cover '
                              f'(speed_m_s * ramp_s = {speed * ramp})')
         return self
-
-    @classmethod
-    def from_dict(cls, values: dict) -> 'LinePath':
-        names = {f.name for f in fields(cls)}
-        kwargs = {k: (tuple(float(x) for x in v) if isinstance(v, (list, tuple)) else v)
-                  for k, v in values.items() if k in names}
-        return cls(**kwargs).validate()
 
     @property
     def cruise_s(self) -> float:

@@ -1,5 +1,7 @@
 """Small argument checks that raise ValueError naming the argument."""
 
+from array import array
+from dataclasses import fields
 import math
 from typing import Sequence
 
@@ -89,3 +91,47 @@ def describe(f) -> str:
         each = 'each entry ' if isinstance(f.default, tuple) else ''
         text += f' ({each}{rule})'
     return text
+
+
+# -- building a parameter group from a dict ---------------------------------------------
+
+
+class ParameterGroup:
+    """
+    Base of the core's parameter dataclasses: the one ``from_dict`` of all of them.
+
+    A parameter dict (a file's, a node's, a bag's run_info) holds what YAML and ROS
+    parameters can hold, so each field's declared type says how its value is taken
+    (:func:`field_value`); then the dataclass's own ``validate()`` decides.
+    """
+
+    __slots__ = ()
+
+    @classmethod
+    def from_dict(cls, values: dict):
+        """Build from a parameter dict, ignoring keys that are not fields, and validate."""
+        return cls(**{f.name: field_value(f, values[f.name])
+                      for f in fields(cls) if f.name in values}).validate()
+
+
+def field_value(f, value):
+    """
+    Return ``value`` as the dataclass field ``f`` holds it.
+
+    A ``tuple`` field (one entry per axis) takes any sequence as a tuple of floats, and
+    an empty one as None where None is the default (a ROS parameter cannot be None); a
+    ``float`` field takes an int as the same float. Anything else is left to
+    ``validate()``, which names the field it refuses.
+    """
+    if f.type is tuple and _is_sequence(value):
+        if len(value) == 0 and f.default is None:
+            return None
+        return tuple(float(v) for v in value)
+    if f.type is float and isinstance(value, int) and not isinstance(value, bool):
+        return float(value)
+    return value
+
+
+def _is_sequence(value) -> bool:
+    # a YAML list, a tuple, rclpy's array('d') of a double array, a numpy array
+    return isinstance(value, (list, tuple, array)) or hasattr(value, '__array__')
