@@ -33,6 +33,8 @@ from mcap.stream_reader import (
 )
 import numpy as np
 
+from ..core.timebase import ns_to_s
+
 MAGIC = b'\x89MCAP0\r\n'
 # plain ints: numpy compares an array with an IntEnum element by element in Python
 OP_CHUNK = int(Opcode.CHUNK)
@@ -158,8 +160,8 @@ class IndexedMcap:
     def describe_chunk(self, number: int) -> str:
         chunk = self.chunk_indexes[number]
         return (f'chunk {number + 1} of {len(self.chunk_indexes)} (at byte '
-                f'{chunk.chunk_start_offset}, log times {chunk.message_start_time * 1e-9:.4f}-'
-                f'{chunk.message_end_time * 1e-9:.4f} s)')
+                f'{chunk.chunk_start_offset}, log times {ns_to_s(chunk.message_start_time):.4f}-'
+                f'{ns_to_s(chunk.message_end_time):.4f} s)')
 
     def _chunk(self, fileobj, number: int):
         cached = self._chunks.get(number)

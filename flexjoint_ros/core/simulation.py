@@ -49,7 +49,8 @@ class History:
 
     @property
     def t_s(self) -> np.ndarray:
-        return self.stamp_ns * 1e-9
+        """Sim time of each row, s: the one conversion (timebase.ns_to_s), as the nodes use."""
+        return ns_to_s(self.stamp_ns)
 
     def __len__(self) -> int:
         return len(self.stamp_ns)

@@ -57,7 +57,7 @@ import yaml
 from ..bag import BagError, BagWriter
 from ..bag.writer import log_time_source
 from ..codec import MessageError, stamp_ns
-from ..core.timebase import period_ns
+from ..core.timebase import ns_to_s, period_ns
 from ..ros import qos, topics
 from ..ros.diagnostics import DropCounter
 from ..ros.lockstep import FOREIGN, MALFORMED, NEXT, OFF_PERIOD, PAST, Readiness, REPEAT, StepGate
@@ -446,8 +446,8 @@ class BagRecorderNode(Node):
         for name, (got, want) in short.items():
             topic = self._topics[name]
             step_ns = topic.gate.period_ns if topic.gate is not None else 0
-            gap = (f' (missing stamps {got * step_ns * 1e-9:.4f} s to '
-                   f'{(want - 1) * step_ns * 1e-9:.4f} s)' if step_ns else '')
+            gap = (f' (missing stamps {ns_to_s(got * step_ns):.4f} s to '
+                   f'{ns_to_s((want - 1) * step_ns):.4f} s)' if step_ns else '')
             parts.append(f'{name} {got} of {want}{gap}')
         return '; '.join(parts)
 

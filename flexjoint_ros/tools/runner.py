@@ -22,6 +22,7 @@ import time
 import yaml
 
 from .. import __version__
+from ..core.timebase import ns_to_s
 from ..param_files import NODE_NAMES, node_parameters, node_section, parameter_files
 from ..ros import topics, transport
 from .preflight import check_run, NodeRefusedError, RefusedRunError
@@ -292,7 +293,7 @@ class Progress:
         total = self.state.get('steps')
         done = self.sim_ns // dt_ns
         pct = f' ({100.0 * done / total:5.1f} %)' if total else ''
-        print(f'  sim t {self.sim_ns * 1e-9:7.3f} s  step {done}{pct}  {rate:7.0f} steps/s  '
+        print(f'  sim t {ns_to_s(self.sim_ns):7.3f} s  step {done}{pct}  {rate:7.0f} steps/s  '
               f'wall {now - self.started:6.1f} s', file=sys.stderr, flush=True)
         self.last_print, self.last_sim_ns, self.last_time = now, self.sim_ns, now
 
@@ -756,10 +757,10 @@ class RateWatch:
         if wall < self.PERIOD_S or now - self.last_print < self.PERIOD_S:
             return
         # /clock comes every clock_every steps: allow one period of it
-        sim_s = (progress.sim_ns + progress.state.get('clock_every', 10) * self.dt_ns) * 1e-9
+        sim_s = ns_to_s(progress.sim_ns + progress.state.get('clock_every', 10) * self.dt_ns)
         if sim_s < HELD_FRACTION * self.rate * wall:
             self.last_print = now
             print(f'flexjoint run: warning: falling behind --rate {self.rate:g}: the graph runs '
-                  f'at {progress.sim_ns * 1e-9 / wall:.3g} x real time '
+                  f'at {ns_to_s(progress.sim_ns) / wall:.3g} x real time '
                   '(bench/rate_hold.py measures the rate it holds)', file=sys.stderr,
                   flush=True)

@@ -60,3 +60,20 @@ def test_stamps_do_not_accumulate_float_error():
         assert ns_to_s(step_stamp_ns(k, dt_ns)) == k / 10_000
     assert ns_to_s(step_stamp_ns(200_000, dt_ns)) == 20.0
     assert running != 20.0
+
+
+def test_history_times_are_the_correctly_rounded_seconds_of_the_stamps():
+    # History.t_s goes through ns_to_s, as the nodes do: stamp_ns * 1e-9 is off by one
+    # ulp on about 40 % of a run's stamps (1e-9 is not exact in binary)
+    from fractions import Fraction
+
+    import numpy as np
+
+    from flexjoint_ros.core.simulation import History
+
+    stamps = np.arange(0, 20_001, dtype=np.int64) * 100_000
+    empty = np.zeros((len(stamps), 2))
+    history = History(stamps, np.zeros((len(stamps), 8)), *[empty] * 9)
+    exact = [float(Fraction(int(ns), NS_PER_S)) for ns in stamps]
+    assert history.t_s.tolist() == exact
+    assert (stamps * 1e-9).tolist() != exact
