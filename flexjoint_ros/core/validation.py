@@ -60,7 +60,7 @@ def choice(name: str, value: str, allowed: Sequence[str]) -> str:
 # -- parameter metadata ------------------------------------------------------------------
 # Each field of a core parameter dataclass says, in dataclasses.field(metadata=...), what it
 # is and its valid range; ros/parameters.py makes the ROS descriptor (description, range)
-# of it, and test_parameter_metadata.py holds the range equal to what validate() refuses.
+# of it, and test_parameter_ranges.py holds the range equal to what validate() refuses.
 
 def param(default, description: str, unit: str = '', minimum=None, maximum=None,
           above=None, step=None):

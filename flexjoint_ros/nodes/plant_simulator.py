@@ -45,6 +45,7 @@ from ..ros.parameters import (
     declare_setting,
     descriptor_of,
     ParameterError,
+    refused_override,
 )
 from ..ros.spin import exit_with
 from .base import GraphNode
@@ -61,7 +62,7 @@ def declare_timeouts(node) -> PlantTimeouts:
             values[f.name] = node.declare_parameter(f.name, f.default, descriptor).value
         except InvalidParameterValueException:
             # rclpy's range check refused the override: the core says why, in its words
-            given = node._parameter_overrides[f.name].value
+            given = refused_override(node, f.name, f.default, descriptor)
             try:
                 check_timeout(f.name, given)
             except ValueError as error:

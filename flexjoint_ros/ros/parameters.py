@@ -81,6 +81,21 @@ def descriptor_of(f, read_only: bool = False) -> ParameterDescriptor:
                                dynamic_typing=isinstance(value, list) and not value, **ranges(f))
 
 
+def refused_override(node, name: str, default, descriptor: ParameterDescriptor):
+    """
+    Return the override of ``name`` that rclpy's range check refused at its declaration.
+
+    rclpy keeps a node's overrides private. A refused declaration declares nothing, so
+    declaring the parameter again with the same descriptor less its range takes the
+    override as its value, through the public API; the core then says why it is
+    refused, in its words. Only for a node about to stop on that parameter.
+    """
+    loose = ParameterDescriptor(description=descriptor.description,
+                                read_only=descriptor.read_only,
+                                dynamic_typing=descriptor.dynamic_typing)
+    return node.declare_parameter(name, _ros_value(default), loose).value
+
+
 def scenario_field(name: str):
     """Return the field ``name`` of core.scenario.Scenario (a run-level node parameter)."""
     from ..core.scenario import Scenario
@@ -101,11 +116,11 @@ def declare_setting(node, name: str, read_only: bool = True):
     rclpy's range refuses is refused in the core's words, like every other refusal.
     """
     f = setting_field(name)
+    descriptor = descriptor_of(f, read_only)
     try:
-        value = declare(node, name, f.default, None, read_only, descriptor_of(f, read_only))
+        value = declare(node, name, f.default, None, read_only, descriptor)
     except _OutOfRangeError:
-        value = node._parameter_overrides[name].value
-        _check_setting(name, value)
+        _check_setting(name, refused_override(node, name, f.default, descriptor))
         raise
     return _check_setting(name, value)
 
@@ -145,13 +160,13 @@ def declare_dataclass(node, prefix: str, instance, read_only: bool = False) -> d
     values = {}
     for f in fields(instance):
         name = f'{prefix}.{f.name}'
+        default, descriptor = getattr(instance, f.name), descriptor_of(f, read_only)
         try:
-            values[f.name] = declare(node, name, getattr(instance, f.name), None, read_only,
-                                     descriptor_of(f, read_only))
+            values[f.name] = declare(node, name, default, None, read_only, descriptor)
         except _OutOfRangeError:
-            # the descriptor range is the core's bound (test_parameter_metadata.py): the
+            # the descriptor range is the core's bound (test_parameter_ranges.py): the
             # core refuses the same value, and says why in the words of every other refusal
-            given = node._parameter_overrides[name].value
+            given = refused_override(node, name, default, descriptor)
             try:
                 type(instance).from_dict({**{g.name: getattr(instance, g.name)
                                              for g in fields(instance)}, f.name: given})

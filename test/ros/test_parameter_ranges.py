@@ -76,7 +76,7 @@ def _describe_all(context, tmp_path_factory) -> dict:
     for name in NODE_NAMES:
         node = _node(context, tmp_path_factory.mktemp(name), name)
         try:
-            names = sorted(n for n in node._parameters if n != 'use_sim_time')
+            names = sorted(n for n in node.list_parameters([], 0).names if n != 'use_sim_time')
             descriptors = node.describe_parameters(names)
             out[name] = {n: (d, node.get_parameter(n).type_.value)
                          for n, d in zip(names, descriptors)}
