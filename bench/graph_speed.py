@@ -66,7 +66,7 @@ except ImportError:  # run from the work tree without PYTHONPATH
 
 from flexjoint_ros.ros import transport  # noqa: E402
 from flexjoint_ros.tools import runner  # noqa: E402
-from flexjoint_ros.tools.runner import free_domain_id, remove_stale_shm, shm_files  # noqa: E402
+from flexjoint_ros.tools.runner import free_domain_id  # noqa: E402
 
 RING_ORDER = ('recorder', 'plant', 'encoder', 'controller', 'force', 'observer')
 STALL_RESENDS = 10   # 5 s on one step (a resend every 0.5 s): stalled for good
@@ -174,7 +174,6 @@ def run_ring(steps: int, work: Path, hook_out: Path = None, extra_env: dict = No
     lease = free_domain_id()
     env = base_env(hook_out, extra=extra_env)
     env['ROS_DOMAIN_ID'] = str(lease.domain)
-    before = shm_files()
     procs, outs = {}, {}
     started = time.monotonic()
     timeout_s = 60.0 + steps / 50.0
@@ -217,7 +216,6 @@ def run_ring(steps: int, work: Path, hook_out: Path = None, extra_env: dict = No
     finally:
         killed = terminate(procs)
         lease.release()
-        remove_stale_shm(before)
     if stalled:
         progress = [r for r in json_lines(outs['plant']) if 'progress' in r]
         if progress and progress[-1]['progress'] >= max(PROGRESS_MIN, steps // 4):

@@ -28,18 +28,13 @@ inside a write, and the bag would lose its open chunk.
 """
 
 from dataclasses import dataclass
-import faulthandler
 import importlib
 import math
-import signal
-import sys
 import time
 
 from rcl_interfaces.msg import ParameterDescriptor
-import rclpy
 from rclpy.clock import Clock, ClockType
 from rclpy.exceptions import InvalidParameterTypeException, ParameterException
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import (
@@ -50,7 +45,6 @@ from rclpy.qos import (
     ReliabilityPolicy,
 )
 from rclpy.serialization import deserialize_message
-from rclpy.signals import SignalHandlerOptions
 from std_msgs.msg import String
 import yaml
 
@@ -61,9 +55,9 @@ from ..core.timebase import ns_to_s, period_ns
 from ..ros import qos, topics
 from ..ros.diagnostics import DropCounter
 from ..ros.lockstep import FOREIGN, MALFORMED, NEXT, OFF_PERIOD, PAST, Readiness, REPEAT, StepGate
-from ..ros.parameter_check import arguments_of, init_process, refuse_unknown_parameters
+from ..ros.parameter_check import arguments_of, refuse_unknown_parameters
 from ..ros.parameters import declare_scenario_field, declare_setting, ParameterError
-from ..ros.spin import make_executor, spin_for, StopSignals
+from ..ros.spin import exit_with
 from ..ros.topics import JOINT_STATE_TYPE, WRENCH_TYPE
 from ..ros.wire import JointStateCodec, WrenchCodec
 
@@ -176,6 +170,7 @@ class BagRecorderNode(Node):
     """Record ``topics`` into the new bag ``bag_path``; set ``exit_code`` when done."""
 
     NODE_NAME = NODE_NAME
+    CHECKS_OWN_PARAMETER_NAMES = True     # before the bag exists (see __init__)
 
     def __init__(self, **kwargs):
         super().__init__(NODE_NAME, **kwargs)
@@ -477,6 +472,7 @@ class BagRecorderNode(Node):
 
     def ended_by(self, cause: str) -> None:
         """Note why recording ends early (a signal), for the run summary."""
+        self.get_logger().info(f'{cause}: closing the bag')
         if self._ended is None:
             self._ended = cause
 
@@ -505,40 +501,9 @@ class BagRecorderNode(Node):
             + ', '.join(f'{name} {n}' for name, n in counts.items()) + ')')
 
 
-def main(args=None) -> int:
-    faulthandler.register(signal.SIGUSR1, all_threads=True)   # stacks of a stuck recorder
-    if not init_process(NODE_NAME, args, signal_handler_options=SignalHandlerOptions.NO):
-        return 2
-    stop = StopSignals()
-    node = None
-    executor = None
-    code = 0
-    try:
-        node = BagRecorderNode()
-        executor = make_executor()
-        executor.add_node(node)
-        # EventsExecutor.spin() hangs in this build; spin_once in a loop does not.
-        while node.exit_code is None and stop.signum is None and rclpy.ok():
-            spin_for(executor)
-        if node.exit_code is None and stop.signum is not None:
-            node.get_logger().info(f'{signal.Signals(stop.signum).name}: closing the bag')
-            node.ended_by(signal.Signals(stop.signum).name)
-        code = node.exit_code or 0
-    except ParameterError as error:
-        rclpy.logging.get_logger(NODE_NAME).fatal(str(error))
-        code = 2
-    except (KeyboardInterrupt, ExternalShutdownException):
-        code = 0
-    finally:
-        if node is not None:
-            node.close_bag()
-            if executor is not None:
-                executor.remove_node(node)
-            node.destroy_node()
-        stop.restore()
-        rclpy.try_shutdown()
-    return code
+def main(args=None):
+    exit_with(BagRecorderNode)
 
 
 if __name__ == '__main__':
-    sys.exit(main())
+    main()

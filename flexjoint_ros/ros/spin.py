@@ -15,7 +15,7 @@ import time
 
 import rclpy
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
-from rclpy.signals import uninstall_signal_handlers
+from rclpy.signals import SignalHandlerOptions, uninstall_signal_handlers
 
 from .parameter_check import init_process, refuse_unknown_parameters
 from .parameters import ParameterError
@@ -66,11 +66,13 @@ def spin_nodes(nodes, executor, timeout_s: float = 0.1, stop=None) -> int:
 
 class StopSignals:
     """
-    SIGINT and SIGTERM only set ``signum``: the spin loop ends between callbacks.
+    SIGINT and SIGTERM only set ``signum`` (the first one): the spin loop ends between callbacks.
 
     rclpy's own handlers shut the context down at once, under a running callback,
     whose next publish then fails ("publisher's context is invalid"); the
-    EventsExecutor logs that as a FATAL trace before anything can catch it.
+    EventsExecutor logs that as a FATAL trace before anything can catch it. A
+    KeyboardInterrupt raised by the signal would land in a running callback the same
+    way. The node processes and the runner both stop through this.
     """
 
     def __init__(self, signums=(signal.SIGINT, signal.SIGTERM)):
@@ -79,7 +81,7 @@ class StopSignals:
         self._previous = {s: signal.signal(s, self._handle) for s in signums}
 
     def _handle(self, signum, frame) -> None:
-        self.signum = signum
+        self.signum = self.signum or signum
 
     def restore(self) -> None:
         for signum, handler in self._previous.items():
@@ -87,18 +89,32 @@ class StopSignals:
 
 
 def main_for(node_class, args=None) -> int:
-    """Run one node class as a process: the body of each node module's ``main()``."""
+    """
+    Run one node class as a process: the body of each node module's ``main()``.
+
+    Optional parts of a node class: ``CHECKS_OWN_PARAMETER_NAMES`` (it refuses unknown
+    names itself, while it is built), ``ended_by(cause)`` (told the signal's name when a
+    signal, not the node, ended the run) and ``close()`` (called before it is destroyed).
+    """
     # `kill -USR1 <pid>` prints every thread's Python stack: what a stuck node is doing
     faulthandler.register(signal.SIGUSR1, all_threads=True)
-    if not init_process(node_class.NODE_NAME, args):
+    # no rclpy handlers to take down: StopSignals takes SIGINT and SIGTERM
+    if not init_process(node_class.NODE_NAME, args,
+                        signal_handler_options=SignalHandlerOptions.NO):
         return 2
     stop = StopSignals()
     node = None
+    executor = None
     code = 0
     try:
         node = node_class()
-        refuse_unknown_parameters(node, args)
-        code = spin_nodes([node], make_executor(), stop=stop)
+        if not getattr(node_class, 'CHECKS_OWN_PARAMETER_NAMES', False):
+            refuse_unknown_parameters(node, args)
+        executor = make_executor()
+        code = spin_nodes([node], executor, stop=stop)
+        ended_by = getattr(node, 'ended_by', None)
+        if ended_by is not None and stop.signum is not None and node.exit_code is None:
+            ended_by(signal.Signals(stop.signum).name)
     except ParameterError as error:
         rclpy.logging.get_logger(node_class.NODE_NAME).fatal(str(error))
         code = 2
@@ -115,6 +131,8 @@ def main_for(node_class, args=None) -> int:
             close = getattr(node, 'close', None)
             if close is not None:
                 close()
+            if executor is not None:
+                executor.remove_node(node)
             node.destroy_node()
         rclpy.try_shutdown()
         stop.restore()

@@ -3,10 +3,10 @@
 
 Starts every node with its YAML files, waits for discovery (the plant's start
 condition), shows progress on stderr, tears everything down (SIGINT, then
-SIGKILL after a grace period; Fast DDS shared-memory files of killed processes
-removed), and leaves a bag and the results table. Each run gets a free DDS
-domain with discovery confined to this machine, so two runs never see each
-other.
+SIGKILL after a grace period), and leaves a bag and the results table. The nodes
+and the runner use UDP only (ros/transport.py: no shared memory), so a killed
+node leaves no /dev/shm file behind. Each run gets a free DDS domain with
+discovery confined to this machine, so two runs never see each other.
 """
 
 import os
@@ -128,38 +128,6 @@ def free_domain_id(rng=random) -> DomainLease:
         if lease is not None:
             return lease
     raise RunError('no free DDS domain id between 1 and 199')
-
-
-def shm_files() -> set:
-    return {p for p in Path('/dev/shm').glob('*fastrtps*')} if Path('/dev/shm').is_dir() \
-        else set()
-
-
-def mapped_shm_files() -> set:
-    """Shared-memory files some living process still maps."""
-    out = set()
-    for maps in Path('/proc').glob('[0-9]*/maps'):
-        try:
-            for line in maps.read_text(errors='ignore').splitlines():
-                if '/dev/shm/' in line:
-                    out.add(Path(line.split(None, 5)[-1].replace(' (deleted)', '')))
-        except OSError:
-            continue
-    return out
-
-
-def remove_stale_shm(before: set) -> list:
-    """Remove Fast DDS shm files created since ``before`` that no process maps any more."""
-    in_use = mapped_shm_files()
-    removed = []
-    for path in shm_files() - before:
-        if path not in in_use:
-            try:
-                path.unlink()
-                removed.append(path)
-            except OSError:
-                pass
-    return removed
 
 
 def recorded_topics(process_model: str = 'milling') -> list:
@@ -307,37 +275,6 @@ def _die_with_parent() -> None:
         pass
 
 
-class _Stop:
-    """
-    The runner's SIGINT and SIGTERM: noted by the handler, acted on between callbacks.
-
-    A KeyboardInterrupt raised by the signal itself would land in whichever callback
-    of the runner's node is running, where the EventsExecutor logs it as a FATAL trace.
-    """
-
-    signum = None
-
-    @classmethod
-    def install(cls) -> dict:
-        cls.signum = None
-        return {s: signal.signal(s, cls._handle) for s in (signal.SIGINT, signal.SIGTERM)}
-
-    @classmethod
-    def _handle(cls, signum, frame) -> None:
-        cls.signum = cls.signum or signum
-
-    @classmethod
-    def check(cls) -> None:
-        """Raise RunInterruptedError if a stop signal came."""
-        if cls.signum is not None:
-            raise RunInterruptedError(cls.signum)
-
-    @staticmethod
-    def restore(previous: dict) -> None:
-        for signum, handler in previous.items():
-            signal.signal(signum, handler)
-
-
 def _reason(progress) -> str:
     reason = progress.state.get('reason', '')
     return f' ({reason})' if reason else ''
@@ -480,11 +417,13 @@ def discard_unstarted_bag(bag_path: Path, error: NodeRefusedError) -> None:
         print(f'flexjoint run: removed the empty bag {bag_path}', file=sys.stderr)
 
 
-def _watch(executor, progress, timeout_s, exit_codes, waits=None, rate=None) -> str:
+def _watch(executor, progress, timeout_s, exit_codes, waits=None, rate=None,
+           stop=None) -> str:
     """
     Spin the runner's node until the run ends; return the failure, or None.
 
     ``exit_codes()`` maps each node to its exit status (None while it runs).
+    RunInterruptedError once ``stop`` (a ros.spin.StopSignals) has a signal.
     The recorder ends by itself with status 0 only once run_state said
     finished and every topic drained (after failed: status 1), so its exit is
     the verdict; the runner's own view of run_state serves progress and reasons.
@@ -497,7 +436,8 @@ def _watch(executor, progress, timeout_s, exit_codes, waits=None, rate=None) -> 
     pace = RateWatch(rate)
     while executor.context.ok():
         spin_for(executor)
-        _Stop.check()
+        if stop is not None and stop.signum is not None:
+            raise RunInterruptedError(stop.signum)
         progress.report()
         if waits is not None:
             waits.report(progress)
@@ -543,16 +483,16 @@ def _run_processes(arguments, env, timeout_s, nodes=NODE_NAMES, waits=None, rate
     import rclpy
     from rclpy.context import Context
 
-    before = shm_files()
+    from ..ros.spin import make_executor, StopSignals
+
     procs = {}
     # a SIGTERM to the runner tears the graph down like Ctrl-C: no orphans
-    previous_signals = _Stop.install()
+    stop = StopSignals()
     order = [n for n in [RECORDER] + [n for n in NODE_NAMES if n != RECORDER] if n in nodes]
     context = Context()
     # the CLI's own arguments (`-p method:=kalman`) are not ROS arguments of this process
     rclpy.init(context=context, args=[])
     progress = Progress(context, namespace)
-    from ..ros.spin import make_executor
     executor = make_executor(context)
     executor.add_node(progress.node)
     failure = None
@@ -562,21 +502,20 @@ def _run_processes(arguments, env, timeout_s, nodes=NODE_NAMES, waits=None, rate
             procs[node] = subprocess.Popen(cmd, env=env, start_new_session=True,
                                            preexec_fn=_die_with_parent)
         failure = _watch(executor, progress, timeout_s,
-                         lambda: {n: p.poll() for n, p in procs.items()}, waits, rate)
+                         lambda: {n: p.poll() for n, p in procs.items()}, waits, rate, stop)
     except KeyboardInterrupt:
         failure = RunInterruptedError(signal.SIGINT)
-    except RunInterruptedError as stop:
-        failure = stop
+    except RunInterruptedError as interrupted:
+        failure = interrupted
     finally:
         killed = terminate_children(procs)
-        _Stop.restore(previous_signals)
+        stop.restore()
         executor.shutdown()
         progress.node.destroy_node()
         rclpy.try_shutdown(context=context)
-        removed = remove_stale_shm(before)
         if killed:
-            print(f'flexjoint run: killed {", ".join(killed)} after {GRACE_S:g} s; removed '
-                  f'{len(removed)} shared-memory files', file=sys.stderr)
+            print(f'flexjoint run: killed {", ".join(killed)} after {GRACE_S:g} s',
+                  file=sys.stderr)
     refuse_if_unstarted(failure, progress, {n: p.returncode for n, p in procs.items()})
     if failure:
         raise failure if isinstance(failure, RunError) else RunError(failure)
@@ -591,11 +530,11 @@ def _run_single_process(arguments, env, timeout_s, namespace: str = topics.ROOT)
 
     from ..ros.parameter_check import refuse_unknown_parameters
     from ..ros.parameters import ParameterError
-    from ..ros.spin import make_executor
+    from ..ros.spin import make_executor, StopSignals
 
     context = Context()
     rclpy.init(context=context, args=[])     # the CLI's arguments are not ROS arguments
-    previous_signals = _Stop.install()
+    stop = StopSignals()
     nodes = {}
     failure = None
     executor = make_executor(context)
@@ -612,15 +551,15 @@ def _run_single_process(arguments, env, timeout_s, namespace: str = topics.ROOT)
             executor.add_node(nodes[name])
         failure = _watch(executor, progress, timeout_s,
                          lambda: {n: getattr(node, 'exit_code', None)
-                                  for n, node in nodes.items()})
+                                  for n, node in nodes.items()}, stop=stop)
     except ParameterError as error:
         raise RefusedRunError(f'{name}: {error}') from None
     except KeyboardInterrupt:
         failure = RunInterruptedError(signal.SIGINT)
-    except RunInterruptedError as stop:
-        failure = stop
+    except RunInterruptedError as interrupted:
+        failure = interrupted
     finally:
-        _Stop.restore(previous_signals)
+        stop.restore()
         for node in nodes.values():
             close = getattr(node, 'close', None)
             if close is not None:

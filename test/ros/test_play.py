@@ -26,12 +26,7 @@ from flexjoint_ros.ros.convert import stamp_to_ns
 from flexjoint_ros.ros.spin import make_executor
 from flexjoint_ros.tools.bagdata import history_of
 from flexjoint_ros.tools.replay import replay
-from flexjoint_ros.tools.runner import (
-    free_domain_id,
-    remove_stale_shm,
-    shm_files,
-    terminate_children,
-)
+from flexjoint_ros.tools.runner import free_domain_id, terminate_children
 
 REPO = Path(__file__).resolve().parents[2]
 CONFIG = REPO / 'config'
@@ -195,13 +190,11 @@ def _stop(proc) -> None:
 
 @pytest.fixture
 def live(tmp_path):
-    before = shm_files()
     graph = Live(tmp_path)
     try:
         yield graph
     finally:
         graph.close()
-        remove_stale_shm(before)
 
 
 def test_lockstep_play_equals_replay_bit_for_bit(bag, replayed, live):
