@@ -76,8 +76,8 @@ from rclpy.serialization import serialize_message
 import yaml
 
 from flexjoint_ros.bag import cdr, reader
+from flexjoint_ros.codec import MessageError
 from flexjoint_ros.ros import topics
-from flexjoint_ros.ros.convert import MessageError
 from flexjoint_ros.ros.wire import JointStateCodec, WrenchCodec
 from flexjoint_ros.tools import runner
 

@@ -30,9 +30,10 @@ from flexjoint_ros.core.milling import MillingParams, Workpiece
 from flexjoint_ros.core.node_settings import check_setting, NodeSettings
 from flexjoint_ros.core.observer import ObserverParams
 from flexjoint_ros.core.robot import RobotParams
-from flexjoint_ros.core.scenario import NODE_NAMES, Scenario
+from flexjoint_ros.core.scenario import Scenario
 from flexjoint_ros.core.timeouts import PlantTimeouts
 from flexjoint_ros.core.trajectory import LinePath
+from flexjoint_ros.param_files import NODE_NAMES
 from flexjoint_ros.ros.parameters import ParameterError
 
 GROUPS = {'robot': RobotParams, 'observer': ObserverParams, 'controller': ControllerParams,
@@ -75,7 +76,7 @@ def _describe_all(context, tmp_path_factory) -> dict:
     for name in NODE_NAMES:
         node = _node(context, tmp_path_factory.mktemp(name), name)
         try:
-            names = sorted(n for n in node._parameters if n != 'use_sim_time')
+            names = sorted(n for n in node.list_parameters([], 0).names if n != 'use_sim_time')
             descriptors = node.describe_parameters(names)
             out[name] = {n: (d, node.get_parameter(n).type_.value)
                          for n, d in zip(names, descriptors)}
