@@ -12,7 +12,8 @@ PKG_STAMP := $(VENV)/.package.stamp
 
 PKG_SOURCES := $(shell find flexjoint_ros -name '*.py') \
 	setup.py setup.cfg pyproject.toml package.xml resource/flexjoint_ros \
-	$(wildcard config/*.yaml) $(wildcard config/*.xml) $(wildcard launch/*.launch.py) \
+	$(wildcard config/*.yaml) $(wildcard config/*.xml) $(wildcard config/*.json) \
+	$(wildcard config/*.rviz) $(wildcard launch/*.launch.py) \
 	$(wildcard urdf/*.urdf)
 
 # The wheels ship no setup.bash: point ament_index_python at the venv prefix, where the

@@ -5,7 +5,7 @@ from setuptools import find_packages, setup
 package_name = 'flexjoint_ros'
 
 # One executable per node, for `ros2 run flexjoint_ros <name>`: each name is a module
-# flexjoint_ros/nodes/<name>.py with a main(). Uncomment a name when its module lands.
+# flexjoint_ros/nodes/<name>.py with a main().
 NODE_EXECUTABLES = [
     'plant_simulator',
     'encoder_quantizer',
@@ -13,6 +13,7 @@ NODE_EXECUTABLES = [
     'process_force',
     'observer',
     'bag_recorder',
+    'visualizer',
 ]
 
 CONSOLE_SCRIPTS = [
@@ -30,9 +31,11 @@ def main():
         data_files=[
             ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
             ('share/' + package_name, ['package.xml']),
-            # the parameter files and the Fast DDS profile of a graph run
+            # the parameter files and the Fast DDS profile of a graph run; the Foxglove
+            # layout and the RViz configuration of the visualizer's markers
             ('share/' + package_name + '/config',
-             sorted(glob('config/*.yaml') + glob('config/*.xml'))),
+             sorted(glob('config/*.yaml') + glob('config/*.xml') + glob('config/*.json')
+                    + glob('config/*.rviz'))),
             # for full ROS installs: the launch file and the robot description
             ('share/' + package_name + '/launch', sorted(glob('launch/*.launch.py'))),
             ('share/' + package_name + '/urdf', sorted(glob('urdf/*.urdf'))),

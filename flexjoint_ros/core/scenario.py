@@ -240,8 +240,10 @@ def config_dir() -> Path:
     return Path(sys.prefix) / 'share' / 'flexjoint_ros' / 'config'
 
 
+# the visualizer last: it only subscribes, and `flexjoint run --no-visualizer` leaves it out
 NODE_NAMES = ('plant_simulator', 'encoder_quantizer', 'axis_controller', 'process_force',
-              'observer', 'bag_recorder')
+              'observer', 'bag_recorder', 'visualizer')
+VISUALIZER = 'visualizer'
 
 
 def parameter_files(node_name: str, scenario_file=None, extra=()) -> list:

@@ -27,6 +27,9 @@ RUN_STATE = 'flexjoint/run_state'
 READY = 'flexjoint/ready'
 PARAMETER_CHANGES = 'flexjoint/parameter_changes'
 DIAGNOSTICS = '/diagnostics'
+# the visualizer's (nodes/visualizer.py): markers and the tool pose, in base_link
+VISUALIZATION_MARKERS = 'visualization/markers'
+VISUALIZATION_TOOL_POSE = 'visualization/tool_pose'
 
 TOOL_FRAME = 'tool0'
 
@@ -49,6 +52,9 @@ RECORDED = (
 )
 # Recorded besides RECORDED when process_force runs ``process_model: fsw``.
 FSW_RECORDED = ((PROCESS_AXIAL_WRENCH, WRENCH_TYPE),)
+# Recorded besides RECORDED when the visualizer runs.
+VISUALIZATION_RECORDED = ((VISUALIZATION_MARKERS, 'visualization_msgs/msg/MarkerArray'),
+                          (VISUALIZATION_TOOL_POSE, 'geometry_msgs/msg/PoseStamped'))
 # Topics with exactly one message per control step.
 PER_STEP = (PLANT_JOINT_STATES, PLANT_MOTOR_STATES, ENCODER_JOINT_STATES, MOTOR_TORQUE,
             PROCESS_WRENCH, OBSERVER_JOINT_STATES, ESTIMATED_WRENCH)

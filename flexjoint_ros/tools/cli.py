@@ -140,7 +140,8 @@ def cmd_run(args) -> int:
     try:
         run_graph(args.scenario, bag, args.duration, args.single_process, args.domain_id,
                   args.wait_subscribers, args.timeout, correction=args.correction,
-                  observer_params=observer_params, **_cell_options(args))
+                  observer_params=observer_params, visualizer=not args.no_visualizer,
+                  **_cell_options(args))
     except RunError as error:
         print(f'flexjoint run: {error}', file=sys.stderr)
         return error.exit_status
@@ -313,6 +314,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="one of the observer node's parameters: "
                    f'{accepted_names(model_errors=False)}; repeatable')
     p.add_argument('--no-report', action='store_true', help='write no figures')
+    p.add_argument('--no-visualizer', action='store_true',
+                   help='leave out the visualizer (its markers for Foxglove and RViz, '
+                   'visualization/*, are then not in the bag)')
     p.add_argument('--discovery', choices=('localhost', 'subnet'), default='localhost',
                    help='localhost (default): loopback UDP, discovery on this machine only; '
                    "subnet: UDP on the host's interfaces, reachable from a cell PC on the "

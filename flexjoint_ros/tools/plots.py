@@ -16,7 +16,7 @@ matplotlib.use('Agg')
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from ..core import metrics  # noqa: E402
+from ..core import metrics, scene  # noqa: E402
 from ..core.robot import forward_kinematics_array, RobotModel  # noqa: E402
 from .analysis import PAPER  # noqa: E402
 
@@ -38,7 +38,6 @@ FSW_FIGURES = {
 PHASE_SHADES = {'plunge': '0.80', 'dwell': '0.88', 'weld': '0.95', 'retract': '0.80'}
 AXIS_COLOURS = ('tab:blue', 'tab:orange')
 ENVELOPE_S = 0.01   # window of the observer-error envelopes
-SHEET_MARGIN_M = 0.02   # a weld's sheets, drawn past the seam (not in the scenario)
 
 
 SHADES = {'entry': '0.85', 'steady_cut': '0.93', **PHASE_SHADES}
@@ -248,31 +247,21 @@ def _workpiece(ax, scenario, scale=1.0):
     Draw the stock (milling) or the two sheets and their seam (fsw) in ``ax``, lengths x scale.
 
     A weld's scenario gives the seam (its path line) but no sheet size: the sheets are
-    drawn SHEET_MARGIN_M past each end and to each side, the label says so.
+    drawn scene.SHEET_MARGIN_M past each end and to each side, the label says so.
     """
+    outlines = scene.workpiece_outlines(scenario.process_model, scenario.workpiece,
+                                        scenario.path)
     if scenario.process_model == 'milling':
-        wp = scenario.workpiece
-        ef, en = np.array(wp.line_direction), np.array(wp.side_normal())
-        o = np.array(wp.line_origin_m)
-        corners = [o + s * ef + n * en for s, n in (
-            (wp.stock_start_m, wp.edge_offset_m), (wp.stock_end_m, wp.edge_offset_m),
-            (wp.stock_end_m, wp.edge_offset_m + wp.stock_depth_m),
-            (wp.stock_start_m, wp.edge_offset_m + wp.stock_depth_m))]
-        ax.add_patch(plt.Polygon(np.array(corners) * scale, color='0.8', label='stock'))
+        ax.add_patch(plt.Polygon(np.array(outlines[0]) * scale, color='0.8', label='stock'))
     elif scenario.process_model == 'fsw':
-        ef = np.array(scenario.path.line_direction)
-        en = np.array((-ef[1], ef[0]))
-        o = np.array(scenario.path.line_origin_m)
-        m, length = SHEET_MARGIN_M, scenario.path.length_m
-        for side, colour, label in ((1.0, '0.86', f'sheets ({m * 1e3:.0f} mm drawn each side)'),
-                                    (-1.0, '0.78', None)):
-            corners = [o + s * ef + side * n * en for s, n in
-                       ((-m, 0.0), (length + m, 0.0), (length + m, m), (-m, m))]
+        m = scene.SHEET_MARGIN_M
+        for corners, colour, label in zip(
+                outlines, ('0.86', '0.78'), (f'sheets ({m * 1e3:.0f} mm drawn each side)', None)):
             ax.add_patch(plt.Polygon(np.array(corners) * scale, color=colour, lw=0,
                                      label=label))
-        ends = np.array([o, o + length * ef]) * scale
+        ends = np.array(scene.path_line(scenario.path)) * scale
         ax.plot(ends[:, 0], ends[:, 1], color='tab:brown', lw=3.0, alpha=0.5, zorder=1,
-                label=f'seam ({length * 1e3:.0f} mm)')
+                label=f'seam ({scenario.path.length_m * 1e3:.0f} mm)')
 
 
 def _tool_path_figure(model, scenario, t_s, x, tool, ref, windows):

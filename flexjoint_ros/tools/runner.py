@@ -22,7 +22,13 @@ import time
 import yaml
 
 from .. import __version__
-from ..core.scenario import NODE_NAMES, node_parameters, node_section, parameter_files
+from ..core.scenario import (
+    NODE_NAMES,
+    node_parameters,
+    node_section,
+    parameter_files,
+    VISUALIZER,
+)
 from ..ros import topics, transport
 from .preflight import check_run, NodeRefusedError, RefusedRunError
 
@@ -32,6 +38,8 @@ RECORDER = 'bag_recorder'
 PLANT = 'plant_simulator'
 # the recorder's drain timeout (10 s) and a margin for closing a large bag
 RECORDER_AFTER_PLANT_S = 30.0
+# the visualizer's niceness: on 2 cores it takes the CPU the lockstep leaves
+VISUALIZER_NICENESS = 10
 # --rate R is held while the sim time reaches this fraction of R x the wall time
 HELD_FRACTION = 0.95
 
@@ -161,19 +169,26 @@ def remove_stale_shm(before: set) -> list:
     return removed
 
 
-def recorded_topics(process_model: str = 'milling') -> list:
+def recorded_topics(process_model: str = 'milling', visualizer: bool = False) -> list:
     """Return the recorder's ``topics``: relative names, resolved in its own namespace."""
     # a weld also records its measured axial force (docs/interfaces.md)
     extra = topics.FSW_RECORDED if process_model == 'fsw' else ()
+    if visualizer:
+        extra += topics.VISUALIZATION_RECORDED
     return [f'{name}:{msgtype}' for name, msgtype in topics.RECORDED + extra]
 
 
 def build_run(scenario_file, bag_path: Path, duration_s, wait_subscribers: int,
               rate: float = None, wait_timeout_s: float = None,
               correction: str = None, observer_params: dict = None,
-              namespace: str = topics.ROOT) -> tuple:
+              namespace: str = topics.ROOT, visualizer: bool = False) -> tuple:
     """
     Write the runner's parameter overrides; return (overrides file, run_info YAML).
+
+    ``visualizer``: the visualizer runs here. The plant then waits for its ready flag
+    (its publishers matched by the recorder), the recorder records its two topics, and
+    the observer counts it among the graph's own subscribers of estimated_wrench, so
+    that ``--wait-subscribers`` still waits for external ones.
 
     The sections are ``/**/<node>``: they reach the node in any namespace (a bare
     ``<node>:`` reaches only ``/<node>``). run_info records the ``namespace``, which
@@ -190,9 +205,14 @@ def build_run(scenario_file, bag_path: Path, duration_s, wait_subscribers: int,
     if wait_timeout_s:
         plant['start_timeout_s'] = float(wait_timeout_s)
     overrides['plant_simulator'] = plant
+    if visualizer:
+        from ..nodes.plant_simulator import DEFAULT_NODES
+        plant['wait_for_nodes'] = list(DEFAULT_NODES) + [VISUALIZER]
+        overrides[VISUALIZER] = {'expected_subscribers': [
+            f'{topics.VISUALIZATION_MARKERS}=1', f'{topics.VISUALIZATION_TOOL_POSE}=1']}
     overrides['observer'] = {'expected_subscribers': [
-        f'{topics.OBSERVER_JOINT_STATES}=1',
-        f'{topics.ESTIMATED_WRENCH}={2 + int(wait_subscribers)}']}
+        f'{topics.OBSERVER_JOINT_STATES}={1 + int(visualizer)}',
+        f'{topics.ESTIMATED_WRENCH}={2 + int(visualizer) + int(wait_subscribers)}']}
     overrides['observer'].update(observer_params or {})
     tmp = Path(tempfile.mkdtemp(prefix='flexjoint_run_'))
     path = tmp / 'runner.yaml'
@@ -217,7 +237,8 @@ def build_run(scenario_file, bag_path: Path, duration_s, wait_subscribers: int,
     plant['run_info_yaml'] = info
     overrides[RECORDER] = {
         'bag_path': str(bag_path),
-        'topics': recorded_topics(params['process_force'].get('process_model', 'milling')),
+        'topics': recorded_topics(params['process_force'].get('process_model', 'milling'),
+                                  visualizer),
         'clock_every_n_steps': int(params[PLANT].get('clock_every_n_steps', 10)),
         'custom_data_yaml': yaml.safe_dump({'flexjoint_ros.run_info': info,
                                             'flexjoint_ros.version': __version__})}
@@ -297,6 +318,12 @@ class Progress:
         self.last_print, self.last_sim_ns, self.last_time = now, self.sim_ns, now
 
 
+def _visualizer_start() -> None:
+    """Start the visualizer below the lockstep's priority: it may lag, they must not."""
+    _die_with_parent()
+    os.nice(VISUALIZER_NICENESS)
+
+
 def _die_with_parent() -> None:
     """In a child, before exec: get SIGTERM when the runner dies, however it dies."""
     try:
@@ -370,7 +397,8 @@ def run_graph(scenario_file=None, bag_path: Path = None, duration_s=None,
               wait_subscribers: int = 0, timeout_s: float = None,
               discovery: str = 'localhost', peers=(), nodes=None, rate: float = None,
               wait_timeout_s: float = None, correction: str = None,
-              observer_params: dict = None, namespace: str = topics.ROOT) -> Path:
+              observer_params: dict = None, namespace: str = topics.ROOT,
+              visualizer: bool = True) -> Path:
     """
     Run the graph and return the bag directory; RunError names what failed.
 
@@ -382,15 +410,17 @@ def run_graph(scenario_file=None, bag_path: Path = None, duration_s=None,
     ``observer_params`` ({'observer.method': 'kalman', ..}) the observer's parameters;
     ``namespace`` moves every topic of the graph (``-r __ns:=`` for each node, the
     runner's own node, the recorder's topics), so that robots in other namespaces
-    share the domain.
+    share the domain. ``visualizer`` False leaves the visualizer out (``--no-visualizer``);
+    with ``nodes`` given it runs where ``nodes`` names it.
     """
     namespace = topics.namespace(namespace)
-    nodes = check_nodes(nodes)
+    split = bool(nodes)
+    nodes = [n for n in check_nodes(nodes) if visualizer or n != VISUALIZER]
     if rate is not None and not rate > 0.0:
         raise ValueError(f'--rate must be > 0, got {rate}')
     overrides_file, _ = build_run(scenario_file, bag_path, duration_s, wait_subscribers,
                                   rate, wait_timeout_s, correction, observer_params,
-                                  namespace)
+                                  namespace, VISUALIZER in nodes)
     if domain_id is None:
         lease = free_domain_id()
     else:
@@ -401,12 +431,12 @@ def run_graph(scenario_file=None, bag_path: Path = None, duration_s=None,
                                       peers=peers)
     # this process's own rclpy node (progress) joins the same domain
     transport.apply_to_this_process(env)
-    if discovery != 'localhost' or len(nodes) < len(NODE_NAMES):
+    if discovery != 'localhost' or split:
         print(f'flexjoint run: discovery {discovery}'
               + (f', static peers {env["ROS_STATIC_PEERS"]}' if env.get('ROS_STATIC_PEERS')
                  else '') + f'; nodes here: {", ".join(nodes)}', file=sys.stderr)
-    waits = WaitReport(wait_subscribers, (RECORDER in nodes) + ('axis_controller' in nodes),
-                       namespace)
+    waits = WaitReport(wait_subscribers, (RECORDER in nodes) + ('axis_controller' in nodes)
+                       + (VISUALIZER in nodes), namespace)
 
     def arguments(node: str) -> list:
         return node_arguments(node, scenario_file, overrides_file, namespace)
@@ -422,7 +452,7 @@ def run_graph(scenario_file=None, bag_path: Path = None, duration_s=None,
               + (f', namespace {namespace}' if namespace != topics.ROOT else '')
               + f', bag {bag_path}', file=sys.stderr)
         if single_process:
-            _run_single_process(arguments, env, timeout_s, namespace)
+            _run_single_process(arguments, env, timeout_s, namespace, nodes)
         else:
             _run_processes(arguments, env, timeout_s, nodes, waits, rate, namespace)
     except NodeRefusedError as error:
@@ -558,8 +588,9 @@ def _run_processes(arguments, env, timeout_s, nodes=NODE_NAMES, waits=None, rate
     try:
         for node in order:
             cmd = [sys.executable, '-m', f'flexjoint_ros.nodes.{node}', *arguments(node)]
-            procs[node] = subprocess.Popen(cmd, env=env, start_new_session=True,
-                                           preexec_fn=_die_with_parent)
+            procs[node] = subprocess.Popen(
+                cmd, env=env, start_new_session=True,
+                preexec_fn=_visualizer_start if node == VISUALIZER else _die_with_parent)
         failure = _watch(executor, progress, timeout_s,
                          lambda: {n: p.poll() for n, p in procs.items()}, waits, rate)
     except KeyboardInterrupt:
@@ -581,7 +612,8 @@ def _run_processes(arguments, env, timeout_s, nodes=NODE_NAMES, waits=None, rate
         raise failure if isinstance(failure, RunError) else RunError(failure)
 
 
-def _run_single_process(arguments, env, timeout_s, namespace: str = topics.ROOT) -> None:
+def _run_single_process(arguments, env, timeout_s, namespace: str = topics.ROOT,
+                        nodes=NODE_NAMES) -> None:
     """Run the node classes in one process on one executor, talking only through topics."""
     import importlib
 
@@ -601,7 +633,7 @@ def _run_single_process(arguments, env, timeout_s, namespace: str = topics.ROOT)
     progress = Progress(context, namespace)
     executor.add_node(progress.node)
     try:
-        for name in NODE_NAMES:
+        for name in nodes:
             module = importlib.import_module(f'flexjoint_ros.nodes.{name}')
             cls = next(c for c in vars(module).values()
                        if isinstance(c, type) and getattr(c, 'NODE_NAME', None) == name)
