@@ -30,7 +30,7 @@ import os
 from pathlib import Path
 
 from mcap.writer import CompressionType, LIBRARY_IDENTIFIER, Writer
-from rosbags.interfaces import Qos
+from rosbags.interfaces import Nodetype, Qos
 from rosbags.rosbag2.metadata import dump_qos_v9, parse_qos
 from rosbags.typesys import get_types_from_msg, get_typestore, Stores
 import yaml
@@ -61,9 +61,11 @@ def log_time_source(msgtype: str) -> str:
     Where a recorded message of ``msgtype`` takes its log time from.
 
     ``'header'`` when its first field is a std_msgs/Header (the stamp), ``'time'`` when it
-    is a builtin_interfaces/Time (rosgraph_msgs/Clock: its value), else ``'none'`` (the
-    recorder uses the latest sim time it has seen). Raises BagError for a type the Jazzy
-    typestore does not know.
+    is a builtin_interfaces/Time (rosgraph_msgs/Clock: its value), ``'first_header'`` when
+    it is a sequence of messages that open with a Header (visualization_msgs/MarkerArray:
+    the first element's stamp), else ``'none'`` (the recorder uses the latest sim time it
+    has seen, as for an empty sequence). Raises BagError for a type the Jazzy typestore
+    does not know.
     """
     store = typestore()
     if msgtype not in store.fielddefs:
@@ -75,6 +77,10 @@ def log_time_source(msgtype: str) -> str:
         return 'header'
     if first == 'builtin_interfaces/msg/Time':
         return 'time'
+    if fields and fields[0][1][0] == Nodetype.SEQUENCE:
+        element = fields[0][1][1][0]
+        if element[0] == Nodetype.NAME and log_time_source(element[1]) == 'header':
+            return 'first_header'
     return 'none'
 
 

@@ -65,7 +65,7 @@ from ..ros.parameter_check import arguments_of, init_process, refuse_unknown_par
 from ..ros.parameters import declare_scenario_field, declare_setting, ParameterError
 from ..ros.spin import make_executor, spin_for, StopSignals
 from ..ros.topics import JOINT_STATE_TYPE, WRENCH_TYPE
-from ..ros.wire import JointStateCodec, stamp_ns, WrenchCodec
+from ..ros.wire import first_element_stamp_ns, JointStateCodec, stamp_ns, WrenchCodec
 
 NODE_NAME = 'bag_recorder'
 CLOCK_TYPE = 'rosgraph_msgs/msg/Clock'
@@ -88,7 +88,8 @@ class RecordedTopic:
 
     name: str
     msgtype: str
-    time_source: str  # 'header' | 'time' | 'none' (see bag.writer.log_time_source)
+    # 'header' | 'time' | 'first_header' | 'none' (see bag.writer.log_time_source)
+    time_source: str
     # 'step' (one message per control step) | 'clock' | 'info' (run_info: one) | 'other'
     kind: str
     connection: object = None
@@ -313,7 +314,11 @@ class BagRecorderNode(Node):
         try:
             if self._writer is None:
                 return
-            if topic.time_source == 'none':
+            if topic.time_source == 'first_header':
+                log_time_ns = first_element_stamp_ns(data)
+                if log_time_ns is None:
+                    log_time_ns = self._sim_time_ns
+            elif topic.time_source == 'none':
                 log_time_ns = self._sim_time_ns
             else:
                 log_time_ns = stamp_ns(data)

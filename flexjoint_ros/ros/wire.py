@@ -54,18 +54,32 @@ def stamp_of(sec, nanosec):
     return sec * _NS_PER_S + nanosec
 
 
-def stamp_ns(data) -> int:
+def stamp_ns(data, offset: int = STAMP_OFFSET) -> int:
     """
     Integer nanoseconds of the Time that opens a message (a Header's stamp, a Clock's value).
 
-    Only the 8 bytes after the encapsulation header are read; ValueError for bytes that are
-    too short or not plain CDR.
+    Only the 8 bytes at ``offset`` (default: right after the encapsulation header) are
+    read; ValueError for bytes that are too short or not plain CDR.
     """
-    if len(data) < STAMP_OFFSET + 8 or data[0] != 0 or data[1] not in _STAMP:
+    if len(data) < offset + 8 or data[0] != 0 or data[1] not in _STAMP:
         raise ValueError(f'not a stamped plain CDR message ({len(data)} bytes, '
                          f'encapsulation 0x{bytes(data[:2]).hex()})')
-    sec, nanosec = _STAMP[data[1]].unpack_from(data, STAMP_OFFSET)
+    sec, nanosec = _STAMP[data[1]].unpack_from(data, offset)
     return stamp_of(sec, nanosec)
+
+
+# A message that opens with a sequence of stamped messages (visualization_msgs/MarkerArray):
+# the first element's Header follows the sequence's 4-byte length.
+FIRST_ELEMENT_STAMP_OFFSET = STAMP_OFFSET + 4
+
+
+def first_element_stamp_ns(data):
+    """Return the stamp of the first element of a leading sequence, or None if it is empty."""
+    if len(data) >= STAMP_OFFSET + 4 and data[0] == 0 and data[1] in _STAMP:
+        order = '<' if data[1] == 1 else '>'
+        if struct.unpack_from(order + 'I', data, STAMP_OFFSET)[0] == 0:
+            return None
+    return stamp_ns(data, FIRST_ELEMENT_STAMP_OFFSET)
 
 
 def stamps_ns(rows: np.ndarray) -> np.ndarray:
