@@ -24,7 +24,7 @@ from launch import LaunchDescription
 # the runner's order (flexjoint_ros.core.scenario.NODE_NAMES); the recorded topics are
 # relative, as the runner's (tools/runner.recorded_topics): the recorder resolves them
 NODES = ('plant_simulator', 'encoder_quantizer', 'axis_controller', 'process_force',
-         'observer', 'bag_recorder')
+         'observer', 'bag_recorder', 'visualizer')
 RECORDED = ('clock:rosgraph_msgs/msg/Clock',
             'plant/joint_states:sensor_msgs/msg/JointState',
             'plant/motor_states:sensor_msgs/msg/JointState',
@@ -35,7 +35,9 @@ RECORDED = ('clock:rosgraph_msgs/msg/Clock',
             'estimated_wrench:geometry_msgs/msg/WrenchStamped',
             'flexjoint/run_info:std_msgs/msg/String',
             'flexjoint/run_state:std_msgs/msg/String',
-            'flexjoint/parameter_changes:std_msgs/msg/String')
+            'flexjoint/parameter_changes:std_msgs/msg/String',
+            'visualization/markers:visualization_msgs/msg/MarkerArray',
+            'visualization/tool_pose:geometry_msgs/msg/PoseStamped')
 
 
 def parameter_files(config: str, node: str, scenario) -> list:

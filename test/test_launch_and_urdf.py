@@ -84,7 +84,7 @@ def test_launch_recorder_records_the_runners_topics(description):
     recorder = next(n for n in nodes if n['name'] == 'bag_recorder')
     topics = next(p for p in recorder['parameters'] if isinstance(p, dict))['topics']
     # relative, so that the namespace argument moves them too
-    assert list(topics) == runner.recorded_topics()
+    assert list(topics) == runner.recorded_topics(visualizer=True)   # it launches the visualizer
     assert not any(t.startswith('/') for t in topics)
 
 

@@ -303,8 +303,10 @@ class BagRecorderNode(Node):
             return 'clock'
         if name == self._info_topic:
             return 'info'
-        if '/flexjoint/' in name or msgtype not in (JOINT_STATE_TYPE, WRENCH_TYPE):
-            # not a per-step message of the graph: recorded as it comes
+        if ('/flexjoint/' in name or '/visualization/' in name
+                or msgtype not in (JOINT_STATE_TYPE, WRENCH_TYPE)):
+            # not a per-step message of the graph (the visualizer's come at its frame
+            # rate): recorded as it comes
             return 'other'
         return 'step'
 

@@ -7,7 +7,10 @@ the graph reads. Every 1 / ``visualizer.rate_hz`` of sim time (a whole number of
 periods), once the four messages of that stamp have arrived, it publishes
 visualization/markers (visualization_msgs/MarkerArray: ros/markers.py lists the
 markers) and visualization/tool_pose (geometry_msgs/PoseStamped of the true tool
-centre point), both in ``base_link`` and stamped with that sim time, so no /tf is needed.
+centre point), both in ``base_link`` and stamped with that sim time, so no /tf is needed;
+and, for plots, visualization/tool_error (geometry_msgs/Vector3Stamped: x along the path,
+y across it (left), m, the true tool against the desired) and visualization/q_error
+(sensor_msgs/JointState of estimate minus truth: link angle, link speed, joint torque).
 
 Best effort on purpose: a best-effort reader costs its writer one send per sample and
 never a resend or a wait, so a slow visualizer can lose frames but cannot slow the
@@ -16,16 +19,18 @@ lockstep. A frame whose parts did not all arrive is skipped and counted (the
 another joint order, non-finite) is dropped and counted like everywhere else.
 """
 
-from geometry_msgs.msg import PoseStamped, WrenchStamped
+from geometry_msgs.msg import PoseStamped, Vector3Stamped, WrenchStamped
+import numpy as np
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 from visualization_msgs.msg import MarkerArray
 
-from ..core import scene
+from ..core import metrics, scene
 from ..core.fsw import FswParams
 from ..core.milling import Workpiece
 from ..core.robot import RobotModel
 from ..core.scenario import PROCESS_MODELS
+from ..core.timebase import ns_to_s
 from ..core.trajectory import LinePath
 from ..ros import lockstep, markers, qos, topics
 from ..ros.convert import MessageError
@@ -56,7 +61,7 @@ class VisualizerNode(GraphNode):
                 f'got {process_model!r}')
         workpiece = build('workpiece', Workpiece,
                           declare_dataclass(self, 'workpiece', Workpiece(), read_only=True))
-        path = build('path', LinePath,
+        self.path = path = build('path', LinePath,
                      declare_dataclass(self, 'path', LinePath(), read_only=True))
         # fsw.* is declared so that the shared scenario file's weld section is not unknown
         build('fsw', FswParams, declare_dataclass(self, 'fsw', FswParams(), read_only=True))
@@ -71,6 +76,10 @@ class VisualizerNode(GraphNode):
                                                 qos.DEEP)
         self.pose_pub = self.create_publisher(PoseStamped, topics.VISUALIZATION_TOOL_POSE,
                                               qos.DEEP)
+        self.tool_error_pub = self.create_publisher(
+            Vector3Stamped, topics.VISUALIZATION_TOOL_ERROR, qos.DEEP)
+        self.q_error_pub = self.create_publisher(JointState, topics.VISUALIZATION_Q_ERROR,
+                                                 qos.DEEP)
         self.published = 0
         subs = {}
         for topic, msg_type, part, codec in (
@@ -82,7 +91,9 @@ class VisualizerNode(GraphNode):
             subs[topic] = self.create_subscription(
                 msg_type, topic, self._reader(topic, part, codec), WATCH, raw=True)
         self.start_readiness({topics.VISUALIZATION_MARKERS: self.marker_pub,
-                              topics.VISUALIZATION_TOOL_POSE: self.pose_pub}, subs)
+                              topics.VISUALIZATION_TOOL_POSE: self.pose_pub,
+                              topics.VISUALIZATION_TOOL_ERROR: self.tool_error_pub,
+                              topics.VISUALIZATION_Q_ERROR: self.q_error_pub}, subs)
 
     def _reader(self, topic: str, part: str, codec):
         wants = self.frames.wants
@@ -100,18 +111,26 @@ class VisualizerNode(GraphNode):
             except MessageError as error:
                 self.drops.drop(topic, lockstep.MALFORMED, error.reason)
                 return
-            # JointState: (stamp, position, velocity, effort); Wrench: (stamp, force)
-            frame = self.frames.add(stamp_ns, part, decoded[1])
+            # JointState: (position, velocity, effort); WrenchStamped: the force
+            frame = self.frames.add(stamp_ns, part,
+                                    decoded[1:] if codec is self.joint_codec else decoded[1])
             if frame is not None:
                 self._publish(*frame)
         return on_message
 
     def _publish(self, stamp_ns: int, frame: dict) -> None:
-        tool = scene.arm_points(self.model, frame['q'])[2]
+        q, q_hat = frame['q'], frame['q_estimated']
+        tool = scene.arm_points(self.model, q[0])[2]
         trace = self.frames.add_to_trace(tool)
         self.marker_pub.publish(markers.scene_markers(stamp_ns, self.model, self.params,
                                                       frame, trace, self.static))
         self.pose_pub.publish(markers.tool_pose(stamp_ns, tool))
+        along, across = metrics.tool_errors(self.model, np.array([q[0]]), self.path,
+                                            np.array([ns_to_s(stamp_ns)]))
+        self.tool_error_pub.publish(markers.tool_error(stamp_ns, along[0], across[0]))
+        # estimate minus truth: link angle, link speed, joint torque K (q_m - q)
+        self.q_error_pub.publish(self.joint_state_bytes(
+            stamp_ns, *(tuple(e - t for e, t in zip(est, true)) for est, true in zip(q_hat, q))))
         self.published += 1
 
 

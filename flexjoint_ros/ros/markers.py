@@ -25,7 +25,7 @@ scale.x is its width; a sphere list's scale is each sphere's diameter.
 import math
 
 from builtin_interfaces.msg import Duration, Time
-from geometry_msgs.msg import Point, PoseStamped
+from geometry_msgs.msg import Point, PoseStamped, Vector3Stamped
 from std_msgs.msg import ColorRGBA, Header
 from visualization_msgs.msg import Marker, MarkerArray
 
@@ -88,8 +88,8 @@ def scene_markers(stamp_ns: int, model, params: scene.SceneParams, frame: dict, 
     path_line).
     """
     header = Header(stamp=stamp_msg(stamp_ns), frame_id=BASE_FRAME)
-    true_arm = scene.arm_points(model, frame['q'])
-    est_arm = scene.arm_points(model, frame['q_estimated'])
+    true_arm = scene.arm_points(model, frame['q'][0])
+    est_arm = scene.arm_points(model, frame['q_estimated'][0])
     tool = true_arm[2]
     scale = params.force_scale_m_per_n
     shaft = (0.004, 0.008, 0.012)
@@ -126,3 +126,14 @@ def tool_pose(stamp_ns: int, tool_xy) -> PoseStamped:
     pose.pose.position = _point(tool_xy)
     pose.pose.orientation.w = 1.0
     return pose
+
+
+def tool_error(stamp_ns: int, along_m: float, across_m: float) -> Vector3Stamped:
+    """
+    Return the tool error for plots: x along the path, y across it to the left, m.
+
+    The axes are the path's (no TF frame has them): the frame_id is empty.
+    """
+    msg = Vector3Stamped(header=Header(stamp=stamp_msg(stamp_ns), frame_id=''))
+    msg.vector.x, msg.vector.y = float(along_m), float(across_m)
+    return msg

@@ -30,6 +30,8 @@ DIAGNOSTICS = '/diagnostics'
 # the visualizer's (nodes/visualizer.py): markers and the tool pose, in base_link
 VISUALIZATION_MARKERS = 'visualization/markers'
 VISUALIZATION_TOOL_POSE = 'visualization/tool_pose'
+VISUALIZATION_TOOL_ERROR = 'visualization/tool_error'
+VISUALIZATION_Q_ERROR = 'visualization/q_error'
 
 TOOL_FRAME = 'tool0'
 
@@ -54,7 +56,9 @@ RECORDED = (
 FSW_RECORDED = ((PROCESS_AXIAL_WRENCH, WRENCH_TYPE),)
 # Recorded besides RECORDED when the visualizer runs.
 VISUALIZATION_RECORDED = ((VISUALIZATION_MARKERS, 'visualization_msgs/msg/MarkerArray'),
-                          (VISUALIZATION_TOOL_POSE, 'geometry_msgs/msg/PoseStamped'))
+                          (VISUALIZATION_TOOL_POSE, 'geometry_msgs/msg/PoseStamped'),
+                          (VISUALIZATION_TOOL_ERROR, 'geometry_msgs/msg/Vector3Stamped'),
+                          (VISUALIZATION_Q_ERROR, JOINT_STATE_TYPE))
 # Topics with exactly one message per control step.
 PER_STEP = (PLANT_JOINT_STATES, PLANT_MOTOR_STATES, ENCODER_JOINT_STATES, MOTOR_TORQUE,
             PROCESS_WRENCH, OBSERVER_JOINT_STATES, ESTIMATED_WRENCH)

@@ -208,8 +208,9 @@ def build_run(scenario_file, bag_path: Path, duration_s, wait_subscribers: int,
     if visualizer:
         from ..nodes.plant_simulator import DEFAULT_NODES
         plant['wait_for_nodes'] = list(DEFAULT_NODES) + [VISUALIZER]
+        # the recorder, on each of the visualizer's topics
         overrides[VISUALIZER] = {'expected_subscribers': [
-            f'{topics.VISUALIZATION_MARKERS}=1', f'{topics.VISUALIZATION_TOOL_POSE}=1']}
+            f'{name}=1' for name, _ in topics.VISUALIZATION_RECORDED]}
     overrides['observer'] = {'expected_subscribers': [
         f'{topics.OBSERVER_JOINT_STATES}={1 + int(visualizer)}',
         f'{topics.ESTIMATED_WRENCH}={2 + int(visualizer) + int(wait_subscribers)}']}

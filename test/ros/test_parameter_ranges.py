@@ -31,13 +31,15 @@ from flexjoint_ros.core.node_settings import check_setting, NodeSettings
 from flexjoint_ros.core.observer import ObserverParams
 from flexjoint_ros.core.robot import RobotParams
 from flexjoint_ros.core.scenario import NODE_NAMES, Scenario
+from flexjoint_ros.core.scene import SceneParams
 from flexjoint_ros.core.timeouts import PlantTimeouts
 from flexjoint_ros.core.trajectory import LinePath
 from flexjoint_ros.ros.parameters import ParameterError
 
 GROUPS = {'robot': RobotParams, 'observer': ObserverParams, 'controller': ControllerParams,
           'correction': CorrectionParams, 'path': LinePath, 'milling': MillingParams,
-          'workpiece': Workpiece, 'fsw': FswParams, '': PlantTimeouts}
+          'workpiece': Workpiece, 'fsw': FswParams, 'visualizer': SceneParams,
+          '': PlantTimeouts}
 NUMERIC = {ParameterType.PARAMETER_DOUBLE, ParameterType.PARAMETER_INTEGER,
            ParameterType.PARAMETER_DOUBLE_ARRAY, ParameterType.PARAMETER_INTEGER_ARRAY}
 INT64 = (-2 ** 63, 2 ** 63 - 1)

@@ -109,3 +109,28 @@ def test_the_visualizer_adds_little_to_the_bag(recorded_bag):
     visual = sum(v for t, v in sizes.items() if t.startswith('/visualization/'))
     # raw message bytes; the whole pass's figure, compressed, is bench/visualizer_cost.py's
     assert visual / sum(sizes.values()) < 0.10
+
+
+def test_the_plot_topics_hold_the_tool_error_and_the_estimate_minus_the_truth(
+        recorded_bag, frames):
+    markers, _ = frames
+    stamps = [t for t, _ in markers]
+    scenario = scenario_of(recorded_bag)
+    model = RobotModel(scenario.robot)
+    truth = reader.read_joint_states(recorded_bag, '/' + topics.PLANT_JOINT_STATES)
+    estimate = reader.read_joint_states(recorded_bag, '/' + topics.OBSERVER_JOINT_STATES)
+    i = [_by_stamp(truth)[t] for t in stamps]
+    j = [_by_stamp(estimate)[t] for t in stamps]
+    errors = reader.read_joint_states(recorded_bag, '/' + topics.VISUALIZATION_Q_ERROR)
+    assert list(errors['stamp_ns']) == stamps
+    for field in ('position', 'velocity', 'effort'):
+        np.testing.assert_allclose(errors[field], estimate[field][j] - truth[field][i],
+                                   rtol=0, atol=1e-12)
+    tool_error = _decoded(recorded_bag, '/' + topics.VISUALIZATION_TOOL_ERROR)
+    assert [t for t, _ in tool_error] == stamps
+    from flexjoint_ros.core.metrics import tool_errors
+    along, across = tool_errors(model, truth['position'][i], scenario.path,
+                                np.array(stamps) * 1e-9)
+    np.testing.assert_allclose([m.vector.x for _, m in tool_error], along, rtol=0, atol=1e-12)
+    np.testing.assert_allclose([m.vector.y for _, m in tool_error], across, rtol=0,
+                               atol=1e-12)
