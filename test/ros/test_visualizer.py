@@ -134,3 +134,37 @@ def test_the_plot_topics_hold_the_tool_error_and_the_estimate_minus_the_truth(
     np.testing.assert_allclose([m.vector.x for _, m in tool_error], along, rtol=0, atol=1e-12)
     np.testing.assert_allclose([m.vector.y for _, m in tool_error], across, rtol=0,
                                atol=1e-12)
+
+
+def _layout_topics(layout: dict) -> set:
+    """Every topic the Foxglove layout reads: the 3D panel's and each plot path's."""
+    used = set()
+    for panel_id, config in layout['configById'].items():
+        used |= set(config.get('topics', {}))
+        for path in config.get('paths', []):
+            used.add(path['value'].split('.', 1)[0])
+    return used
+
+
+def _panels(node) -> set:
+    return {node} if isinstance(node, str) else _panels(node['first']) | _panels(node['second'])
+
+
+def test_the_foxglove_layout_and_the_rviz_config_read_the_bags_topics(recorded_bag):
+    import json
+
+    import yaml
+
+    from flexjoint_ros.core.scenario import config_dir
+    layout = json.loads((config_dir() / 'foxglove_layout.json').read_text())
+    recorded = set(reader.topic_counts(recorded_bag))
+    used = _layout_topics(layout)
+    assert used <= recorded, used - recorded
+    assert {'/visualization/markers', '/process_force/wrench', '/estimated_wrench',
+            '/visualization/q_error', '/visualization/tool_error'} <= used
+    assert _panels(layout['layout']) == set(layout['configById'])
+    assert layout['configById']['3D!flexjoint']['followTf'] == 'base_link'
+    rviz = yaml.safe_load((config_dir() / 'flexjoint.rviz').read_text())['Visualization Manager']
+    assert rviz['Global Options']['Fixed Frame'] == 'base_link'
+    rviz_topics = {d['Topic']['Value'] for d in rviz['Displays'] if 'Topic' in d}
+    assert rviz_topics == {'/visualization/markers', '/visualization/tool_pose'} <= recorded
