@@ -141,7 +141,7 @@ def cmd_run(args) -> int:
         run_graph(args.scenario, bag, args.duration, args.single_process, args.domain_id,
                   args.wait_subscribers, args.timeout, correction=args.correction,
                   observer_params=observer_params, visualizer=not args.no_visualizer,
-                  **_cell_options(args))
+                  foxglove_port=args.foxglove, **_cell_options(args))
     except RunError as error:
         print(f'flexjoint run: {error}', file=sys.stderr)
         return error.exit_status
@@ -236,6 +236,17 @@ def cmd_sweep(args) -> int:
     return 0
 
 
+def cmd_view(args) -> int:
+    """Serve a running graph to the Foxglove app (a graph started by hand or by another run)."""
+    from ..ros.spin import main_for
+    from .live_view import FoxgloveViewNode
+    from .runner import live_view_arguments
+
+    live_args = live_view_arguments(args.port, 'subnet' if args.all_interfaces else 'localhost',
+                                    args.namespace)
+    return main_for(FoxgloveViewNode, ['flexjoint view', *live_args])
+
+
 def cmd_play(args) -> int:
     """Publish a bag's measurements and commands to a live observer, lockstep or paced."""
     from .play import play, PlayError
@@ -317,6 +328,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument('--no-visualizer', action='store_true',
                    help='leave out the visualizer (its markers for Foxglove and RViz, '
                    'visualization/*, are then not in the bag)')
+    p.add_argument('--foxglove', type=int, nargs='?', const=8765, default=None, metavar='PORT',
+                   help='serve the run live to the Foxglove app over its WebSocket protocol '
+                   '(default port 8765; on 127.0.0.1, on every interface with --discovery '
+                   'subnet); open config/foxglove_layout.json there')
     p.add_argument('--discovery', choices=('localhost', 'subnet'), default='localhost',
                    help='localhost (default): loopback UDP, discovery on this machine only; '
                    "subnet: UDP on the host's interfaces, reachable from a cell PC on the "
@@ -371,6 +386,17 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument('--out', type=Path, default=None,
                    help='directory for sweep.csv, sweep.json, sweep.png (default BAG/sweep)')
     p.set_defaults(func=cmd_sweep)
+
+    p = sub.add_parser('view', help='serve a running graph live to the Foxglove app '
+                       '(its WebSocket protocol); a recorded bag opens in Foxglove directly')
+    p.add_argument('--live', action='store_true', required=True,
+                   help='attach to the graph running on this domain (set ROS_DOMAIN_ID and '
+                   'the middleware as for a node started by hand)')
+    p.add_argument('--port', type=int, default=8765, help='WebSocket port (default 8765)')
+    p.add_argument('--all-interfaces', action='store_true',
+                   help='listen on every interface, not only 127.0.0.1')
+    p.add_argument('--namespace', default='/', metavar='NS', help="the graph's namespace")
+    p.set_defaults(func=cmd_view)
 
     p = sub.add_parser('play', help='publish a bag to a live observer (lockstep or --rate)')
     p.add_argument('bag', type=Path, help='recorded bag directory')

@@ -399,7 +399,7 @@ def run_graph(scenario_file=None, bag_path: Path = None, duration_s=None,
               discovery: str = 'localhost', peers=(), nodes=None, rate: float = None,
               wait_timeout_s: float = None, correction: str = None,
               observer_params: dict = None, namespace: str = topics.ROOT,
-              visualizer: bool = True) -> Path:
+              visualizer: bool = True, foxglove_port: int = None) -> Path:
     """
     Run the graph and return the bag directory; RunError names what failed.
 
@@ -412,11 +412,15 @@ def run_graph(scenario_file=None, bag_path: Path = None, duration_s=None,
     ``namespace`` moves every topic of the graph (``-r __ns:=`` for each node, the
     runner's own node, the recorder's topics), so that robots in other namespaces
     share the domain. ``visualizer`` False leaves the visualizer out (``--no-visualizer``);
-    with ``nodes`` given it runs where ``nodes`` names it.
+    with ``nodes`` given it runs where ``nodes`` names it. ``foxglove_port`` serves the
+    run to the Foxglove app on that port (tools/live_view.py): on 127.0.0.1, or on every
+    interface with ``discovery`` 'subnet'.
     """
     namespace = topics.namespace(namespace)
     split = bool(nodes)
     nodes = [n for n in check_nodes(nodes) if visualizer or n != VISUALIZER]
+    live_args = (None if foxglove_port is None
+                 else live_view_arguments(foxglove_port, discovery, namespace))
     if rate is not None and not rate > 0.0:
         raise ValueError(f'--rate must be > 0, got {rate}')
     overrides_file, _ = build_run(scenario_file, bag_path, duration_s, wait_subscribers,
@@ -442,6 +446,7 @@ def run_graph(scenario_file=None, bag_path: Path = None, duration_s=None,
     def arguments(node: str) -> list:
         return node_arguments(node, scenario_file, overrides_file, namespace)
 
+
     try:
         # before any process, in a domain of its own: a refusal is the only line printed
         scratch = free_domain_id()
@@ -453,9 +458,9 @@ def run_graph(scenario_file=None, bag_path: Path = None, duration_s=None,
               + (f', namespace {namespace}' if namespace != topics.ROOT else '')
               + f', bag {bag_path}', file=sys.stderr)
         if single_process:
-            _run_single_process(arguments, env, timeout_s, namespace, nodes)
+            _run_single_process(arguments, env, timeout_s, namespace, nodes, live_args)
         else:
-            _run_processes(arguments, env, timeout_s, nodes, waits, rate, namespace)
+            _run_processes(arguments, env, timeout_s, nodes, waits, rate, namespace, live_args)
     except NodeRefusedError as error:
         discard_unstarted_bag(bag_path, error)
         raise
@@ -473,6 +478,17 @@ def run_graph(scenario_file=None, bag_path: Path = None, duration_s=None,
         # the overrides file is read by the nodes at start only; nothing needs it now
         shutil.rmtree(overrides_file.parent, ignore_errors=True)
     return bag_path
+
+
+def live_view_arguments(port: int, discovery: str, namespace: str) -> list:
+    """Return the ROS arguments of the Foxglove live view: its port, host and namespace."""
+    if isinstance(port, bool) or not isinstance(port, int) or not 0 <= port <= 65535:
+        raise ValueError(f'--foxglove: a TCP port 0-65535, got {port!r}')
+    host = '0.0.0.0' if discovery == 'subnet' else '127.0.0.1'
+    args = ['--ros-args', '-p', f'port:={port}', '-p', f'host:={host}']
+    if topics.namespace(namespace) != topics.ROOT:
+        args += ['-r', f'__ns:={topics.namespace(namespace)}']
+    return args
 
 
 def _incomplete_bag(bag_path: Path) -> str:
@@ -568,8 +584,12 @@ def _watch(executor, progress, timeout_s, exit_codes, waits=None, rate=None) -> 
 
 
 def _run_processes(arguments, env, timeout_s, nodes=NODE_NAMES, waits=None, rate=None,
-                   namespace: str = topics.ROOT) -> None:
-    """Start each node of ``nodes`` as a process with ``arguments(node)``; watch the run."""
+                   namespace: str = topics.ROOT, live_args=None) -> None:
+    """
+    Start each node of ``nodes`` as a process with ``arguments(node)``; watch the run.
+
+    ``live_args``: the ROS arguments of the Foxglove live view, started beside the graph.
+    """
     import rclpy
     from rclpy.context import Context
 
@@ -592,6 +612,11 @@ def _run_processes(arguments, env, timeout_s, nodes=NODE_NAMES, waits=None, rate
             procs[node] = subprocess.Popen(
                 cmd, env=env, start_new_session=True,
                 preexec_fn=_visualizer_start if node == VISUALIZER else _die_with_parent)
+        if live_args is not None:
+            from .live_view import NODE_NAME as LIVE_VIEW
+            procs[LIVE_VIEW] = subprocess.Popen(
+                [sys.executable, '-m', 'flexjoint_ros.tools.live_view', *live_args], env=env,
+                start_new_session=True, preexec_fn=_visualizer_start)
         failure = _watch(executor, progress, timeout_s,
                          lambda: {n: p.poll() for n, p in procs.items()}, waits, rate)
     except KeyboardInterrupt:
@@ -614,7 +639,7 @@ def _run_processes(arguments, env, timeout_s, nodes=NODE_NAMES, waits=None, rate
 
 
 def _run_single_process(arguments, env, timeout_s, namespace: str = topics.ROOT,
-                        nodes=NODE_NAMES) -> None:
+                        names=NODE_NAMES, live_args=None) -> None:
     """Run the node classes in one process on one executor, talking only through topics."""
     import importlib
 
@@ -634,13 +659,19 @@ def _run_single_process(arguments, env, timeout_s, namespace: str = topics.ROOT,
     progress = Progress(context, namespace)
     executor.add_node(progress.node)
     try:
-        for name in nodes:
+        for name in names:
             module = importlib.import_module(f'flexjoint_ros.nodes.{name}')
             cls = next(c for c in vars(module).values()
                        if isinstance(c, type) and getattr(c, 'NODE_NAME', None) == name)
             nodes[name] = cls(context=context, use_global_arguments=False,
                               cli_args=arguments(name))
             refuse_unknown_parameters(nodes[name], arguments(name))
+            executor.add_node(nodes[name])
+        if live_args is not None:
+            from .live_view import FoxgloveViewNode, NODE_NAME as LIVE_VIEW
+            name = LIVE_VIEW
+            nodes[name] = FoxgloveViewNode(context=context, use_global_arguments=False,
+                                           cli_args=live_args)
             executor.add_node(nodes[name])
         failure = _watch(executor, progress, timeout_s,
                          lambda: {n: getattr(node, 'exit_code', None)
