@@ -23,7 +23,12 @@ export AMENT_PREFIX_PATH := $(abspath $(VENV))$(if $(AMENT_PREFIX_PATH),:$(AMENT
 export ROS_AUTOMATIC_DISCOVERY_RANGE ?= LOCALHOST
 export ROS_LOG_DIR ?= $(CURDIR)/log
 
-.PHONY: all bootstrap run test lint bench clean
+.PHONY: all bootstrap run test lint bench clean foxglove-decode
+
+# Foxglove's own TypeScript reader stack (npm, pinned by package-lock.json), for the test
+# that decodes a bag's every message as the Foxglove app does (tools/foxglove_decode/).
+FOXGLOVE_DECODE := tools/foxglove_decode
+FOXGLOVE_STAMP := $(FOXGLOVE_DECODE)/node_modules/.stamp
 
 all: test
 
@@ -54,7 +59,14 @@ run: $(PKG_STAMP)
 lint: $(REQ_STAMP)
 	$(VENV)/bin/ruff check .
 
-test: $(PKG_STAMP)
+$(FOXGLOVE_STAMP): $(FOXGLOVE_DECODE)/package.json $(FOXGLOVE_DECODE)/package-lock.json
+	@echo 'bootstrap: installing the Foxglove decoder (npm ci, once)'
+	cd $(FOXGLOVE_DECODE) && npm ci --no-audit --no-fund --loglevel=error
+	touch $@
+
+foxglove-decode: $(FOXGLOVE_STAMP)
+
+test: $(PKG_STAMP) $(FOXGLOVE_STAMP)
 	$(VENV)/bin/ruff check .
 	$(VPY) -m pytest
 
@@ -65,5 +77,6 @@ bench: $(PKG_STAMP)
 	done; [ $$found = 1 ] || echo 'no bench/*.py yet'
 
 clean:
-	rm -rf $(VENV) build install log *.egg-info .ruff_cache .pytest_cache
+	rm -rf $(VENV) build install log *.egg-info .ruff_cache .pytest_cache \
+		$(FOXGLOVE_DECODE)/node_modules
 	find . -path ./.git -prune -o -name __pycache__ -type d -exec rm -rf {} +

@@ -37,6 +37,8 @@
        `pip install rosbags mcap mcap-ros2-support` as the README says. -->
   <exec_depend>python3-rosbags-pip</exec_depend>
   <exec_depend>python3-mcap-pip</exec_depend>
+  <!-- tools/live_view.py: the Foxglove WebSocket server of the live view -->
+  <exec_depend>python3-foxglove-sdk-pip</exec_depend>
 
   <!-- The linters are run through ruff, configured like ament_flake8 and ament_pep257. -->
   <test_depend>ament_flake8</test_depend>
@@ -45,6 +47,8 @@
   <test_depend>python3-mcap-ros2-support-pip</test_depend>
   <test_depend>python3-pytest</test_depend>
   <test_depend>python3-hypothesis</test_depend>
+  <!-- test/ros/test_live_view.py: a WebSocket client of the live view -->
+  <test_depend>python3-websockets</test_depend>
 
   <export>
     <build_type>ament_python</build_type>

@@ -25,6 +25,7 @@ PYTHON_KEYS = {
     'rosbags': 'python3-rosbags-pip',
     'mcap': 'python3-mcap-pip',
     'mcap_ros2': 'python3-mcap-ros2-support-pip',
+    'foxglove': 'python3-foxglove-sdk-pip',
 }
 
 
