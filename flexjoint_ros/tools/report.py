@@ -14,7 +14,7 @@ import yaml
 
 from ..bag import reader
 from ..core import metrics
-from . import correction_report
+from . import correction_report, marker_figure
 from .analysis import (
     case_estimates,
     CASES,
@@ -126,6 +126,11 @@ def write_report(bag, out_dir=None) -> dict:
                            ''] + correction_report.comparison_rows(runs, loop_windows)
                           + [''] + [f'- [{name}]({name}): {what}' for name, what
                                     in correction_report.FIGURES.items()] + [''])
+    drawn = marker_figure.write_figure(bag, out_dir)
+    if drawn:
+        say(f'figure {marker_figure.NAME}')
+        figures += drawn
+        text += f'\n- [{marker_figure.NAME}]({marker_figure.NAME}): {marker_figure.WHAT}\n'
     summary = out_dir / 'summary.md'
     summary.write_text(text, encoding='utf-8')
     say(f'wrote {summary}')

@@ -33,6 +33,10 @@ def test_report_writes_every_listed_figure(recorded_bag, tmp_path):
     assert 'paper' in summary and '| exact |' in summary
     assert set(result['table']['cases']) == {'exact', 'quantized_exact_speed',
                                              'quantized_fd_speed'}
+    # the visualizer ran: its recorded markers are drawn too, and listed
+    markers = tmp_path / 'report' / 'markers.png'
+    assert str(markers) in result['figures'] and markers.stat().st_size > 10_000
+    assert '(markers.png)' in summary
 
 
 def test_replay_with_the_recorded_tuning_reproduces_the_recorded_estimates(recorded_bag):
