@@ -112,10 +112,16 @@ class VisualizerNode(GraphNode):
                 self.drops.drop(topic, lockstep.MALFORMED, error.reason)
                 return
             # JointState: (position, velocity, effort); WrenchStamped: the force
+            skipped = self.frames.incomplete
             frame = self.frames.add(stamp_ns, part,
                                     decoded[1:] if codec is self.joint_codec else decoded[1])
             if frame is not None:
                 self._publish(*frame)
+            if self.frames.incomplete > skipped:
+                self.get_logger().warning(
+                    f'{self.frames.incomplete} frames skipped so far: not all four messages '
+                    'of their stamp arrived (best effort; the graph is not affected)',
+                    throttle_duration_sec=5.0)
         return on_message
 
     def _publish(self, stamp_ns: int, frame: dict) -> None:
@@ -132,6 +138,11 @@ class VisualizerNode(GraphNode):
         self.q_error_pub.publish(self.joint_state_bytes(
             stamp_ns, *(tuple(e - t for e, t in zip(est, true)) for est, true in zip(q_hat, q))))
         self.published += 1
+
+
+    def close(self) -> None:
+        self.get_logger().info(f'published {self.published} frames, skipped '
+                               f'{self.frames.incomplete} incomplete ones')
 
 
 def main(args=None):
