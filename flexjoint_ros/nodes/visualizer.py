@@ -25,6 +25,7 @@ from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 from visualization_msgs.msg import MarkerArray
 
+from ..codec import MessageError, stamp_ns as wire_stamp_ns
 from ..core import metrics, scene
 from ..core.fsw import FswParams
 from ..core.milling import Workpiece
@@ -33,10 +34,8 @@ from ..core.scenario import PROCESS_MODELS
 from ..core.timebase import ns_to_s
 from ..core.trajectory import LinePath
 from ..ros import lockstep, markers, qos, topics
-from ..ros.convert import MessageError
 from ..ros.parameters import build, declare_dataclass, declare_scenario_field, ParameterError
 from ..ros.spin import exit_with
-from ..ros.wire import stamp_ns as wire_stamp_ns
 from .base import GraphNode
 
 # Best effort, deep: the reader's history holds what the executor has not taken yet

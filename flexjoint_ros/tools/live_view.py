@@ -19,8 +19,8 @@ from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from ..bag.writer import log_time_source, typestore
+from ..codec import first_element_stamp_ns, stamp_ns
 from ..ros import topics
-from ..ros.wire import first_element_stamp_ns, stamp_ns
 
 NODE_NAME = 'foxglove_view'
 DEFAULT_PORT = 8765

@@ -155,7 +155,7 @@ def test_the_foxglove_layout_and_the_rviz_config_read_the_bags_topics(recorded_b
 
     import yaml
 
-    from flexjoint_ros.core.scenario import config_dir
+    from flexjoint_ros.param_files import config_dir
     layout = json.loads((config_dir() / 'foxglove_layout.json').read_text())
     recorded = set(reader.topic_counts(recorded_bag))
     used = _layout_topics(layout)
