@@ -37,7 +37,9 @@ RECORDED = ('clock:rosgraph_msgs/msg/Clock',
             'flexjoint/run_state:std_msgs/msg/String',
             'flexjoint/parameter_changes:std_msgs/msg/String',
             'visualization/markers:visualization_msgs/msg/MarkerArray',
-            'visualization/tool_pose:geometry_msgs/msg/PoseStamped')
+            'visualization/tool_pose:geometry_msgs/msg/PoseStamped',
+            'visualization/tool_error:geometry_msgs/msg/Vector3Stamped',
+            'visualization/q_error:sensor_msgs/msg/JointState')
 
 
 def parameter_files(config: str, node: str, scenario) -> list:
