@@ -135,7 +135,8 @@ def test_launch_and_urdf_are_installed():
 ROSDEP_KEYS = {'numpy': 'python3-numpy', 'yaml': 'python3-yaml',
                'scipy': 'python3-scipy', 'matplotlib': 'python3-matplotlib', 'lz4': 'python3-lz4',
                'zstandard': 'python3-zstandard', 'rosbags': 'python3-rosbags-pip',
-               'mcap': 'python3-mcap-pip', 'mcap_ros2': 'python3-mcap-ros2-support-pip'}
+               'mcap': 'python3-mcap-pip', 'mcap_ros2': 'python3-mcap-ros2-support-pip',
+               'foxglove': 'python3-foxglove-sdk-pip'}
 
 
 def test_package_xml_declares_every_runtime_import():
