@@ -34,3 +34,7 @@
 /**/process_force:
   ros__parameters:
     process_model: fsw
+# the visualizer draws the stock (milling) or the two sheets (fsw): the same process
+/**/visualizer:
+  ros__parameters:
+    process_model: fsw

@@ -33,3 +33,7 @@
 /**/process_force:
   ros__parameters:
     process_model: milling            # milling | none | fsw (config/scenario_fsw.yaml)
+# the visualizer draws the stock (milling) or the two sheets (fsw): the same process
+/**/visualizer:
+  ros__parameters:
+    process_model: milling

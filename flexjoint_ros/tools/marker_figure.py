@@ -105,6 +105,7 @@ def write_figure(bag, out_dir) -> list:
                frameon=False)
     fig.suptitle("The visualizer's markers as recorded (visualization/markers, frame base_link)")
     fig.tight_layout(rect=(0, 0.04, 1, 1))
+    Path(out_dir).mkdir(parents=True, exist_ok=True)
     path = Path(out_dir) / NAME
     fig.savefig(path, dpi=110)
     plt.close(fig)

@@ -52,6 +52,15 @@ def test_fsw_graph_equals_core_loop_with_its_axial_force(tmp_path):
     # the report draws the weld: its phases, the measured axial force, the weld force
     report = write_report(bag)
     assert any(p.endswith('fsw_phases.png') for p in report['figures'])
+    # the visualizer draws the weld's two sheets either side of the seam, not the stock
+    from flexjoint_ros.core import scene
+    from flexjoint_ros.tools.marker_figure import recorded_frames
+    frames = recorded_frames(bag)
+    assert frames and any(p.endswith('markers.png') for p in report['figures'])
+    drawn = {(round(p.x, 12), round(p.y, 12)) for p in frames[-1][1]['workpiece'].points}
+    sheets = {(round(x, 12), round(y, 12)) for sheet in scene.sheet_outlines(scenario.path)
+              for x, y in sheet}
+    assert drawn == sheets
     assert list(report['table']['windows']) == ['plunge', 'dwell', 'weld', 'retract']
     summary = Path(report['summary']).read_text()
     assert 'Weld force (mean over the weld window)' in summary
