@@ -52,7 +52,7 @@ import yaml
 
 from ..bag import BagError, BagWriter
 from ..bag.writer import log_time_source
-from ..codec import MessageError, stamp_ns
+from ..codec import first_element_stamp_ns, MessageError, stamp_ns
 from ..core.timebase import ns_to_s, period_ns
 from ..ros import qos, topics
 from ..ros.diagnostics import DropCounter
@@ -85,7 +85,8 @@ class RecordedTopic:
 
     name: str
     msgtype: str
-    time_source: str  # 'header' | 'time' | 'none' (see bag.writer.log_time_source)
+    # 'header' | 'time' | 'first_header' | 'none' (see bag.writer.log_time_source)
+    time_source: str
     # 'step' (one message per control step) | 'clock' | 'info' (run_info: one) | 'other'
     kind: str
     connection: object = None
@@ -301,8 +302,10 @@ class BagRecorderNode(Node):
             return 'clock'
         if name == self._info_topic:
             return 'info'
-        if '/flexjoint/' in name or msgtype not in (JOINT_STATE_TYPE, WRENCH_TYPE):
-            # not a per-step message of the graph: recorded as it comes
+        if ('/flexjoint/' in name or '/visualization/' in name
+                or msgtype not in (JOINT_STATE_TYPE, WRENCH_TYPE)):
+            # not a per-step message of the graph (the visualizer's come at its frame
+            # rate): recorded as it comes
             return 'other'
         return 'step'
 
@@ -312,7 +315,11 @@ class BagRecorderNode(Node):
         try:
             if self._writer is None:
                 return
-            if topic.time_source == 'none':
+            if topic.time_source == 'first_header':
+                log_time_ns = first_element_stamp_ns(data)
+                if log_time_ns is None:
+                    log_time_ns = self._sim_time_ns
+            elif topic.time_source == 'none':
                 log_time_ns = self._sim_time_ns
             else:
                 log_time_ns = stamp_ns(data)

@@ -23,7 +23,13 @@ import yaml
 
 from .. import __version__
 from ..core.timebase import ns_to_s
-from ..param_files import NODE_NAMES, node_parameters, node_section, parameter_files
+from ..param_files import (
+    NODE_NAMES,
+    node_parameters,
+    node_section,
+    parameter_files,
+    VISUALIZER,
+)
 from ..ros import topics, transport
 from .preflight import check_run, NodeRefusedError, RefusedRunError
 
@@ -33,6 +39,8 @@ RECORDER = 'bag_recorder'
 PLANT = 'plant_simulator'
 # the recorder's drain timeout (10 s) and a margin for closing a large bag
 RECORDER_AFTER_PLANT_S = 30.0
+# the visualizer's niceness: on 2 cores it takes the CPU the lockstep leaves
+VISUALIZER_NICENESS = 10
 # --rate R is held while the sim time reaches this fraction of R x the wall time
 HELD_FRACTION = 0.95
 
@@ -130,19 +138,26 @@ def free_domain_id(rng=random) -> DomainLease:
     raise RunError('no free DDS domain id between 1 and 199')
 
 
-def recorded_topics(process_model: str = 'milling') -> list:
+def recorded_topics(process_model: str = 'milling', visualizer: bool = False) -> list:
     """Return the recorder's ``topics``: relative names, resolved in its own namespace."""
     # a weld also records its measured axial force (docs/interfaces.md)
     extra = topics.FSW_RECORDED if process_model == 'fsw' else ()
+    if visualizer:
+        extra += topics.VISUALIZATION_RECORDED
     return [f'{name}:{msgtype}' for name, msgtype in topics.RECORDED + extra]
 
 
 def build_run(scenario_file, bag_path: Path, duration_s, wait_subscribers: int,
               rate: float = None, wait_timeout_s: float = None,
               correction: str = None, observer_params: dict = None,
-              namespace: str = topics.ROOT) -> tuple:
+              namespace: str = topics.ROOT, visualizer: bool = False) -> tuple:
     """
     Write the runner's parameter overrides; return (overrides file, run_info YAML).
+
+    ``visualizer``: the visualizer runs here. The plant then waits for its ready flag
+    (its publishers matched by the recorder), the recorder records its two topics, and
+    the observer counts it among the graph's own subscribers of estimated_wrench, so
+    that ``--wait-subscribers`` still waits for external ones.
 
     The sections are ``/**/<node>``: they reach the node in any namespace (a bare
     ``<node>:`` reaches only ``/<node>``). run_info records the ``namespace``, which
@@ -159,9 +174,15 @@ def build_run(scenario_file, bag_path: Path, duration_s, wait_subscribers: int,
     if wait_timeout_s:
         plant['start_timeout_s'] = float(wait_timeout_s)
     overrides['plant_simulator'] = plant
+    if visualizer:
+        from ..nodes.plant_simulator import DEFAULT_NODES
+        plant['wait_for_nodes'] = list(DEFAULT_NODES) + [VISUALIZER]
+        # the recorder, on each of the visualizer's topics
+        overrides[VISUALIZER] = {'expected_subscribers': [
+            f'{name}=1' for name, _ in topics.VISUALIZATION_RECORDED]}
     overrides['observer'] = {'expected_subscribers': [
-        f'{topics.OBSERVER_JOINT_STATES}=1',
-        f'{topics.ESTIMATED_WRENCH}={2 + int(wait_subscribers)}']}
+        f'{topics.OBSERVER_JOINT_STATES}={1 + int(visualizer)}',
+        f'{topics.ESTIMATED_WRENCH}={2 + int(visualizer) + int(wait_subscribers)}']}
     overrides['observer'].update(observer_params or {})
     tmp = Path(tempfile.mkdtemp(prefix='flexjoint_run_'))
     path = tmp / 'runner.yaml'
@@ -186,7 +207,8 @@ def build_run(scenario_file, bag_path: Path, duration_s, wait_subscribers: int,
     plant['run_info_yaml'] = info
     overrides[RECORDER] = {
         'bag_path': str(bag_path),
-        'topics': recorded_topics(params['process_force'].get('process_model', 'milling')),
+        'topics': recorded_topics(params['process_force'].get('process_model', 'milling'),
+                                  visualizer),
         'clock_every_n_steps': int(params[PLANT].get('clock_every_n_steps', 10)),
         'custom_data_yaml': yaml.safe_dump({'flexjoint_ros.run_info': info,
                                             'flexjoint_ros.version': __version__})}
@@ -266,6 +288,12 @@ class Progress:
         self.last_print, self.last_sim_ns, self.last_time = now, self.sim_ns, now
 
 
+def _visualizer_start() -> None:
+    """Start the visualizer below the lockstep's priority: it may lag, they must not."""
+    _die_with_parent()
+    os.nice(VISUALIZER_NICENESS)
+
+
 def _die_with_parent() -> None:
     """In a child, before exec: get SIGTERM when the runner dies, however it dies."""
     try:
@@ -308,7 +336,8 @@ def run_graph(scenario_file=None, bag_path: Path = None, duration_s=None,
               wait_subscribers: int = 0, timeout_s: float = None,
               discovery: str = 'localhost', peers=(), nodes=None, rate: float = None,
               wait_timeout_s: float = None, correction: str = None,
-              observer_params: dict = None, namespace: str = topics.ROOT) -> Path:
+              observer_params: dict = None, namespace: str = topics.ROOT,
+              visualizer: bool = True, foxglove_port: int = None) -> Path:
     """
     Run the graph and return the bag directory; RunError names what failed.
 
@@ -320,15 +349,21 @@ def run_graph(scenario_file=None, bag_path: Path = None, duration_s=None,
     ``observer_params`` ({'observer.method': 'kalman', ..}) the observer's parameters;
     ``namespace`` moves every topic of the graph (``-r __ns:=`` for each node, the
     runner's own node, the recorder's topics), so that robots in other namespaces
-    share the domain.
+    share the domain. ``visualizer`` False leaves the visualizer out (``--no-visualizer``);
+    with ``nodes`` given it runs where ``nodes`` names it. ``foxglove_port`` serves the
+    run to the Foxglove app on that port (tools/live_view.py): on 127.0.0.1, or on every
+    interface with ``discovery`` 'subnet'.
     """
     namespace = topics.namespace(namespace)
-    nodes = check_nodes(nodes)
+    split = bool(nodes)
+    nodes = [n for n in check_nodes(nodes) if visualizer or n != VISUALIZER]
+    live_args = (None if foxglove_port is None
+                 else live_view_arguments(foxglove_port, discovery, namespace))
     if rate is not None and not rate > 0.0:
         raise ValueError(f'--rate must be > 0, got {rate}')
     overrides_file, _ = build_run(scenario_file, bag_path, duration_s, wait_subscribers,
                                   rate, wait_timeout_s, correction, observer_params,
-                                  namespace)
+                                  namespace, VISUALIZER in nodes)
     if domain_id is None:
         lease = free_domain_id()
     else:
@@ -339,15 +374,16 @@ def run_graph(scenario_file=None, bag_path: Path = None, duration_s=None,
                                       peers=peers)
     # this process's own rclpy node (progress) joins the same domain
     transport.apply_to_this_process(env)
-    if discovery != 'localhost' or len(nodes) < len(NODE_NAMES):
+    if discovery != 'localhost' or split:
         print(f'flexjoint run: discovery {discovery}'
               + (f', static peers {env["ROS_STATIC_PEERS"]}' if env.get('ROS_STATIC_PEERS')
                  else '') + f'; nodes here: {", ".join(nodes)}', file=sys.stderr)
-    waits = WaitReport(wait_subscribers, (RECORDER in nodes) + ('axis_controller' in nodes),
-                       namespace)
+    waits = WaitReport(wait_subscribers, (RECORDER in nodes) + ('axis_controller' in nodes)
+                       + (VISUALIZER in nodes), namespace)
 
     def arguments(node: str) -> list:
         return node_arguments(node, scenario_file, overrides_file, namespace)
+
 
     try:
         # before any process, in a domain of its own: a refusal is the only line printed
@@ -360,9 +396,9 @@ def run_graph(scenario_file=None, bag_path: Path = None, duration_s=None,
               + (f', namespace {namespace}' if namespace != topics.ROOT else '')
               + f', bag {bag_path}', file=sys.stderr)
         if single_process:
-            _run_single_process(arguments, env, timeout_s, namespace)
+            _run_single_process(arguments, env, timeout_s, namespace, nodes, live_args)
         else:
-            _run_processes(arguments, env, timeout_s, nodes, waits, rate, namespace)
+            _run_processes(arguments, env, timeout_s, nodes, waits, rate, namespace, live_args)
     except NodeRefusedError as error:
         discard_unstarted_bag(bag_path, error)
         raise
@@ -380,6 +416,17 @@ def run_graph(scenario_file=None, bag_path: Path = None, duration_s=None,
         # the overrides file is read by the nodes at start only; nothing needs it now
         shutil.rmtree(overrides_file.parent, ignore_errors=True)
     return bag_path
+
+
+def live_view_arguments(port: int, discovery: str, namespace: str) -> list:
+    """Return the ROS arguments of the Foxglove live view: its port, host and namespace."""
+    if isinstance(port, bool) or not isinstance(port, int) or not 0 <= port <= 65535:
+        raise ValueError(f'--foxglove: a TCP port 0-65535, got {port!r}')
+    host = '0.0.0.0' if discovery == 'subnet' else '127.0.0.1'
+    args = ['--ros-args', '-p', f'port:={port}', '-p', f'host:={host}']
+    if topics.namespace(namespace) != topics.ROOT:
+        args += ['-r', f'__ns:={topics.namespace(namespace)}']
+    return args
 
 
 def _incomplete_bag(bag_path: Path) -> str:
@@ -478,8 +525,12 @@ def _watch(executor, progress, timeout_s, exit_codes, waits=None, rate=None,
 
 
 def _run_processes(arguments, env, timeout_s, nodes=NODE_NAMES, waits=None, rate=None,
-                   namespace: str = topics.ROOT) -> None:
-    """Start each node of ``nodes`` as a process with ``arguments(node)``; watch the run."""
+                   namespace: str = topics.ROOT, live_args=None) -> None:
+    """
+    Start each node of ``nodes`` as a process with ``arguments(node)``; watch the run.
+
+    ``live_args``: the ROS arguments of the Foxglove live view, started beside the graph.
+    """
     import rclpy
     from rclpy.context import Context
 
@@ -499,8 +550,14 @@ def _run_processes(arguments, env, timeout_s, nodes=NODE_NAMES, waits=None, rate
     try:
         for node in order:
             cmd = [sys.executable, '-m', f'flexjoint_ros.nodes.{node}', *arguments(node)]
-            procs[node] = subprocess.Popen(cmd, env=env, start_new_session=True,
-                                           preexec_fn=_die_with_parent)
+            procs[node] = subprocess.Popen(
+                cmd, env=env, start_new_session=True,
+                preexec_fn=_visualizer_start if node == VISUALIZER else _die_with_parent)
+        if live_args is not None:
+            from .live_view import NODE_NAME as LIVE_VIEW
+            procs[LIVE_VIEW] = subprocess.Popen(
+                [sys.executable, '-m', 'flexjoint_ros.tools.live_view', *live_args], env=env,
+                start_new_session=True, preexec_fn=_visualizer_start)
         failure = _watch(executor, progress, timeout_s,
                          lambda: {n: p.poll() for n, p in procs.items()}, waits, rate, stop)
     except KeyboardInterrupt:
@@ -521,7 +578,8 @@ def _run_processes(arguments, env, timeout_s, nodes=NODE_NAMES, waits=None, rate
         raise failure if isinstance(failure, RunError) else RunError(failure)
 
 
-def _run_single_process(arguments, env, timeout_s, namespace: str = topics.ROOT) -> None:
+def _run_single_process(arguments, env, timeout_s, namespace: str = topics.ROOT,
+                        names=NODE_NAMES, live_args=None) -> None:
     """Run the node classes in one process on one executor, talking only through topics."""
     import importlib
 
@@ -541,13 +599,19 @@ def _run_single_process(arguments, env, timeout_s, namespace: str = topics.ROOT)
     progress = Progress(context, namespace)
     executor.add_node(progress.node)
     try:
-        for name in NODE_NAMES:
+        for name in names:
             module = importlib.import_module(f'flexjoint_ros.nodes.{name}')
             cls = next(c for c in vars(module).values()
                        if isinstance(c, type) and getattr(c, 'NODE_NAME', None) == name)
             nodes[name] = cls(context=context, use_global_arguments=False,
                               cli_args=arguments(name))
             refuse_unknown_parameters(nodes[name], arguments(name))
+            executor.add_node(nodes[name])
+        if live_args is not None:
+            from .live_view import FoxgloveViewNode, NODE_NAME as LIVE_VIEW
+            name = LIVE_VIEW
+            nodes[name] = FoxgloveViewNode(context=context, use_global_arguments=False,
+                                           cli_args=live_args)
             executor.add_node(nodes[name])
         failure = _watch(executor, progress, timeout_s,
                          lambda: {n: getattr(node, 'exit_code', None)
