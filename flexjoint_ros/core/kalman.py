@@ -229,6 +229,23 @@ class KalmanObserver:
 
     # -- one period ------------------------------------------------------------------
 
+    def covariance_update(self, gamma_m: tuple, dt_s: float) -> tuple:
+        """
+        ekf: return (gain L_k, P_k) of the step from the current estimate and P_k-1.
+
+        The prior A P A^T + Q on the model linearised at the current estimate, the
+        Joseph-form update; the first step starts from the steady-state P of the design.
+        """
+        if self.p is None:
+            self.p = self._prior - self.gain @ self.c @ self._prior
+        a, b_gamma = self.transition(self.x, gamma_m, dt_s)
+        prior = a @ self.p @ a.T + self.process_noise(self.x, b_gamma, dt_s)
+        c = self.c
+        gain = prior @ c.T @ np.linalg.inv(c @ prior @ c.T + self.r)
+        keep = np.eye(self.n) - gain @ c
+        p = keep @ prior @ keep.T + gain @ self.r @ gain.T
+        return gain, 0.5 * (p + p.T)
+
     def step(self, q_m: tuple, qd_m: tuple, gamma_m_applied: tuple, dt_s: float) -> tuple:
         """
         Advance the estimate from t_k-1 to t_k and return the state.
@@ -243,15 +260,7 @@ class KalmanObserver:
         gamma = (float(gamma_m_applied[0]), float(gamma_m_applied[1]))
         predicted = np.array(self.predict(self.x, gamma, dt_s))
         if self.extended:
-            if self.p is None:
-                self.p = self._prior - self.gain @ self.c @ self._prior
-            a, b_gamma = self.transition(self.x, gamma, dt_s)
-            prior = a @ self.p @ a.T + self.process_noise(self.x, b_gamma, dt_s)
-            c = self.c
-            gain = prior @ c.T @ np.linalg.inv(c @ prior @ c.T + self.r)
-            keep = np.eye(self.n) - gain @ c
-            p = keep @ prior @ keep.T + gain @ self.r @ gain.T
-            self.p = 0.5 * (p + p.T)
+            gain, self.p = self.covariance_update(gamma, dt_s)
         else:
             gain = self.gain
         y = (q_m[0], q_m[1]) if len(self.c) == 2 else (q_m[0], q_m[1], qd_m[0], qd_m[1])

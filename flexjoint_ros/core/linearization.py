@@ -21,10 +21,14 @@ measurement it interpolates from (4) and the torque of the previous step (2).
 """
 
 import copy
+from dataclasses import dataclass, replace
+from typing import Callable
 
 import numpy as np
 from scipy.linalg import expm
 
+from .encoder import EncoderQuantizer
+from .kalman import force_of_joint_torque, KalmanObserver
 from .robot import coriolis, inertia, jacobian, RobotModel
 from .simulation import ClosedLoop, tool_point
 from .trajectory import joint_reference
@@ -119,26 +123,135 @@ def force_sensitivity(process, model: RobotModel, x, step_m: float = 1e-7) -> tu
     return dq, dqd
 
 
+@dataclass(frozen=True)
+class Part:
+    """One named block of the loop's deviation state: its size, how to read and write it."""
+
+    name: str
+    size: int
+    get: Callable[[ClosedLoop], list]
+    put: Callable[[ClosedLoop, list], None]
+
+
+def _put_plant(loop, v):
+    loop.x = tuple(v)
+
+
+def _put_integrators(loop, v):
+    loop.controller.position_integral = list(v[0:2])
+    loop.controller.velocity_integral = list(v[2:4])
+
+
+def _put_filter(loop, v):
+    loop.correction.force_filtered = (v[0], v[1])
+
+
+def _put_torque(loop, v):
+    loop.gamma_prev = (v[0], v[1])
+
+
+def _put_hgo_z(loop, v):
+    loop.observer.z = tuple(v)
+
+
+def _put_hgo_previous(loop, v):
+    loop.observer._previous = ((v[0], v[1]), (v[2], v[3]))
+
+
+def _put_kalman_x(loop, v):
+    loop.observer.x = tuple(v)
+
+
+def _upper(n: int) -> tuple:
+    return np.triu_indices(n)
+
+
+def _get_covariance(loop):
+    p = loop.observer.p
+    return list(p[_upper(len(p))])
+
+
+def _put_covariance(loop, v):
+    n = loop.observer.n
+    p = np.zeros((n, n))
+    p[_upper(n)] = v
+    loop.observer.p = p + np.triu(p, 1).T     # symmetric: each pair moved together
+
+
+def _put_encoder(loop, v):
+    loop.encoder._previous = (v[0], v[1])
+
+
+PLANT_PARTS = (
+    Part('plant', 8, lambda loop: list(loop.x), _put_plant),
+    Part('integrators', 4, lambda loop: list(loop.controller.position_integral)
+         + list(loop.controller.velocity_integral), _put_integrators),
+    Part('filter', 2, lambda loop: list(loop.correction.force_filtered or (0.0, 0.0)),
+         _put_filter),
+)
+TORQUE_PART = Part('torque', 2, lambda loop: list(loop.gamma_prev), _put_torque)
+
+
+def observer_parts(observer) -> tuple:
+    """
+    Return the estimator's deviation parts.
+
+    hgo: z (8) and its previous sample (4); kalman: its
+    estimate (10 or 12: prediction and force states; the gain is constant); ekf the
+    estimate and its covariance P (the upper triangle: P sets the gain).
+    """
+    if isinstance(observer, KalmanObserver):
+        parts = (Part('estimate', observer.n, lambda loop: list(loop.observer.x),
+                      _put_kalman_x),)
+        if observer.extended:
+            parts += (Part('covariance', observer.n * (observer.n + 1) // 2,
+                           _get_covariance, _put_covariance),)
+        return parts
+    return (Part('observer_z', 8, lambda loop: list(loop.observer.z), _put_hgo_z),
+            Part('observer_previous', 4,
+                 lambda loop: [v for pair in loop.observer._previous for v in pair],
+                 _put_hgo_previous))
+
+
+def loop_parts(loop: ClosedLoop) -> tuple:
+    """
+    Return the parts of ``loop``'s deviation state.
+
+    In order: plant, integrators, correction
+    filter, the estimator's (:func:`observer_parts`), the previous torque, and, with a
+    speed by differences, the encoder's previous position.
+
+    Other modules extend the loop by adding parts here: the matrix and the checks work on
+    whatever the list holds.
+    """
+    parts = PLANT_PARTS + observer_parts(loop.observer) + (TORQUE_PART,)
+    if loop.encoder.speed_source == 'finite_difference':
+        parts += (Part('encoder', 2, lambda loop: list(loop.encoder._previous),
+                       _put_encoder),)
+    return parts
+
+
+def layout(loop: ClosedLoop) -> dict:
+    """Return {part name: slice} of :func:`loop_state`'s vector."""
+    out, start = {}, 0
+    for part in loop_parts(loop):
+        out[part.name] = slice(start, start + part.size)
+        start += part.size
+    return out
+
+
 def loop_state(loop: ClosedLoop) -> np.ndarray:
-    """Return the state of a closed loop as one vector (the module docstring's order)."""
-    obs = loop.observer
-    (pq, pv) = obs._previous
-    filtered = loop.correction.force_filtered or (0.0, 0.0)
-    return np.array(list(loop.x) + loop.controller.position_integral
-                    + loop.controller.velocity_integral + list(filtered) + list(obs.z)
-                    + list(pq) + list(pv) + list(loop.gamma_prev), dtype=float)
+    """Return the state of a closed loop as one vector (:func:`loop_parts`'s order)."""
+    return np.array([v for part in loop_parts(loop) for v in part.get(loop)], dtype=float)
 
 
 def set_loop_state(loop: ClosedLoop, state) -> None:
     """Put ``state`` (as :func:`loop_state` orders it) into ``loop``."""
     v = [float(x) for x in state]
-    loop.x = tuple(v[0:8])
-    loop.controller.position_integral = v[8:10]
-    loop.controller.velocity_integral = v[10:12]
-    loop.correction.force_filtered = (v[12], v[13])
-    loop.observer.z = tuple(v[14:22])
-    loop.observer._previous = ((v[22], v[23]), (v[24], v[25]))
-    loop.gamma_prev = (v[26], v[27])
+    start = 0
+    for part in loop_parts(loop):
+        part.put(loop, v[start:start + part.size])
+        start += part.size
 
 
 def loop_at(scenario, k: int) -> ClosedLoop:
@@ -153,7 +266,7 @@ def loop_at(scenario, k: int) -> ClosedLoop:
 
 def numerical_loop_matrix(loop: ClosedLoop, rel_step: float = 1e-7) -> np.ndarray:
     """
-    Finite-difference Jacobian (28x28) of one step of the production loop from ``loop``.
+    Finite-difference Jacobian (n x n) of one step of the production loop from ``loop``.
 
     Each state is moved up and down by ``rel_step`` (relative, at least absolute 1e-7)
     in a copy of the loop, which runs one step; the loop itself is left as it was.
@@ -175,19 +288,60 @@ def numerical_loop_matrix(loop: ClosedLoop, rel_step: float = 1e-7) -> np.ndarra
     return out
 
 
+def derived_parts(loop: ClosedLoop) -> tuple:
+    """
+    Return the names of the parts :func:`analytic_loop_matrix` derives, in its order.
+
+    All but the hgo's (its z is taken numerically) and the ekf's covariance (its own
+    Riccati map; the estimate's rows use the gain of the current P).
+    """
+    return tuple(p.name for p in loop_parts(loop)
+                 if p.name not in ('observer_z', 'observer_previous', 'covariance'))
+
+
+def derived_columns(loop: ClosedLoop) -> np.ndarray:
+    """Return the indices into :func:`loop_state`'s vector of :func:`derived_parts`, in order."""
+    where = layout(loop)
+    return np.concatenate([np.arange(where[n].start, where[n].stop)
+                           for n in derived_parts(loop)])
+
+
+def _force_of_estimate(model, x_hat) -> np.ndarray:
+    """dF_hat / d(q_hat, tau_hat) (2x4) of F = J(q)^-T tau (central differences)."""
+    out = np.zeros((2, 4))
+    base = list(x_hat[0:2]) + list(x_hat[8:10])
+    for i in range(4):
+        h = 1e-7 if i < 2 else 1e-3
+        ends = []
+        for sign in (1.0, -1.0):
+            v = list(base)
+            v[i] += sign * h
+            ends.append(force_of_joint_torque(model, (v[0], v[1]), (v[2], v[3])))
+        out[:, i] = (np.array(ends[0]) - np.array(ends[1])) / (2 * h)
+    return out
+
+
 def analytic_loop_matrix(loop: ClosedLoop) -> np.ndarray:
     """
-    Return the derived one-step map (14x14) of plant, integrator and filter deviations.
+    Return the derived one-step map of the deviations of :func:`derived_parts`.
 
-    Mode none or truth (no observer in the loop: its deviations do not reach the
-    plant), exact measurements; linearised about ``loop``'s state at its step k.
+    Mode none or truth with any estimator (the hgo's deviations do not reach the plant
+    then, and are left out), mode estimated with kalman or ekf (their estimate's map:
+    x_hat_k = (I - L C)(A x_hat_k-1 + B_gamma gamma_k-1) + L y_k, with A, B_gamma the
+    filter's own Jacobians of its prediction and L its gain; F_hat = J(q_hat)^-T tau_hat).
+    Measurements without quantization (its linearisation is the identity: the quantum is
+    noise, not dynamics), the speed measured or by backward differences as the encoder
+    has it; linearised about ``loop``'s state at its step k.
     """
     scenario = loop.scenario
-    mode = scenario.correction.mode
-    if mode not in ('none', 'truth'):
-        raise ValueError(f'the analytic loop has no observer: mode none or truth, got {mode!r}')
-    if scenario.encoder_case != 'exact':
-        raise ValueError('the analytic loop assumes exact measurements')
+    mode = loop.correction.params.mode
+    observer = loop.observer
+    kalman = isinstance(observer, KalmanObserver)
+    if mode == 'estimated' and not kalman:
+        raise ValueError('the analytic loop derives the Kalman filters only: the hgo in mode '
+                         'estimated is taken numerically (numerical_loop_matrix)')
+    if loop.encoder.quantize_position:
+        raise ValueError('the analytic loop has no quantizer: use linearisable(loop)')
     model = loop.model
     dt = loop.dt_s
     gains = loop.controller.gains
@@ -201,25 +355,53 @@ def analytic_loop_matrix(loop: ClosedLoop) -> np.ndarray:
     x = loop.x
     t_s = loop.k * dt
     force = loop.process(*tool_point(model, (x[0], x[1]), (x[2], x[3])))
-    # the torque of step k at the point: the plant's Jacobian is taken with it held
-    gamma = copy.deepcopy(loop).step()[4]
+    # the torque (and the estimate) of step k at the point: the Jacobians are taken there
+    after = copy.deepcopy(loop)
+    gamma = after.step()[4]
     a_c, b_gamma, b_force = plant_jacobian(model, x, gamma, force)
     phi, gam_gamma = zero_order_hold(a_c, b_gamma, dt)
     _, gam_force = zero_order_hold(a_c, b_force, dt)
     dfdq, dfdqd = force_sensitivity(loop.process, model, x)
 
-    size = BASE_SIZE
+    where = layout(loop)
+    size = sum(p.size for p in loop_parts(loop))
+
+    def unit(name: str, offset: int = 0, rows: int = 2) -> np.ndarray:
+        return np.eye(rows, size, where[name].start + offset)
+
+    # the measurement of step k: motor position, and speed measured or by differences
+    meas_q = unit('plant', 4)
+    if 'encoder' in where:
+        meas_qd = (meas_q - unit('encoder')) / dt
+    else:
+        meas_qd = unit('plant', 6)
     # the process force of step k, from the plant state of step k
     f_row = np.zeros((2, size))
     f_row[:, 0:2] = dfdq
     f_row[:, 2:4] = dfdqd
+    rows = {}
+    if kalman:
+        est = where['estimate']
+        a_o, b_o = observer.transition(observer.x, loop.gamma_prev, dt)
+        c_o = observer.c
+        if observer.extended:
+            gain, _ = copy.deepcopy(observer).covariance_update(loop.gamma_prev, dt)
+        else:
+            gain = observer.gain
+        y = np.vstack([meas_q, meas_qd][:len(c_o) // 2])
+        pred = a_o @ np.eye(observer.n, size, est.start) + b_o @ unit('torque')
+        x_hat = pred - gain @ (c_o @ pred) + gain @ y
+        rows['estimate'] = x_hat
+        f_hat_row = _force_of_estimate(after.observer.model, after.observer.x) @ np.vstack(
+            [x_hat[0:2], x_hat[8:10]])
     # the correction (C1)-(C2): filtered force, offset and its rate (all zero in mode none)
-    filt = np.eye(2, size, 12)
+    filt = unit('filter')
     offset = np.zeros((2, size))
     rate = np.zeros((2, size))
-    if mode == 'truth':
-        alpha = -np.expm1(-scenario.correction.force_filter_rad_s * dt)
-        filt = alpha * f_row + (1 - alpha) * np.eye(2, size, 12)
+    if mode != 'none':
+        source = f_row if mode == 'truth' else f_hat_row
+        alpha = -np.expm1(-loop.correction.params.force_filter_rad_s * dt)
+        filt = alpha * source + (1 - alpha) * unit('filter')
         k_inv = np.diag([1 / model.k1, 1 / model.k2])
 
         def jt_at(t):
@@ -230,14 +412,14 @@ def analytic_loop_matrix(loop: ClosedLoop) -> np.ndarray:
         offset = k_inv @ jt_at(t_s) @ filt
         # d/dt of K^-1 J(q_ref)^T F_f: the reference moves, and the filter's increment
         rate = (k_inv @ (jt_at(t_s + h) - jt_at(t_s - h)) / (2 * h) @ filt
-                + k_inv @ jt_at(t_s) @ (filt - np.eye(2, size, 12)) / dt)
+                + k_inv @ jt_at(t_s) @ (filt - unit('filter')) / dt)
     # the cascade, as CascadeController.step computes it (eqs. 37-38)
-    e = offset - np.eye(2, size, 4)                 # q_m,ref - q_m
-    e_rate = rate - np.eye(2, size, 6)              # qd_m,ref - qd_m
-    pos_int = np.eye(2, size, 8) + e * dt
+    e = offset - meas_q                             # q_m,ref - q_m
+    e_rate = rate - meas_qd                         # qd_m,ref - qd_m
+    pos_int = unit('integrators') + e * dt
     omega_ref = (kpp * n)[:, None] * e + (kdp * n)[:, None] * e_rate + kip[:, None] * pos_int
-    speed = np.diag(n) @ np.eye(2, size, 6)         # rotor speed N qd_m
-    vel_int = np.eye(2, size, 10) + (omega_ref - speed) * dt
+    speed = np.diag(n) @ meas_qd                    # rotor speed N qd_m
+    vel_int = unit('integrators', 2) + (omega_ref - speed) * dt
     gamma_row = (ke * ki)[:, None] * vel_int - (ke * kp)[:, None] * speed
     out = np.zeros((size, size))
     out[PLANT, PLANT] = phi
@@ -245,9 +427,116 @@ def analytic_loop_matrix(loop: ClosedLoop) -> np.ndarray:
     out[8:10] = pos_int
     out[10:12] = vel_int
     out[FILTER] = filt
-    return out
+    out[where['torque']] = gamma_row
+    for name, row in rows.items():
+        out[where[name]] = row
+    if 'encoder' in where:
+        out[where['encoder']] = meas_q
+    cols = derived_columns(loop)
+    return out[np.ix_(cols, cols)]
+
+
+def linearisable(scenario, speed_source: str = None) -> ClosedLoop:
+    """
+    Return a closed loop of ``scenario`` whose encoder does not quantize.
+
+    The quantum is noise, not dynamics: its linearisation is the identity. The speed
+    source (measured or by backward differences) is the scenario's case's, or
+    ``speed_source``.
+    """
+    loop = ClosedLoop(scenario)
+    source = speed_source or loop.encoder.speed_source
+    loop.encoder = EncoderQuantizer(scenario.robot.gear_ratios, scenario.counts_per_rev,
+                                    source, quantize_position=False)
+    return loop
 
 
 def spectral_radius(matrix: np.ndarray) -> float:
     """Largest |eigenvalue|: below 1, deviations of the frozen-time loop decay."""
     return float(np.abs(np.linalg.eigvals(matrix)).max())
+
+
+def _nominal_loop(scenario, speed_source: str = None) -> ClosedLoop:
+    """Return the unquantized loop of ``scenario``, its correction fed by the truth."""
+    if scenario.correction.mode == 'estimated':
+        scenario = replace(scenario, correction=replace(scenario.correction, mode='truth'))
+    return linearisable(scenario, speed_source)
+
+
+def _as_combination(loop: ClosedLoop, scenario) -> ClosedLoop:
+    """Return a copy of the nominal ``loop`` with the correction of ``scenario``."""
+    out = copy.deepcopy(loop)
+    out.scenario = scenario
+    out.correction.set_params(scenario.correction)
+    return out
+
+
+def operating_loop(scenario, k: int, speed_source: str = None) -> ClosedLoop:
+    """
+    Return the loop of ``scenario`` at the start of step ``k`` on its nominal path.
+
+    Unquantized (:func:`linearisable`). In mode estimated the loop is run to k with the
+    correction fed by the true force, then switched to the estimate (the blend is
+    already 1, the filtered forces agree to the estimator's error): a combination that
+    is unstable reaches its point on the path instead of running away before it.
+    """
+    if k < 1:
+        raise ValueError(f'a loop point needs one step of history, got k = {k}')
+    loop = _nominal_loop(scenario, speed_source)
+    for _ in range(k):
+        loop.step()
+    return _as_combination(loop, scenario)
+
+
+def least_damped_mode(matrix: np.ndarray, dt_s: float, held: tuple = ()) -> dict:
+    """
+    Return the frozen-time loop's spectral radius and its least damped mode.
+
+    ``matrix``: a one-step deviation map; ``held``: indices of states that hold by
+    construction (eigenvalue 1, e.g. the correction's filter in mode none), left out.
+    Each eigenvalue z is the continuous lambda = ln(z) / dt_s; its damping ratio
+    zeta = -Re(lambda) / |lambda| (1 for a decaying real mode, below 0 if it grows).
+    Returns {'radius': max |z|, 'zeta': the least zeta, 'omega_rad_s': |lambda| of that
+    mode, 'slowest_s^-1': the largest Re(lambda)}; zeta >= 0 and radius < 1 alike
+    mean stable, and zeta says how much margin the least damped mode has.
+    """
+    keep = [i for i in range(len(matrix)) if i not in set(held)]
+    z = np.linalg.eigvals(matrix[np.ix_(keep, keep)])
+    z = z[np.abs(z) > 1e-12]             # a state set each step from others (delay): z = 0
+    lam = np.log(z.astype(complex)) / dt_s
+    zeta = -lam.real / np.abs(lam)
+    worst = int(np.argmin(zeta))
+    return {'radius': float(np.abs(z).max()), 'zeta': float(zeta[worst]),
+            'omega_rad_s': float(np.abs(lam[worst])), 'slowest_s^-1': float(lam.real.max())}
+
+
+def loop_modes(loop: ClosedLoop) -> dict:
+    """
+    :func:`least_damped_mode` of the production loop at ``loop`` (finite differences).
+
+    Any estimator, correction and speed source; the correction's filter is left out in
+    mode none (it is not in the paper's loop and holds).
+    """
+    held = ()
+    if loop.correction.params.mode == 'none':
+        held = tuple(range(layout(loop)['filter'].start, layout(loop)['filter'].stop))
+    return least_damped_mode(numerical_loop_matrix(loop), loop.dt_s, held)
+
+
+def combination_modes(scenario, points: dict, speed_source: str = None) -> dict:
+    """
+    Return {point name: :func:`loop_modes`} of ``scenario`` at steps ``points`` {name: k}.
+
+    The combination the scenario holds (observer.method, correction.mode, the speed of
+    its encoder case or ``speed_source``) at each point of one run along its nominal
+    path (:func:`operating_loop`).
+    """
+    loop = _nominal_loop(scenario, speed_source)
+    out = {}
+    for name, k in sorted(points.items(), key=lambda item: item[1]):
+        if k < 1:
+            raise ValueError(f'a loop point needs one step of history, got {name} = {k}')
+        while loop.k < k:
+            loop.step()
+        out[name] = loop_modes(_as_combination(loop, scenario))
+    return out

@@ -51,7 +51,8 @@ def test_the_derived_linearisation_is_the_production_loops(loops, mode, point):
     """The hand-derived one-step map equals finite differences of the code, to 1e-6."""
     loop = loops[mode, point]
     analytic = lin.analytic_loop_matrix(loop)
-    numerical = lin.numerical_loop_matrix(loop)[:lin.BASE_SIZE, :lin.BASE_SIZE]
+    cols = lin.derived_columns(loop)
+    numerical = lin.numerical_loop_matrix(loop)[np.ix_(cols, cols)]
     scale = np.abs(numerical).max()
     assert np.abs(analytic - numerical).max() <= 1e-6 * scale
     # and so are the eigenvalues, the slowest modes included
