@@ -19,4 +19,5 @@
       kalman_position_noise_counts: 0.28867513459481287   # RMS counts: 1/sqrt(12), the quantum
       kalman_counts_per_rev: 4096
       kalman_speed_noise_rad_s: 0.0          # RMS of a measured motor speed; 0: not used
+      kalman_min_decay_1_s: 0.0              # every error mode decays at least this fast, 1/s; 0: plain DARE
     # A robot.* value here overrides robot.yaml for the model the observer assumes.

@@ -33,6 +33,8 @@ from dataclasses import dataclass, fields
 import math
 
 from . import validation as check
+from .encoder import SPEED_SOURCES
+from .observer import METHODS as ESTIMATORS
 from .robot import inverse_dynamics, jacobian_transpose_times, RobotModel
 from .trajectory import joint_reference_with_acceleration
 
@@ -59,6 +61,16 @@ class CorrectionParams:
     force_limit_n: float = check.param(
         1000.0, 'the fed-forward force is limited to this norm (as F_m bounds eq. 32)', 'N',
         above=0.0)
+    kalman_force_filter_rad_s: float = check.param(
+        35.0, 'the low-pass of eq. C2 in mode estimated when the estimate comes from kalman or '
+        'ekf (their force estimate lags near the joint modes: docs/observer_control.md)',
+        'rad/s', above=0.0)
+    estimator: str = check.param(
+        'hgo', 'the estimator behind mode estimated (observer.method; the commands set it '
+        "from the observer's): hgo | kalman | ekf; start only")
+    speed_source: str = check.param(
+        'exact', "the motor speed the estimator gets (the encoder's speed_source; the "
+        'commands set it): exact | finite_difference; start only')
 
     def validate(self) -> 'CorrectionParams':
         """Raise ValueError naming the first bad field."""
@@ -66,6 +78,13 @@ class CorrectionParams:
         check.scalar('force_filter_rad_s', self.force_filter_rad_s, positive=True)
         check.scalar('blend_s', self.blend_s, positive=True)
         check.scalar('force_limit_n', self.force_limit_n, positive=True)
+        check.scalar('kalman_force_filter_rad_s', self.kalman_force_filter_rad_s,
+                     positive=True)
+        check.choice('estimator', self.estimator, ESTIMATORS)
+        check.choice('speed_source', self.speed_source, SPEED_SOURCES)
+        refused = refusal(self.mode, self.estimator, self.speed_source)
+        if refused:
+            raise ValueError(refused)
         if not isinstance(self.inverse_dynamics, bool):
             raise ValueError(f'inverse_dynamics must be true or false, got '
                              f'{self.inverse_dynamics!r}')
@@ -75,16 +94,41 @@ class CorrectionParams:
     def from_dict(cls, values: dict) -> 'CorrectionParams':
         names = {f.name for f in fields(cls)}
         kwargs = {k: v for k, v in values.items() if k in names}
-        for key in ('force_filter_rad_s', 'blend_s', 'force_limit_n'):
+        for key in ('force_filter_rad_s', 'blend_s', 'force_limit_n',
+                    'kalman_force_filter_rad_s'):
             if key in kwargs and isinstance(kwargs[key], (int, float)) \
                     and not isinstance(kwargs[key], bool):
                 kwargs[key] = float(kwargs[key])
         return cls(**kwargs).validate()
 
     @property
+    def filter_rad_s(self) -> float:
+        """w_f of eq. C2: the Kalman filters' bandwidth for their estimate, else the default."""
+        if self.mode == 'estimated' and self.estimator in ('kalman', 'ekf'):
+            return self.kalman_force_filter_rad_s
+        return self.force_filter_rad_s
+
+    @property
     def needs_force(self) -> bool:
         """Whether the controller must wait for a force (estimate or truth) each step."""
         return self.mode != 'none'
+
+
+def refusal(mode: str, estimator: str, speed_source: str) -> str:
+    """
+    Return why a correction cannot be stable or useful with this estimate, '' if it can.
+
+    The hgo on the encoder alone (speed by backward differences) differentiates the
+    speed's count steps: its force estimate is off by 2.6e4 N (docs/estimators.md), and
+    fed forward it makes the tool error worse than no correction (docs/results.md,
+    Stability of every estimator with every correction).
+    """
+    if mode == 'estimated' and estimator == 'hgo' and speed_source == 'finite_difference':
+        return ('correction.mode estimated with observer.method hgo on the encoder alone '
+                "(speed_source finite_difference): the hgo differentiates the speed's "
+                'count steps, its force is off by 2.6e4 N and the correction makes the tool '
+                'worse than none; use observer.method kalman or a measured speed')
+    return ''
 
 
 def link_deflection(model: RobotModel, q: tuple, qd: tuple, qdd: tuple, force: tuple,
@@ -127,6 +171,13 @@ class PathCorrection:
         """Take new parameters from the next step; a mode change ramps over blend_s."""
         self.params = params.validate()
 
+    def check_runtime(self, params: CorrectionParams) -> None:
+        """Raise ValueError for a change of the start-only fields (estimator, speed_source)."""
+        for name in ('estimator', 'speed_source'):
+            if getattr(params, name) != getattr(self.params, name):
+                raise ValueError(f'correction.{name} cannot change at runtime (it names '
+                                 f'what the estimate is made from): restart')
+
     @property
     def active(self) -> bool:
         """Whether the references differ from the paper's loop at all."""
@@ -146,7 +197,7 @@ class PathCorrection:
         if self.force_filtered is None:
             self.force_filtered = (float(force[0]), float(force[1]))
             return 0.0, 0.0
-        alpha = -math.expm1(-self.params.force_filter_rad_s * dt_s)
+        alpha = -math.expm1(-self.params.filter_rad_s * dt_s)
         f0, f1 = self.force_filtered
         d0, d1 = alpha * (force[0] - f0), alpha * (force[1] - f1)
         self.force_filtered = (f0 + d0, f1 + d1)

@@ -216,7 +216,11 @@ class KalmanObserver:
         a, b_gamma = self.transition(x0, (0.0, 0.0), dt_s)
         q = self.process_noise(x0, b_gamma, dt_s)
         c, r = self.c, self.r
-        prior = scipy.linalg.solve_discrete_are(a.T, c.T, q, r)
+        # a prescribed degree of stability (Anderson & Moore, Optimal Filtering, 1979,
+        # sec. 6.5): the DARE of A / rho, rho = exp(-sigma dt), puts every pole of the
+        # error map (I - L C) A inside |z| < rho; sigma = 0 is the plain design
+        rho = math.exp(-self.params.kalman_min_decay_1_s * dt_s)
+        prior = scipy.linalg.solve_discrete_are(a.T / rho, c.T, q, r)
         prior = 0.5 * (prior + prior.T)
         self._prior = prior
         self.gain = prior @ c.T @ np.linalg.inv(c @ prior @ c.T + r)

@@ -131,6 +131,8 @@ class Part:
     size: int
     get: Callable[[ClosedLoop], list]
     put: Callable[[ClosedLoop, list], None]
+    # the magnitudes (one per entry) a finite-difference step is relative to (None: 1)
+    scale: Callable[[ClosedLoop], np.ndarray] = None
 
 
 def _put_plant(loop, v):
@@ -178,6 +180,12 @@ def _put_covariance(loop, v):
     loop.observer.p = p + np.triu(p, 1).T     # symmetric: each pair moved together
 
 
+def _covariance_scale(loop) -> np.ndarray:
+    """sqrt(P_ii P_jj) of each upper-triangle entry: P's entries span 1e-12 to 1e2."""
+    sd = np.sqrt(np.abs(np.diag(loop.observer.p)))
+    return np.outer(sd, sd)[_upper(len(sd))]
+
+
 def _put_encoder(loop, v):
     loop.encoder._previous = (v[0], v[1])
 
@@ -205,7 +213,7 @@ def observer_parts(observer) -> tuple:
                       _put_kalman_x),)
         if observer.extended:
             parts += (Part('covariance', observer.n * (observer.n + 1) // 2,
-                           _get_covariance, _put_covariance),)
+                           _get_covariance, _put_covariance, _covariance_scale),)
         return parts
     return (Part('observer_z', 8, lambda loop: list(loop.observer.z), _put_hgo_z),
             Part('observer_previous', 4,
@@ -268,14 +276,18 @@ def numerical_loop_matrix(loop: ClosedLoop, rel_step: float = 1e-7) -> np.ndarra
     """
     Finite-difference Jacobian (n x n) of one step of the production loop from ``loop``.
 
-    Each state is moved up and down by ``rel_step`` (relative, at least absolute 1e-7)
+    Each state is moved up and down by ``rel_step`` (relative, at least rel_step times
+    its part's scale: 1, or sqrt(P_ii P_jj) for the ekf covariance)
     in a copy of the loop, which runs one step; the loop itself is left as it was.
     """
     base = loop_state(loop)
     size = len(base)
+    scales = np.concatenate([p.scale(loop) if p.scale else np.ones(p.size)
+                             for p in loop_parts(loop)])
     out = np.zeros((size, size))
     for i in range(size):
-        h = rel_step * max(1.0, abs(base[i]))
+        # a covariance entry's step is relative to sqrt(P_ii P_jj), not to 1
+        h = rel_step * max(scales[i], abs(base[i]))
         ends = []
         for sign in (1.0, -1.0):
             copy_ = copy.deepcopy(loop)
@@ -400,7 +412,7 @@ def analytic_loop_matrix(loop: ClosedLoop) -> np.ndarray:
     rate = np.zeros((2, size))
     if mode != 'none':
         source = f_row if mode == 'truth' else f_hat_row
-        alpha = -np.expm1(-loop.correction.params.force_filter_rad_s * dt)
+        alpha = -np.expm1(-loop.correction.params.filter_rad_s * dt)
         filt = alpha * source + (1 - alpha) * unit('filter')
         k_inv = np.diag([1 / model.k1, 1 / model.k2])
 
@@ -467,7 +479,7 @@ def _as_combination(loop: ClosedLoop, scenario) -> ClosedLoop:
     """Return a copy of the nominal ``loop`` with the correction of ``scenario``."""
     out = copy.deepcopy(loop)
     out.scenario = scenario
-    out.correction.set_params(scenario.correction)
+    out.correction.set_params(scenario.loop_correction)
     return out
 
 

@@ -93,6 +93,9 @@ class ObserverParams:
     kalman_speed_noise_rad_s: float = check.param(
         0.0, 'kalman/ekf: motor speed noise RMS at the gear output; 0: the speed is not used '
         '(encoder only)', 'rad/s', minimum=0.0)
+    kalman_min_decay_1_s: float = check.param(
+        0.0, 'kalman/ekf: every error mode of the steady-state design decays at least this '
+        'fast (prescribed degree of stability); 0: the plain DARE design', '1/s', minimum=0.0)
 
     def validate(self) -> 'ObserverParams':
         check.choice('method', self.method, METHODS)
@@ -120,6 +123,7 @@ class ObserverParams:
                              f'{self.kalman_counts_per_rev!r}')
         check.scalar('kalman_speed_noise_rad_s', self.kalman_speed_noise_rad_s,
                      nonnegative=True)
+        check.scalar('kalman_min_decay_1_s', self.kalman_min_decay_1_s, nonnegative=True)
         return self
 
     @classmethod

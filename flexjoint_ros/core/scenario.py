@@ -6,7 +6,7 @@ Parameter files use the ROS 2 layout (``node: ros__parameters: ...``, with
 in-process loop reads exactly the parameters the nodes are given.
 """
 
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, field, fields, replace
 import difflib
 from pathlib import Path
 import re
@@ -214,10 +214,23 @@ class Scenario:
                      self.observer_robot,
                      self.path, self.workpiece, self.milling, self.fsw):
             part.validate()
+        self.loop_correction.validate()     # a combination that cannot help is refused here
         if self.process_model == 'fsw':
             # a weld the robot cannot hold is refused here, naming the motor limit
             check_holdable(FswModel(self.fsw, self.path), self.robot)
         return self
+
+    @property
+    def loop_correction(self) -> CorrectionParams:
+        """
+        The correction as the loop runs it: with this scenario's estimator and speed source.
+
+        The axis controller cannot see the observer's or the encoder's parameters; the
+        commands pass them (``correction.estimator``, ``correction.speed_source``), and the
+        in-process loop takes them from here. ValueError if the combination is refused.
+        """
+        return replace(self.correction, estimator=self.observer.method,
+                       speed_source=ENCODER_CASES[self.encoder_case][1]).validate()
 
     @property
     def run_duration_s(self) -> float:

@@ -127,7 +127,7 @@ class ClosedLoop:
         self.observer = make_observer(observer_params or scenario.observer,
                                       RobotModel(scenario.observer_robot))
         # the tool-path correction uses the controller's model (robot.yaml, as the node does)
-        self.correction = PathCorrection(scenario.correction, model, scenario.path)
+        self.correction = PathCorrection(scenario.loop_correction, model, scenario.path)
         self.x = initial_state_of_path(model, scenario.path)
         self.gamma_prev = (0.0, 0.0)
         self.k = 0

@@ -57,7 +57,8 @@ class AxisControllerNode(GraphNode):
                   declare_dataclass(self, 'correction', CorrectionParams())),
             self.model, self.path)
         RuntimeUpdates(self, {'controller': (ControllerParams, self.apply_gains),
-                              'correction': (CorrectionParams, self.correction.set_params)},
+                              'correction': (CorrectionParams, self.correction.set_params,
+                                             self.correction.check_runtime)},
                        self.param_log.on_applied)
         self.pending_measurement = None
         self.estimate_stamp_ns = None

@@ -131,7 +131,12 @@ def cmd_run(args) -> int:
             # the node assumes robot.* as given; a relative model error is a replay's
             raise ReplayError(f'-p {errors[0]}: a model error is for replay and sweep; '
                               'the observer node takes robot.<field> instead')
-        _with_observer_tuning(scenario, args.p)     # refuse a bad tuning before the run
+        scenario = _with_observer_tuning(scenario, args.p)   # refuse a bad tuning first
+    if args.correction:
+        from dataclasses import replace
+        # a correction that cannot help with this estimate is refused before the run
+        replace(scenario, correction=replace(scenario.correction,
+                                             mode=args.correction)).validate()
     bag = args.bag or Path('bags') / f'{name}_{time.strftime("%Y%m%d-%H%M%S")}'
     if bag.exists():
         print(f'flexjoint run: {bag} exists; choose another --bag', file=sys.stderr)

@@ -204,6 +204,15 @@ def build_run(scenario_file, bag_path: Path, duration_s, wait_subscribers: int,
 
     write()
     params = node_parameters(scenario_file, [path])
+    if params['axis_controller'].get('correction.mode', 'none') != 'none':
+        # the axis controller cannot see the observer's and the encoder's parameters: the
+        # correction is told what its estimate is made from (core/correction.refusal)
+        overrides.setdefault('axis_controller', {}).update({
+            'correction.estimator': params['observer'].get('observer.method', 'hgo'),
+            'correction.speed_source': params['encoder_quantizer'].get('speed_source',
+                                                                      'exact')})
+        write()
+        params = node_parameters(scenario_file, [path])
     for node in params.values():
         node.pop('run_info_yaml', None)
     info = yaml.safe_dump({
