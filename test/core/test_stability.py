@@ -122,3 +122,19 @@ def test_a_prescribed_decay_puts_every_error_pole_of_the_kalman_design_inside_it
         radii[sigma] = np.abs(np.linalg.eigvals(filt.error_matrix())).max()
     assert radii[0.0] > np.exp(-100.0 * dt)          # the plain design is slower than that
     assert radii[100.0] < np.exp(-100.0 * dt)
+
+
+def test_the_weld_plunge_with_the_kalman_estimate_fed_forward_is_stable_at_its_bandwidth():
+    """
+    Issue 19, finding 2: at 200 rad/s the weld's plunge grows (the limit cycle seen).
+
+    The traverse force rises steeply with the tool's forward speed (about 1e5 N s/m near
+    rest); the correction feeding it forward through the Kalman estimate makes a mode at
+    about 20 rad/s grow. Through the Kalman filters' own bandwidth it decays.
+    """
+    weld = load_scenario('config/scenario_fsw.yaml')
+    plunge = {'plunge': 4000}
+    fast = lin.combination_modes(combination(weld, 'kalman', kalman_force_filter_rad_s=200.0),
+                                 plunge)['plunge']
+    assert fast['radius'] > 1.0 and fast['omega_rad_s'] < 50.0
+    assert lin.combination_modes(combination(weld, 'kalman'), plunge)['plunge']['radius'] < 1.0

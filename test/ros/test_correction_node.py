@@ -85,13 +85,30 @@ def test_a_bad_correction_stops_the_controller_naming_it(override, words):
     assert_fatal_line(result, *words)
 
 
-@pytest.mark.parametrize('mode', ['estimated', 'truth'])
-def test_the_corrected_graph_records_the_core_loop_bit_for_bit(tmp_path, mode):
+def test_the_hgo_estimate_on_the_encoder_alone_stops_the_controller_saying_why():
+    """Issue 19, finding 3: refused at start in one line, as the commands refuse it."""
+    result = run_node('axis_controller', node_cli_args(
+        'axis_controller', 'correction.mode:=estimated',
+        'correction.speed_source:=finite_difference'))
+    assert_fatal_line(result, 'hgo on the encoder alone', 'worse than none')
+
+
+@pytest.mark.parametrize('mode, extra, entry_bound_m', [
+    ('estimated', (), 1e-4), ('truth', (), 1e-4),
+    # issue 19: the Kalman filter's estimate through its own bandwidth (eq. C2, 35 rad/s),
+    # which the runner tells the controller; its entry lags the force (docs/results.md)
+    ('estimated', ('-p', 'method:=kalman'), 3e-4)], ids=['estimated', 'truth', 'kalman'])
+def test_the_corrected_graph_records_the_core_loop_bit_for_bit(tmp_path, mode, extra,
+                                                              entry_bound_m):
     """With the correction on, the observer (or the force model) is on the critical path."""
-    bag, result = record(tmp_path / 'bag', 0.62, '--correction', mode)
+    bag, result = record(tmp_path / 'bag', 0.62, '--correction', mode, *extra)
     history = history_of(bag)
     scenario = scenario_of(bag)
     assert scenario.correction.mode == mode
+    if extra:
+        assert scenario.observer.method == 'kalman'
+        assert run_info(bag)['node_parameters']['axis_controller'][
+            'correction.estimator'] == 'kalman'
     core = simulate(scenario)
     for field in FIELDS:
         assert np.array_equal(getattr(history, field), getattr(core, field)), field
@@ -103,5 +120,5 @@ def test_the_corrected_graph_records_the_core_loop_bit_for_bit(tmp_path, mode):
     along, across = tool_errors(MODEL, history.state[:, :2], scenario.path, history.t_s)
     entry = windows_of(scenario, history.t_s)['entry']
     m = (history.t_s >= entry[0]) & (history.t_s <= entry[1])
-    assert np.abs(along[m]).max() < 1e-4 and np.abs(across[m]).max() < 1e-4
+    assert np.abs(along[m]).max() < entry_bound_m and np.abs(across[m]).max() < entry_bound_m
     assert f'correction {mode}' in result.stdout
