@@ -17,7 +17,8 @@ A combination the correction refuses at start (core/correction.refusal) is liste
 refused. The last line: `kalman_encoder_alone_steady_tool_error: value m`.
 
     .venv/bin/python bench/stability_sweep.py [--only-modes | --only-errors]
-        [--process milling,fsw] [--methods hgo,kalman,ekf] [--json FILE]
+        [--process milling,fsw] [--methods hgo,kalman,ekf] [--modes none,estimated,truth]
+        [--cases 'speed,encoder alone'] [--json FILE] [--tables FILE,FILE]
 """
 
 import argparse
@@ -77,13 +78,24 @@ def main(argv=None) -> int:
     parser.add_argument('--only-errors', action='store_true')
     parser.add_argument('--process', default='milling,fsw')
     parser.add_argument('--methods', default='hgo,kalman,ekf')
+    parser.add_argument('--modes', default='none,estimated,truth')
+    parser.add_argument('--cases', default=','.join(CASES))
     parser.add_argument('--json', type=str, default=None)
+    parser.add_argument('--tables', type=str, default=None,
+                        help='print the tables of these JSON files (comma-separated) only')
     args = parser.parse_args(argv)
+    if args.tables:
+        rows = []
+        for path in args.tables.split(','):
+            with open(path, encoding='utf-8') as source:
+                rows += json.load(source)
+        print_tables(rows)
+        return 0
     rows = []
     for process in args.process.split(','):
         for method in args.methods.split(','):
-            for case in CASES:
-                for mode in ('none', 'estimated', 'truth'):
+            for case in args.cases.split(','):
+                for mode in args.modes.split(','):
                     row = {'process': process, 'method': method, 'case': case, 'mode': mode}
                     rows.append(row)
                     try:
@@ -101,9 +113,10 @@ def main(argv=None) -> int:
                             process, method, mode, case, ERROR_RUN_S[process]), process)
                     print(f'{process} {method} {case} {mode}: {time.time() - started:.0f} s',
                           file=sys.stderr, flush=True)
+                    if args.json:           # after each row: a long sweep stopped keeps it
+                        write_json(args.json, rows)
     if args.json:
-        with open(args.json, 'w', encoding='utf-8') as out:
-            json.dump(rows, out, indent=1)
+        write_json(args.json, rows)
     print_tables(rows)
     key = [r for r in rows if r['process'] == 'milling' and r['method'] == 'kalman'
            and r['case'] == 'encoder alone' and r['mode'] == 'estimated']
@@ -111,6 +124,11 @@ def main(argv=None) -> int:
         steady = key[0]['tool_error_m']['steady_cut']
         print(f'kalman_encoder_alone_steady_tool_error: {steady:.3g} m')
     return 0
+
+
+def write_json(path: str, rows) -> None:
+    with open(path, 'w', encoding='utf-8') as out:
+        json.dump(rows, out, indent=1)
 
 
 def print_tables(rows) -> None:
