@@ -216,7 +216,11 @@ class KalmanObserver:
         a, b_gamma = self.transition(x0, (0.0, 0.0), dt_s)
         q = self.process_noise(x0, b_gamma, dt_s)
         c, r = self.c, self.r
-        prior = scipy.linalg.solve_discrete_are(a.T, c.T, q, r)
+        # a prescribed degree of stability (Anderson & Moore, Optimal Filtering, 1979,
+        # sec. 6.5): the DARE of A / rho, rho = exp(-sigma dt), puts every pole of the
+        # error map (I - L C) A inside |z| < rho; sigma = 0 is the plain design
+        rho = math.exp(-self.params.kalman_min_decay_1_s * dt_s)
+        prior = scipy.linalg.solve_discrete_are(a.T / rho, c.T, q, r)
         prior = 0.5 * (prior + prior.T)
         self._prior = prior
         self.gain = prior @ c.T @ np.linalg.inv(c @ prior @ c.T + r)
@@ -228,6 +232,23 @@ class KalmanObserver:
         return (np.eye(self.n) - self.gain @ self.c) @ self._a0
 
     # -- one period ------------------------------------------------------------------
+
+    def covariance_update(self, gamma_m: tuple, dt_s: float) -> tuple:
+        """
+        ekf: return (gain L_k, P_k) of the step from the current estimate and P_k-1.
+
+        The prior A P A^T + Q on the model linearised at the current estimate, the
+        Joseph-form update; the first step starts from the steady-state P of the design.
+        """
+        if self.p is None:
+            self.p = self._prior - self.gain @ self.c @ self._prior
+        a, b_gamma = self.transition(self.x, gamma_m, dt_s)
+        prior = a @ self.p @ a.T + self.process_noise(self.x, b_gamma, dt_s)
+        c = self.c
+        gain = prior @ c.T @ np.linalg.inv(c @ prior @ c.T + self.r)
+        keep = np.eye(self.n) - gain @ c
+        p = keep @ prior @ keep.T + gain @ self.r @ gain.T
+        return gain, 0.5 * (p + p.T)
 
     def step(self, q_m: tuple, qd_m: tuple, gamma_m_applied: tuple, dt_s: float) -> tuple:
         """
@@ -243,15 +264,7 @@ class KalmanObserver:
         gamma = (float(gamma_m_applied[0]), float(gamma_m_applied[1]))
         predicted = np.array(self.predict(self.x, gamma, dt_s))
         if self.extended:
-            if self.p is None:
-                self.p = self._prior - self.gain @ self.c @ self._prior
-            a, b_gamma = self.transition(self.x, gamma, dt_s)
-            prior = a @ self.p @ a.T + self.process_noise(self.x, b_gamma, dt_s)
-            c = self.c
-            gain = prior @ c.T @ np.linalg.inv(c @ prior @ c.T + self.r)
-            keep = np.eye(self.n) - gain @ c
-            p = keep @ prior @ keep.T + gain @ self.r @ gain.T
-            self.p = 0.5 * (p + p.T)
+            gain, self.p = self.covariance_update(gamma, dt_s)
         else:
             gain = self.gain
         y = (q_m[0], q_m[1]) if len(self.c) == 2 else (q_m[0], q_m[1], qd_m[0], qd_m[1])
