@@ -49,6 +49,23 @@ FORMS = ('corrected', 'literal')
 METHODS = ('hgo', 'kalman', 'ekf')
 
 
+class NonFiniteEstimateError(ArithmeticError):
+    """An estimate that is no longer a finite number: the estimator has diverged."""
+
+    def __init__(self, method: str, step: int, t_s: float, what: str = 'estimate'):
+        self.method, self.step, self.t_s = method, int(step), float(t_s)
+        super().__init__(f'the {method} {what} is not finite at step {int(step)} '
+                         f'(t = {float(t_s):.4f} s): the estimator diverged')
+
+
+def estimate_is_finite(q_hat: tuple, qd_hat: tuple, force_hat: tuple) -> bool:
+    """Whether every component of one estimate (q, qd, F of :meth:`estimate`) is finite."""
+    # one test of the sum: any inf or NaN makes it non-finite (inf - inf is NaN), and a
+    # step of the loop pays 0.1 us instead of six calls (a sum past 1e308 is diverged too)
+    return math.isfinite(q_hat[0] + q_hat[1] + qd_hat[0] + qd_hat[1] + force_hat[0]
+                         + force_hat[1])
+
+
 @dataclass(frozen=True)
 class ObserverParams:
     """

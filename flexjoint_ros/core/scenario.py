@@ -14,12 +14,13 @@ import re
 import yaml
 
 from . import validation as check
+from .bounds import check_integrable
 from .controller import ControllerParams
 from .correction import CorrectionParams
 from .fsw import check_holdable, FswModel, FswParams
 from .milling import MillingParams, Workpiece
 from .observer import ObserverParams
-from .robot import RobotParams
+from .robot import RobotModel, RobotParams
 from .trajectory import LinePath
 
 PROCESS_MODELS = ('milling', 'none', 'fsw')
@@ -217,6 +218,13 @@ class Scenario:
         if self.process_model == 'fsw':
             # a weld the robot cannot hold is refused here, naming the motor limit
             check_holdable(FswModel(self.fsw, self.path), self.robot)
+        # an estimator RK4 cannot integrate at the control period is refused here, with
+        # the limit of its discretisation (core/bounds.py)
+        try:
+            check_integrable(self.observer, RobotModel(self.observer_robot),
+                             self.control_period_s)
+        except ValueError as error:
+            raise ValueError(f'observer: {error}') from None
         return self
 
     @property

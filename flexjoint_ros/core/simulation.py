@@ -12,6 +12,7 @@ Per control step k, exactly as the graph does it (DESIGN, Time):
 """
 
 from dataclasses import dataclass
+import math
 
 import numpy as np
 
@@ -21,7 +22,7 @@ from .encoder import EncoderQuantizer
 from .fsw import FswModel, FswParams
 from .kalman import make_observer
 from .milling import MillingModel, MillingParams, Workpiece
-from .observer import ObserverParams
+from .observer import estimate_is_finite, NonFiniteEstimateError, ObserverParams
 from .plant import rest_state, step as plant_step
 from .robot import inverse_kinematics, RobotModel, tool_point
 from .scenario import ENCODER_CASES, PROCESS_MODELS, Scenario
@@ -139,11 +140,20 @@ class ClosedLoop:
         t_s = ns_to_s(stamp_ns)
         q_meas, qd_meas = self.encoder.step((x[4], x[5]), (x[6], x[7]), dt_s)
         observer = self.observer
-        if k == 0:
-            observer.reset(q_meas, qd_meas)
-        else:
-            observer.step(q_meas, qd_meas, self.gamma_prev, dt_s)
-        q_hat, qd_hat, f_hat = observer.estimate()
+        try:
+            if k == 0:
+                observer.reset(q_meas, qd_meas)
+            else:
+                observer.step(q_meas, qd_meas, self.gamma_prev, dt_s)
+            q_hat, qd_hat, f_hat = observer.estimate()
+        except (OverflowError, ValueError, ZeroDivisionError):
+            # a state gone to inf inside the model's trigonometry (math domain error)
+            q_hat = (math.nan,) * 2
+            qd_hat = f_hat = q_hat
+        if not estimate_is_finite(q_hat, qd_hat, f_hat):
+            # ends the run here: a non-finite estimate would drive the loop (correction)
+            # or the table (NaN compares as a pass) with no word of the cause
+            raise NonFiniteEstimateError(observer.params.method, k, t_s)
         fx, fy, fz = self.process_wrench(t_s, *tool_point(model, (x[0], x[1]), (x[2], x[3])))
         force = (fx, fy)
         correction = self.correction
@@ -232,11 +242,24 @@ def observe_measurements(q_meas: np.ndarray, qd_meas: np.ndarray, gamma_m: np.nd
                    force=(initial_error[2], initial_error[3]))
     out = [observer.estimate()]
     step, estimate = observer.step, observer.estimate
-    for k in range(1, len(q_list)):
-        step(q_list[k], qd_list[k], gamma[k - 1], dt_s)
-        out.append(estimate())
-    q_hat, qd_hat, f_hat = zip(*out)
-    return np.asarray(q_hat), np.asarray(qd_hat), np.asarray(f_hat)
+    try:
+        for k in range(1, len(q_list)):
+            step(q_list[k], qd_list[k], gamma[k - 1], dt_s)
+            out.append(estimate())
+    except (OverflowError, ValueError, ZeroDivisionError):
+        raise NonFiniteEstimateError(observer_params.method, len(out), len(out) * dt_s) from None
+    return _checked(out, observer_params.method, dt_s)
+
+
+def _checked(out: list, method: str, dt_s: float) -> tuple:
+    """Return (est_q, est_qd, est_force) of a pass; NonFiniteEstimateError at a bad step."""
+    q_hat, qd_hat, f_hat = (np.asarray(v) for v in zip(*out))
+    finite = np.isfinite(q_hat).all(axis=1) & np.isfinite(qd_hat).all(axis=1) \
+        & np.isfinite(f_hat).all(axis=1)
+    if not finite.all():
+        k = int(np.flatnonzero(~finite)[0])
+        raise NonFiniteEstimateError(method, k, k * dt_s)
+    return q_hat, qd_hat, f_hat
 
 
 def _observe_retuned(observer, q_meas, qd_meas, gamma_m, dt_s, initial_error,
@@ -248,13 +271,15 @@ def _observe_retuned(observer, q_meas, qd_meas, gamma_m, dt_s, initial_error,
                    force=(initial_error[2], initial_error[3]))
     out = [observer.estimate()]
     pending = list(retunes)
-    for k in range(1, len(q_list)):
-        while pending and pending[0][0] <= k:
-            observer = observer.retuned(pending.pop(0)[1])
-        observer.step(q_list[k], qd_list[k], gamma[k - 1], dt_s)
-        out.append(observer.estimate())
-    q_hat, qd_hat, f_hat = zip(*out)
-    return np.asarray(q_hat), np.asarray(qd_hat), np.asarray(f_hat)
+    try:
+        for k in range(1, len(q_list)):
+            while pending and pending[0][0] <= k:
+                observer = observer.retuned(pending.pop(0)[1])
+            observer.step(q_list[k], qd_list[k], gamma[k - 1], dt_s)
+            out.append(observer.estimate())
+    except (OverflowError, ZeroDivisionError):
+        raise NonFiniteEstimateError(observer.params.method, len(out), len(out) * dt_s) from None
+    return _checked(out, observer.params.method, dt_s)
 
 
 def observe(history: History, scenario: Scenario, case: str,

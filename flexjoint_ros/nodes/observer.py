@@ -17,13 +17,16 @@ from collections import deque
 
 from geometry_msgs.msg import WrenchStamped
 from sensor_msgs.msg import JointState
+from std_msgs.msg import String
+import yaml
 
+from ..core.bounds import check_integrable
 from ..core.kalman import make_observer
-from ..core.observer import ObserverParams
+from ..core.observer import estimate_is_finite, NonFiniteEstimateError, ObserverParams
 from ..core.robot import joint_torque, RobotModel
 from ..ros import qos, topics
 from ..ros.param_log import ParameterChangeLog
-from ..ros.parameters import build, declare_dataclass, RuntimeUpdates
+from ..ros.parameters import build, declare_dataclass, ParameterError, RuntimeUpdates
 from ..ros.spin import exit_with
 from .base import GraphNode
 
@@ -41,14 +44,19 @@ class ObserverNode(GraphNode):
         self.model = RobotModel(self.declare_robot())
         params = build('observer', ObserverParams,
                        declare_dataclass(self, 'observer', ObserverParams()))
+        self.check_integrable(params)
         self.core = make_observer(params, self.model)
         # a new tuning takes effect at the next estimate (apply_tuning): next_stamp_ns
         self.param_log = ParameterChangeLog(self, lambda: self.next_stamp_ns)
         # a method change (or one adding the ekf/kalman force-rate states) is refused at
         # runtime with the core's reason: the estimators' states differ
         RuntimeUpdates(self, {'observer': (ObserverParams, self.apply_tuning,
-                                           lambda p: self.core.retuned(p))},
+                                           lambda p: (check_integrable(p, self.model, self.dt_s),
+                                                      self.core.retuned(p)))},
                        self.param_log.on_applied)
+        # a diverged estimate ends the run: said on run_state, so that the runner's one
+        # failure line names the estimator and the step (not a later reply timeout)
+        self.state_pub = self.create_publisher(String, topics.RUN_STATE, qos.LATCHED)
         # The gates pass each topic's steps once, in order, from stamp 0: the queues
         # below hold contiguous stamps (measurements k, k+1, ...; torques k-1, k, ...).
         self.measurements = deque()
@@ -69,6 +77,13 @@ class ObserverNode(GraphNode):
                               topics.ESTIMATED_WRENCH: self.wrench_pub},
                              {topics.ENCODER_JOINT_STATES: self.meas_sub,
                               topics.MOTOR_TORQUE: self.torque_sub})
+
+    def check_integrable(self, params: ObserverParams) -> None:
+        """Refuse at start a tuning RK4 cannot integrate at the control period (core/bounds)."""
+        try:
+            check_integrable(params, self.model, self.dt_s)
+        except ValueError as error:
+            raise ParameterError(f"parameter group 'observer': {error}") from None
 
     def apply_tuning(self, params: ObserverParams) -> None:
         """Apply new gains from the next step on; the estimate carries over (``retuned``)."""
@@ -99,20 +114,39 @@ class ObserverNode(GraphNode):
         """Estimate every step whose measurement and previous torque have arrived, in order."""
         while self.measurements:
             stamp_ns, q_m, qd_m, _ = self.measurements[0]
-            if stamp_ns == 0:
-                # first sample: the robot at rest, joints unloaded (docs/interfaces.md)
-                self.core.reset(q_m, qd_m)
-            elif self.torques:
-                # the torque stamped t_k-1, applied over [t_k-1, t_k)
-                self.core.step(q_m, qd_m, self.torques.popleft(), self.dt_s)
-            else:
+            if self.exit_code is not None:
+                return
+            try:
+                if stamp_ns == 0:
+                    # first sample: the robot at rest, joints unloaded (docs/interfaces.md)
+                    self.core.reset(q_m, qd_m)
+                elif self.torques:
+                    # the torque stamped t_k-1, applied over [t_k-1, t_k)
+                    self.core.step(q_m, qd_m, self.torques.popleft(), self.dt_s)
+                else:
+                    return
+                estimate = self.core.estimate()
+            except (OverflowError, ValueError, ZeroDivisionError):
+                estimate = None      # a state gone to inf inside the model's trigonometry
+            if estimate is None or not estimate_is_finite(*estimate):
+                self._diverged(stamp_ns)
                 return
             self.measurements.popleft()
             self.next_stamp_ns = stamp_ns + self.dt_ns
-            self._publish(stamp_ns, q_m)
+            self._publish(stamp_ns, q_m, estimate)
 
-    def _publish(self, stamp_ns: int, q_m) -> None:
-        q_hat, qd_hat, f_hat = self.core.estimate()
+    def _diverged(self, stamp_ns: int) -> None:
+        """End the run: a non-finite estimate, named with its estimator and step."""
+        error = NonFiniteEstimateError(self.core.params.method, stamp_ns // self.dt_ns,
+                                  stamp_ns * 1e-9)
+        reason = f'{self.NODE_NAME}: {error}'
+        self.get_logger().error(reason)
+        self.state_pub.publish(String(data=yaml.safe_dump({'state': 'failed',
+                                                           'reason': reason})))
+        self.finish(1)
+
+    def _publish(self, stamp_ns: int, q_m, estimate) -> None:
+        q_hat, qd_hat, f_hat = estimate
         torque = joint_torque(self.model, q_hat, q_m)
         self.last_estimate = (stamp_ns, self.joint_state_bytes(stamp_ns, q_hat, qd_hat, torque),
                               self.wrench_bytes(stamp_ns, f_hat))

@@ -6,9 +6,11 @@ loop or read back from a bag); the case that ran is measured from its recorded
 estimates, the other cases by observer passes over the same truth.
 """
 
+import math
+
 import numpy as np
 
-from ..core import metrics, model_error
+from ..core import bounds, metrics, model_error
 from ..core.fsw import FswModel
 from ..core.milling import MillingModel
 from ..core.robot import RobotModel
@@ -30,24 +32,21 @@ PAPER = {
 }
 
 
-# A measured figure reproduces the paper's if it is within half a decade of it (the paper
-# states orders of magnitude, read off log plots); above, the verdict names the section of
-# docs/results.md that explains it.
-REPRODUCED_FACTOR = 10.0 ** 0.5
-RESULTS_SECTIONS = {
-    'exact': 'Observer errors with exact measurements',
-    'quantized_exact_speed': 'Quantized measurements',
-    'quantized_fd_speed': 'Quantized measurements',
-    'none': 'Tracking error: the static compliance of the joints',
-    'estimated': 'Tool-path correction: the estimates put the tool on the path',
-    'truth': 'Tool-path correction: the estimates put the tool on the path',
-    # a process model's section: the paper has milling figures only, none of a weld
-    'fsw': 'Friction stir welding: one seam (issue 12)',
-}
-
-
-def _no_weld_figure() -> str:
-    return f"no paper figure (weld): docs/results.md '{RESULTS_SECTIONS['fsw']}'"
+# A verdict is a measured figure against a stated bound (docs/results.md, Verdicts): the
+# paper's level (it states orders of magnitude, read off log plots: a figure within
+# PAPER_FACTOR of it meets it), or a bound derived for the run (core/bounds.py). Above
+# DIVERGED_*, or not finite, the loop or the estimate has left the physics: 'diverged',
+# unless a derived bound predicts the figure (a bounded estimator fed noise it amplifies).
+PAPER_FACTOR = 3.0
+DIVERGED_TOOL_M = 1e-3
+DIVERGED_FORCE_N = 1e3
+# the figures of an observer row and of a tracking row, with the paper's key and a short name
+OBSERVER_FIGURES = (('q_err_max_rad', 'q_err_rad', 'q err', 'rad'),
+                    ('qd_err_max_rad_s', 'qd_err_rad_s', 'qd err', 'rad/s'),
+                    ('force_err_max_n', 'force_err_n', 'F err', 'N'))
+TRACKING_FIGURES = (('tool_err_along_max_m', 'tool_err_along', 'tool along', 'm'),
+                    ('tool_err_across_max_m', 'tool_err_across', 'tool across', 'm'))
+VERDICT_STATUSES = ('within_paper', 'within_bound', 'worse', 'unjudged', 'diverged')
 
 
 def paper_levels(case: str, process_model: str = 'milling'):
@@ -59,50 +58,152 @@ def paper_levels(case: str, process_model: str = 'milling'):
     return None if process_model == 'fsw' else PAPER.get(case)
 
 
-def _verdict(over: list, section: str) -> str:
-    if not over:
-        return 'reproduced'
-    return f"explained ({', '.join(over)}): docs/results.md '{section}'"
+def _values(value) -> list:
+    return [float(v) for v in value] if isinstance(value, (list, tuple)) else [float(value)]
 
 
-def _over(measured, paper: float, name: str) -> list:
-    value = float(np.max(measured))
-    return [f'{name} {value / paper:.2g}x'] if value > REPRODUCED_FACTOR * paper else []
-
-
-def observer_verdict(case: str, row: dict, process_model: str = 'milling') -> str:
+def judge(row: dict, figures: tuple, paper: dict = None, bound: dict = None,
+          diverged_at: dict = None) -> dict:
     """
-    Return the verdict of one observer row against the paper's figure of its case.
+    Return the verdict of one row: {"status", "verdict"} (:data:`VERDICT_STATUSES`).
 
-    'reproduced' if every max error is within :data:`REPRODUCED_FACTOR` of the paper's
-    level, else 'explained (F 4.4x, ..)' with the docs/results.md section that explains
-    the excess; a case the paper claims nothing for says so, with its section. A weld
-    (``process_model`` fsw) is not judged by the paper's milling levels: it has no
-    figure in the paper, the verdict points to the FSW section.
+    ``figures``: :data:`OBSERVER_FIGURES` or :data:`TRACKING_FIGURES`; ``paper``: the
+    paper's levels (None: it states none); ``bound``: the derived bounds, keyed as the
+    row (per axis where the row is), None if none applies; ``diverged_at``: {row key:
+    level} above which the figure is a divergence unless ``bound`` predicts it. Each
+    figure meets the paper (within :data:`PAPER_FACTOR`), else its bound, else is worse;
+    the row takes its worst figure's verdict.
     """
-    if process_model == 'fsw':
-        return _no_weld_figure()
-    section = RESULTS_SECTIONS.get(case, '')
-    paper = PAPER.get(case)
-    if not paper:
-        return f"no claim: docs/results.md '{section}'"
-    over = (_over(row['q_err_max_rad'], paper['q_err_rad'], 'q')
-            + _over(row['qd_err_max_rad_s'], paper['qd_err_rad_s'], 'qd')
-            + _over(row['force_err_max_n'], paper['force_err_n'], 'F'))
-    return _verdict(over, section)
+    statuses, over_paper, over_bound = set(), [], []
+    for key, paper_key, name, unit in figures:
+        values = _values(row[key])
+        limits = _values(bound[key]) if bound and key in bound else None
+        if limits is not None and len(limits) != len(values):
+            limits = limits * len(values)
+        level = paper.get(paper_key) if paper else None
+        for i, value in enumerate(values):
+            if not math.isfinite(value):
+                return {'status': 'diverged', 'verdict': f'diverged ({name} not finite)'}
+            covered = limits is not None and value <= limits[i]
+            top = (diverged_at or {}).get(key)
+            if top is not None and value > top and not covered:
+                return {'status': 'diverged',
+                        'verdict': f'diverged ({name} {value:.2g} {unit} > {top:g} {unit})'}
+            if level is not None and value <= PAPER_FACTOR * level:
+                statuses.add('within_paper')
+            elif covered:
+                statuses.add('within_bound')
+            elif level is None and limits is None:
+                statuses.add('unjudged')
+            else:
+                statuses.add('worse')
+                if level is not None:
+                    over_paper.append(value / level)
+                if limits is not None:
+                    over_bound.append(value / limits[i])
+    if 'worse' in statuses:
+        parts = ([f'the paper (x {max(over_paper):.2g})'] if over_paper else []) + \
+            ([f'the derived bound (x {max(over_bound):.2g})'] if over_bound else [])
+        return {'status': 'worse', 'verdict': 'worse than ' + ' and '.join(parts)}
+    if 'unjudged' in statuses:
+        return {'status': 'unjudged', 'verdict': 'unjudged: no paper figure, no derived bound'}
+    if 'within_bound' in statuses:
+        return {'status': 'within_bound', 'verdict': 'within the derived bound'}
+    return {'status': 'within_paper', 'verdict': 'within the paper'}
 
 
-def tracking_verdict(correction: str, row: dict, process_model: str = 'milling') -> str:
+def observer_verdict(case: str, row: dict, process_model: str = 'milling',
+                     bound: dict = None) -> dict:
+    """Return :func:`judge` of one observer row: the paper's level of its case, its bound."""
+    return judge(row, OBSERVER_FIGURES, paper_levels(case, process_model), bound,
+                 {'force_err_max_n': DIVERGED_FORCE_N})
+
+
+def tracking_verdict(row: dict, process_model: str = 'milling', bound: dict = None) -> dict:
+    """Return :func:`judge` of one tracking row: 1e-4 along, 1e-6 across (milling), its bound."""
+    paper = PAPER if process_model != 'fsw' else None
+    # the tool leaving the path by over 1 mm is a divergence whatever a bound says
+    for key, _, name, unit in TRACKING_FIGURES:
+        if row[key] > DIVERGED_TOOL_M:
+            return {'status': 'diverged',
+                    'verdict': f'diverged ({name} {row[key]:.2g} {unit} > {DIVERGED_TOOL_M:g} m)'}
+    return judge(row, TRACKING_FIGURES, paper, bound)
+
+
+def _row_params(scenario: Scenario, tuning: dict):
+    """Return the ObserverParams a row ran with: the scenario's, the row's method and gains."""
+    from dataclasses import replace
+    params = scenario.observer
+    method = tuning.get('observer.method', params.method)
+    changes = {'method': method}
+    for key in ('observer.a', 'observer.G'):
+        if tuning.get(key) is not None:
+            changes[key.split('.', 1)[1]] = float(tuning[key])
+    return replace(params, **changes)
+
+
+def _link_quantum(scenario: Scenario, case: str) -> list:
+    """Return h / N per axis of ``case`` (zeros where the positions are exact)."""
+    quantized, _ = ENCODER_CASES[case]
+    return [2.0 * math.pi / scenario.counts_per_rev / n * quantized
+            for n in scenario.robot.gear_ratios]
+
+
+def verdicts(history: History, scenario: Scenario, table: dict, estimates: dict,
+             replayed: dict = None) -> dict:
     """
-    Return the verdict of one tracking row against the paper's 1e-4 along, 1e-6 across.
+    Return {"verdicts": {CASE: {WINDOW: ..}}, "tracking_verdicts": {WINDOW: ..}, "diverged"}.
 
-    A weld: no paper figure, as :func:`observer_verdict`.
+    Each verdict is :func:`judge`'s with ``"paper"`` and ``"bound"`` (the derived bounds of
+    core/bounds.py for the run: observer rows of hgo, every tracking row; None where none
+    applies). ``diverged``: one line per diverged row, the case and the window named.
     """
-    if process_model == 'fsw':
-        return _no_weld_figure()
-    over = (_over(row['tool_err_along_max_m'], PAPER['tool_err_along'], 'along')
-            + _over(row['tool_err_across_max_m'], PAPER['tool_err_across'], 'across'))
-    return _verdict(over, RESULTS_SECTIONS.get(correction, RESULTS_SECTIONS['none']))
+    model = RobotModel(scenario.robot)
+    dt_s = scenario.control_period_s
+    process = scenario.process_model
+    t_s = history.t_s
+    out = {'verdicts': {}, 'tracking_verdicts': {}, 'diverged': []}
+    inputs = bounds.observer_bound_inputs(model, history) if len(history) > 1 else None
+    for case, per_window in table['cases'].items():
+        params = _row_params(scenario, table['tunings'][case])
+        speed_differenced = ENCODER_CASES[case][1] == 'finite_difference'
+        out['verdicts'][case] = {}
+        for name, row in per_window.items():
+            bound = None if inputs is None else bounds.observer_bounds(
+                model, params, inputs, t_s, table['windows'][name],
+                _link_quantum(scenario, case), speed_differenced, dt_s)
+            verdict = observer_verdict(case, row, process, bound)
+            verdict.update(paper=paper_levels(case, process), bound=bound)
+            out['verdicts'][case][name] = verdict
+            if verdict['status'] == 'diverged':
+                out['diverged'].append(f"case {case} [{table['sources'][case]}], window "
+                                       f"{name}: {verdict['verdict']}")
+    loop_case = scenario.encoder_case
+    # a replay --out bag's estimates are the replay's, not those the loop was corrected by
+    loop_estimate = None if replayed else (estimates or {}).get(loop_case, (None,) * 3)[2]
+    prediction = None
+    if len(history) > 1 and (scenario.correction.mode != 'estimated'
+                             or loop_estimate is not None):
+        prediction = bounds.tool_error_prediction(model, scenario, history,
+                                                  _link_quantum(scenario, loop_case),
+                                                  loop_estimate)
+    first = next(iter(table['cases'].values()), {})
+    for name, row in first.items():
+        bound = None if prediction is None else {
+            key: bounds.window_max(t_s, values, table['windows'][name])
+            for key, values in zip(('tool_err_along_max_m', 'tool_err_across_max_m'),
+                                   prediction)}
+        verdict = tracking_verdict(row, process, bound)
+        verdict.update(paper={k: PAPER[k] for k in ('tool_err_along', 'tool_err_across')}
+                       if process != 'fsw' else None, bound=bound)
+        out['tracking_verdicts'][name] = verdict
+        if verdict['status'] == 'diverged':
+            out['diverged'].append(f'tracking (closed loop, case {loop_case}), window {name}: '
+                                   f"{verdict['verdict']}")
+    # the loop's own rows first: the one line a command prints names the first
+    out['diverged'].sort(key=lambda line: 0 if '[recorded]' in line else
+                         1 if line.startswith('tracking') else 2)
+    return out
 
 
 def windows_of(scenario: Scenario, t_s: np.ndarray) -> dict:
@@ -251,10 +352,12 @@ def paper_table(history: History, scenario: Scenario, cases=CASES, changes=(),
         # a weld's steady force: the mean over the weld window (traverse)
         out['steady_force_n'] = metrics.steady_force(t_s, history.force, windows, 'weld')
     out['tunings'] = case_tunings(history, scenario, cases, changes, replayed, set_by)
+    used = {}
     for case in cases:
         q_hat, qd_hat, f_hat = (estimates or {}).get(case) or \
             case_estimates(history, scenario, case, changes)
-        out['sources'][case] = 'recorded' if case == scenario.encoder_case else 'observer pass'
+        out['sources'][case] = ('replay' if replayed else 'recorded') \
+            if case == scenario.encoder_case else 'observer pass'
         per_window = {}
         for name, window in windows.items():
             row = metrics.window_metrics(t_s, x[:, :2], x[:, 2:4], history.force,
@@ -267,6 +370,8 @@ def paper_table(history: History, scenario: Scenario, cases=CASES, changes=(),
             # a weld has no contact window: no entry rather than null, which reads 'never'
             out['contact_delay_s'][case] = metrics.contact_delay_s(
                 t_s, f_hat, windows['whole_cut'][0])
+        used[case] = (q_hat, qd_hat, f_hat)
+    out.update(verdicts(history, scenario, out, used, replayed))
     return out
 
 
@@ -293,6 +398,23 @@ def changes_lines(table: dict) -> list:
     return ['parameters changed during the run (run_info has the start values; the observer '
             'passes apply the observer changes at the same steps):'] + \
         [f'  {describe(c)}' for c in changes]
+
+
+def origin_line(table: dict) -> str:
+    """
+    Say in one line which rows are the recorded loop's, which a replay's, which passes.
+
+    A bag written by ``replay --out`` mixes them: its closed-loop case's estimates are the
+    replayed estimator's (source ``replay``), the tracking and the truth the loop's.
+    """
+    loop = table['closed_loop_case']
+    passes = [case for case, source in table['sources'].items() if source == 'observer pass']
+    rest = f"; {', '.join(passes)}: observer passes over the recorded truth" if passes else ''
+    if table['sources'].get(loop) == 'replay':
+        return ("origins: the tracking and the true force are the recorded loop's; the "
+                f"{loop} rows are the replayed estimator's (replay --out), which the loop "
+                f'never ran on{rest}')
+    return f"origins: the tracking and the {loop} rows are the recorded loop's{rest}"
 
 
 def _fmt(value) -> str:
@@ -329,6 +451,7 @@ def format_table(table: dict) -> str:
             lines.append(f"steady cut force  F_x {f['x']:8.2f} N   F_y {f['y']:8.2f} N   "
                          f"(paper: F_y about {PAPER['steady_force_y_n']:.0f} N)")
     lines += changes_lines(table)
+    lines.append(origin_line(table))
     if not table['windows']:
         # a run without a cut: a header over no rows and an empty tracking list said nothing
         return '\n'.join(lines + ['no cut: no window to measure'])
@@ -347,8 +470,9 @@ def format_table(table: dict) -> str:
     tw = max([19] + [len(label) for label in tuning_labels.values()])   # 'kalman S_F=1 S_R=100000'
     header = f"{'case [source] window':{width}s} {'tuning':{tw}s} {'q err max rad':>19s} " \
              f"{'qd err max rad/s':>19s} {'F err max N':>11s} {'F err rms N':>11s}  " \
-             f"{'paper (q, qd, F)':19s} verdict"
+             f"{'paper (q, qd, F)':19s} {'derived bound (q, qd, F)':25s} verdict"
     lines += ['', header, '-' * len(header)]
+    stored = table.get('verdicts') or {}     # paper_table's, with the run's derived bounds
     for case, per_window in table['cases'].items():
         paper = paper_levels(case, process)
         ref = (f"{paper['q_err_rad']:.0e}, {paper['qd_err_rad_s']:.0e}, "
@@ -356,11 +480,13 @@ def format_table(table: dict) -> str:
                'no claim' if process != 'fsw' else 'none (weld)')
         for name, row in per_window.items():
             label = f"{case} [{table['sources'][case]}] {name}"
+            verdict = stored.get(case, {}).get(name) or observer_verdict(case, row, process)
             lines.append(f"{label:{width}s} {tuning_labels[case]:{tw}s} "
                          f"{_fmt(row['q_err_max_rad']):>19s} "
                          f"{_fmt(row['qd_err_max_rad_s']):>19s} "
                          f"{row['force_err_max_n']:11.3g} {row['force_err_rms_n']:11.3g}  "
-                         f'{ref:19s} {observer_verdict(case, row, process)}')
+                         f"{ref:19s} {_bound_text(verdict.get('bound'), OBSERVER_FIGURES):25s} "
+                         f"{verdict['verdict']}")
     delays = table.get('contact_delay_s') or {}
     if delays:
         lines += ['', f'contact detection, first contact to |F_hat| > {metrics.CONTACT_FORCE_N:g} '
@@ -372,10 +498,21 @@ def format_table(table: dict) -> str:
     paper_tracking = (f"(paper: {PAPER['tool_err_along']:.0e} along, "
                       f"{PAPER['tool_err_across']:.0e} across, rad in text / m in Fig. 8)"
                       if process != 'fsw' else '(paper: milling only)')
+    tracking = table.get('tracking_verdicts') or {}
     for name, row in first.items():
+        verdict = tracking.get(name) or tracking_verdict(row, process)
         lines.append(
             f"  {name:{names}s} joint {_fmt(row['q_track_err_max_rad'])} rad   tool along "
             f"{row['tool_err_along_max_m']:.2e} m (rms {row['tool_err_along_rms_m']:.1e})  "
             f"across {row['tool_err_across_max_m']:.2e} m (rms {row['tool_err_across_rms_m']:.1e})"
-            f"   {paper_tracking}   {tracking_verdict(correction, row, process)}")
+            f"   {paper_tracking}   bound {_bound_text(verdict.get('bound'), TRACKING_FIGURES)}"
+            f"   {verdict['verdict']}")
     return '\n'.join(lines)
+
+
+def _bound_text(bound, figures) -> str:
+    """'1e-06, 4e-03, 46' (the largest axis of each figure) or 'none'."""
+    if not bound:
+        return 'none'
+    return ', '.join(f'{max(_values(bound[key])):.1e}' if unit != 'N'
+                     else f'{bound[key]:.3g}' for key, _, _, unit in figures)

@@ -12,6 +12,7 @@ import sys
 import time
 
 from ..core.correction import CORRECTION_MODES
+from ..core.observer import NonFiniteEstimateError
 from ..core.scenario import ENCODER_CASES
 
 
@@ -40,16 +41,30 @@ def cmd_paper_table(args) -> int:
         from dataclasses import replace
         scenario = replace(scenario, correction=replace(scenario.correction,
                                                         mode=args.correction)).validate()
-    history = simulate(scenario, progress=None if args.json else _progress)
-    # no run_info behind an in-process run: its tuning is the scenario's (with -p)
-    table = paper_table(history, scenario, set_by='scenario')
+    try:
+        history = simulate(scenario, progress=None if args.json else _progress)
+        # no run_info behind an in-process run: its tuning is the scenario's (with -p)
+        table = paper_table(history, scenario, set_by='scenario')
+    except NonFiniteEstimateError as error:
+        print(f'flexjoint paper-table: {error}', file=sys.stderr)
+        return 1
     if args.json:
         print(json.dumps(table, indent=2))
     else:
         print(format_table(table))
     if args.plots:
         _report(history, scenario, table, args.plots)
-    return 0
+    return _diverged_status('paper-table', table)
+
+
+def _diverged_status(command: str, table: dict) -> int:
+    """Say in one line which row diverged (case and window) and return 1; 0 if none did."""
+    diverged = table.get('diverged') or ()
+    if not diverged:
+        return 0
+    more = f' (and {len(diverged) - 1} more rows)' if len(diverged) > 1 else ''
+    print(f'flexjoint {command}: diverged: {diverged[0]}{more}', file=sys.stderr)
+    return 1
 
 
 def _with_observer_tuning(scenario, assignments):
@@ -162,7 +177,7 @@ def cmd_run(args) -> int:
     _say_if_no_cut(bag, table['windows'], end_s)
     print(json.dumps(table, indent=2) if args.json else format_table(table))
     print(f'bag: {bag}', file=sys.stderr)
-    return 0
+    return _diverged_status('run', table)
 
 
 def _cell_options(args) -> dict:
@@ -202,7 +217,11 @@ def cmd_replay(args) -> int:
     changes = tuning_from_file(args.params) if args.params else {}
     changes.update(parse_assignments(args.p))
     changes.update(parse_model_errors(args.model_error))
-    result = replay(args.bag, changes, args.case)
+    try:
+        result = replay(args.bag, changes, args.case)
+    except NonFiniteEstimateError as error:
+        print(f'flexjoint replay: {error}; no figure printed, no bag written', file=sys.stderr)
+        return 1
     _say_if_no_cut(args.bag, result['window_times'], float(result['_estimates'][0].t_s[-1]))
     if args.out:
         counts = write_replay_bag(args.bag, args.out, result)
@@ -213,6 +232,7 @@ def cmd_replay(args) -> int:
     print(f"case {result['case']}; tuning " + ', '.join(
         f'{k.split(".", 1)[1]}={v}' for k, v in result['tuning'].items())
         + f"; {label(result['model_error'])}")
+    print(f"  {result['origins']}")
     _print_tuning_changes(args.bag, result, changes)
     for name, row in result['windows'].items():
         print(f"  {name:11s} q err max {_fmt(row['q_err_max_rad'])} rad   qd err max "

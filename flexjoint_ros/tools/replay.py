@@ -16,8 +16,9 @@ import yaml
 from ..bag import reader
 from ..bag.writer import BagWriter, typestore
 from ..core import metrics, model_error
+from ..core.bounds import check_integrable
 from ..core.observer import ObserverParams
-from ..core.robot import RobotParams
+from ..core.robot import RobotModel, RobotParams
 from ..core.scenario import ENCODER_CASES, load_parameter_files, yaml_error_line
 from ..core.simulation import measure, observe_measurements
 from ..core.timebase import ns_to_s, period_ns
@@ -147,12 +148,13 @@ def tuning_from_file(path) -> dict:
     return {k: v for k, v in values.items() if k.split('.', 1)[0] in ('observer', 'robot')}
 
 
-def resolve_tuning(recorded: dict, changes: dict) -> tuple:
+def resolve_tuning(recorded: dict, changes: dict, dt_s: float = None) -> tuple:
     """
     Return (ObserverParams, RobotParams, observer.* dict) of the recorded tuning + changes.
 
     The RobotParams is the one the observer assumes: the recorded robot with the
-    ``robot.*`` changes, then the ``model_error.*`` errors applied to it.
+    ``robot.*`` changes, then the ``model_error.*`` errors applied to it. ``dt_s``: the
+    control period, to refuse a tuning RK4 cannot integrate at it (core/bounds.py).
     """
     merged = dict(recorded)
     merged.update(changes)
@@ -161,6 +163,8 @@ def resolve_tuning(recorded: dict, changes: dict) -> tuple:
     try:
         params = ObserverParams.from_dict(obs)
         robot = model_error.assumed_robot(RobotParams.from_dict(rob), model_errors_of(merged))
+        if dt_s is not None:
+            check_integrable(params, RobotModel(robot), dt_s)
     except (ValueError, TypeError) as error:
         raise ReplayError(f'bad tuning: {error}') from None
     return params, robot, {f'observer.{k}': v for k, v in sorted(obs.items())}
@@ -197,7 +201,8 @@ def replay(bag, changes: dict = None, case: str = None) -> dict:
     scenario = scenario_of(bag)
     history = history_of(bag, with_estimates=False)   # the replay makes its own
     changes = changes or {}
-    params, robot, tuning = resolve_tuning(recorded_tuning(bag), changes)
+    dt_s = ns_to_s(period_ns(scenario.control_period_s))
+    params, robot, tuning = resolve_tuning(recorded_tuning(bag), changes, dt_s)
     errors = model_error.validate(model_errors_of(changes))
     retunes, used = (), []
     if len(errors) == len(changes):
@@ -209,18 +214,35 @@ def replay(bag, changes: dict = None, case: str = None) -> dict:
             params = start
             tuning = {f'observer.{k}': v for k, v in sorted(asdict(start).items())}
     case, q_meas, qd_meas = case_measurements(history, scenario, case)
-    dt_s = ns_to_s(period_ns(scenario.control_period_s))
     q_hat, qd_hat, f_hat = observe_measurements(q_meas, qd_meas, history.gamma_m, params,
                                                 robot, dt_s, retunes=retunes)
     t_s, x = history.t_s, history.state
     windows = windows_of(scenario, t_s)
     result = {'case': case, 'tuning': tuning, 'model_error': errors, 'tuning_changes': used,
+              'origins': origin_line(case, scenario.encoder_case, scenario.correction.mode),
               'window_times': windows, 'windows': {
         name: metrics.window_metrics(t_s, x[:, :2], x[:, 2:4], history.force, q_hat, qd_hat,
                                      f_hat, window)
         for name, window in windows.items()}}
     result['_estimates'] = (history, q_hat, qd_hat, f_hat, q_meas, robot)
     return result
+
+
+def origin_line(case: str, recorded_case: str, correction: str) -> str:
+    """
+    Say in one line which figures are the recorded loop's and which the replayed estimator's.
+
+    The replay re-runs the estimator only: a corrected loop (``correction`` not none)
+    would have moved otherwise with other estimates, and is not re-run.
+    """
+    measured = 'the recorded measurements' if case == recorded_case else \
+        f'the measurements of {case} re-derived from the recorded truth'
+    text = (f"origins: the truth, the torques and the tool path are the recorded loop's; "
+            f"the estimates and their errors are the replayed estimator's, over {measured}")
+    if correction != 'none':
+        text += (f'; the loop was corrected from its estimates (correction {correction}) '
+                 'and is not re-run: its tool path is that of the recorded estimates')
+    return text
 
 
 def write_replay_bag(src, dst, result: dict) -> dict:
@@ -285,5 +307,5 @@ def public(result: dict) -> dict:
     """Return the JSON part of a replay result."""
     return {'case': result['case'], 'tuning': result['tuning'],
             'model_error': result['model_error'], 'tuning_changes': result['tuning_changes'],
-            'windows': result['windows']}
+            'origins': result['origins'], 'windows': result['windows']}
 

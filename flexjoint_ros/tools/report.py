@@ -20,6 +20,7 @@ from .analysis import (
     CASES,
     changes_lines,
     format_table,
+    origin_line,
     PAPER,
     paper_levels,
     paper_table,
@@ -31,11 +32,16 @@ from .param_changes import parameter_changes
 from .plots import FIGURES, FSW_FIGURES, write_figures
 
 
+def _sentence(text: str) -> str:
+    return text[0].upper() + text[1:] + '.'
+
+
 def summary_markdown(table: dict, bag) -> str:
     """Markdown summary: run, windows, the metrics table against the paper's figures."""
     lines = [f'# Run report: {Path(bag).name}', '',
              f"Scenario `{table['scenario']}`, closed loop with `{table['closed_loop_case']}` "
-             'measurements. Per-axis values are axis 1 / axis 2.', '']
+             'measurements. Per-axis values are axis 1 / axis 2.', '',
+             _sentence(origin_line(table)), '']
     if 'steady_force_n' in table:
         f = table['steady_force_n']
         if 'weld' in table['windows']:

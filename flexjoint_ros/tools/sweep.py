@@ -183,17 +183,17 @@ def sweep(bag, grid: list, case: str = None, out_dir=None, write: bool = True) -
     if not points:
         raise ReplayError('--grid: no tuning to evaluate')
     recorded = recorded_tuning(bag)
+    scenario = scenario_of(bag)
+    dt_s = ns_to_s(period_ns(scenario.control_period_s))
     resolved = []
     for point in points:
         try:
-            resolved.append(resolve_tuning(recorded, point))
+            resolved.append(resolve_tuning(recorded, point, dt_s))
         except ReplayError as error:
             raise ReplayError(f'grid point {_label(point)}: {error}') from None
     _check_grid_is_read(grid, {params.method for params, _, _ in resolved})
-    scenario = scenario_of(bag)
     history = history_of(bag, with_estimates=False)   # a sweep makes its own
     case, q_meas, qd_meas = case_measurements(history, scenario, case)
-    dt_s = ns_to_s(period_ns(scenario.control_period_s))
     t_s, x = history.t_s, history.state
     windows = windows_of(scenario, t_s)
     if not windows:

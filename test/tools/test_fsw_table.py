@@ -39,9 +39,10 @@ def test_fsw_paper_table_json_has_the_weld_windows():
             if line.startswith(tuple(table['cases'])) or line.startswith('  ')]
     assert len(rows) == 9 + 3, rows
     for line in rows:
-        assert line.endswith("no paper figure (weld): docs/results.md "
-                             "'Friction stir welding: one seam (issue 12)'"), line
-        assert 'reproduced' not in line and 'explained' not in line
+        # judged against the weld's own derived bounds (compliance, quantum), not waved
+        # through; never against the paper's milling levels
+        assert 'derived bound' in line, line
+        assert 'the paper' not in line and 'no paper figure' not in line
         assert '1e-07, 1e-04' not in line and '(paper: 1e-04 along' not in line
 
 

@@ -72,6 +72,24 @@ def test_stated_figures_of_the_paper(table):
     assert quant['force_err_rms_n'] < 5.0
 
 
+def test_the_real_table_judges_each_row_against_the_paper_or_its_derived_bound(table):
+    """Each hgo row carries the run's bounds; the figures the derivation explains meet them."""
+    verdicts = table['verdicts']
+    assert verdicts['exact']['steady_cut']['status'] == 'within_paper'
+    # axis 2's entry peak, 10x the paper's 1e-7 rad: the bound 4 sup|w'| / a^3 holds it
+    entry = verdicts['exact']['entry']
+    assert entry['status'] == 'within_bound'
+    assert table['cases']['exact']['entry']['q_err_max_rad'][1] <= entry['bound'][
+        'q_err_max_rad'][1] < 3.0 * table['cases']['exact']['entry']['q_err_max_rad'][1]
+    for case in CASES:
+        for window, verdict in verdicts[case].items():
+            assert verdict['status'] in ('within_paper', 'within_bound'), (case, window)
+            assert verdict['bound'] is not None
+    for verdict in table['tracking_verdicts'].values():
+        assert verdict['status'] == 'within_bound' and verdict['bound']
+    assert table['diverged'] == []
+
+
 def test_cli_prints_the_json():
     result = subprocess.run(
         [sys.executable, '-m', 'flexjoint_ros.tools.cli', 'paper-table', '--json',
@@ -141,23 +159,16 @@ def test_every_console_row_has_a_verdict_from_the_measured_value():
     assert lines[[i for i, line in enumerate(lines) if 'verdict' in line][0]].rstrip() \
         .endswith('verdict')
     row = {case: next(line for line in lines if line.startswith(case + ' ')) for case in CASES}
-    assert row['exact'].endswith('reproduced')
-    assert row['quantized_exact_speed'].endswith(
-        "explained (F 4.4x): docs/results.md 'Quantized measurements'")
-    assert row['quantized_fd_speed'].endswith("no claim: docs/results.md 'Quantized measurements'")
+    # no derived bound in a hand-built table: each figure against the paper alone
+    assert row['exact'].endswith('none                      within the paper')
+    assert row['quantized_exact_speed'].endswith('worse than the paper (x 4.4)')
+    # 1e4 N with no bound that predicts it: a divergence
+    assert row['quantized_fd_speed'].endswith('diverged (F err 1e+04 N > 1000 N)')
     tracking = next(line for line in lines if line.startswith('  steady_cut'))
-    assert tracking.endswith("docs/results.md 'Tracking error: the static compliance of the "
-                             "joints'") and 'along 6.9x' in tracking
+    assert tracking.endswith('worse than the paper (x 4.4e+02)'), tracking
     corrected = format_table(dict(table, correction='estimated', cases={
         c: {'steady_cut': _row([1e-9] * 2, [1e-5] * 2, 0.1, 1.8e-6, 7e-7)} for c in CASES}))
-    assert corrected.splitlines()[-1].endswith('reproduced')
-    # every heading the verdicts name is a section of docs/results.md
-    from pathlib import Path
-
-    from flexjoint_ros.tools.analysis import RESULTS_SECTIONS
-    results = (Path(__file__).parents[2] / 'docs' / 'results.md').read_text()
-    for section in RESULTS_SECTIONS.values():
-        assert f'\n## {section}\n' in results, section
+    assert corrected.splitlines()[-1].endswith('within the paper')
 
 
 def test_the_console_columns_stay_aligned_with_the_longest_window_name():

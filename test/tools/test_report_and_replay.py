@@ -213,11 +213,13 @@ def test_the_report_of_a_replayed_bag_names_the_tuning_of_every_row(recorded_bag
     assert table['tunings'][recorded]['observer.a'] == 1500
     assert table['tunings']['exact']['observer.a'] == 2000
     text = format_table(table)
-    rows = [line for line in text.splitlines() if '[recorded]' in line or '[observer pass]'
+    # the closed-loop case's rows are the replay's estimates: source [replay], not [recorded]
+    rows = [line for line in text.splitlines() if '[replay]' in line or '[observer pass]'
             in line]
     assert len(rows) == 12       # 3 cases x 4 windows (entry, steady, whole, before contact)
+    assert '[recorded]' not in text
     for row in rows:
-        assert ('a=1500 G=1 (replay)' in row) == ('[recorded]' in row), row
+        assert ('a=1500 G=1 (replay)' in row) == ('[replay]' in row), row
         assert ('a=2000 G=1' in row) == ('[observer pass]' in row), row
     summary = summary_markdown(table, out)
     md_rows = [line for line in summary.splitlines() if line.startswith(f'| {recorded} |')]
