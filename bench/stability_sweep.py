@@ -32,8 +32,8 @@ import numpy as np
 from flexjoint_ros.core import linearization as lin
 from flexjoint_ros.core.metrics import tool_errors
 from flexjoint_ros.core.robot import RobotModel
-from flexjoint_ros.core.scenario import load_scenario
 from flexjoint_ros.core.simulation import simulate
+from flexjoint_ros.param_files import load_scenario
 from flexjoint_ros.tools.analysis import windows_of
 
 SCENARIOS = {'milling': None, 'fsw': 'config/scenario_fsw.yaml'}

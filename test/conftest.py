@@ -80,9 +80,9 @@ def paper_loop():
     is its first steps, since ``duration_s`` sets only the number of steps
     (core/simulation.py; test_core_loop_prefix.py proves it on a short run).
     """
-    from flexjoint_ros.core.scenario import load_scenario
     from flexjoint_ros.core.simulation import simulate
     from flexjoint_ros.core.timebase import ns_to_s, period_ns
+    from flexjoint_ros.param_files import load_scenario
     history = simulate(load_scenario(overrides={'duration_s': PAPER_LOOP_S}))
 
     def until(duration_s: float) -> tuple:

@@ -9,8 +9,8 @@ import dataclasses
 
 import numpy as np
 
-from flexjoint_ros.core.scenario import load_scenario
 from flexjoint_ros.core.simulation import simulate
+from flexjoint_ros.param_files import load_scenario
 
 
 def test_a_short_run_is_the_head_of_the_shared_run(paper_loop):

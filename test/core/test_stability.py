@@ -14,7 +14,7 @@ import pytest
 
 from flexjoint_ros.core import linearization as lin
 from flexjoint_ros.core.correction import CorrectionParams
-from flexjoint_ros.core.scenario import load_scenario
+from flexjoint_ros.param_files import load_scenario
 
 SCENARIO = load_scenario()
 ENCODER_ALONE = replace(SCENARIO, encoder_case='quantized_fd_speed')
