@@ -175,10 +175,18 @@ def section(params: dict, prefix: str) -> dict:
 
 @dataclass(frozen=True)
 class Scenario:
-    """Everything one closed-loop run needs, as core objects."""
+    """
+    Everything one closed-loop run needs, as core objects.
+
+    ``robot`` is the model that the controller's gains and the correction use;
+    ``observer_robot`` the observer's; ``plant_robot`` the true robot the plant
+    integrates and the process sees (None: the model, ``robot``). A replace() of
+    ``robot`` alone leaves an already set plant_robot as it was: the plant stays true.
+    """
 
     name: str = 'paper_milling'
     robot: RobotParams = field(default_factory=RobotParams)
+    plant_robot: RobotParams = None
     controller: ControllerParams = field(default_factory=ControllerParams)
     correction: CorrectionParams = field(default_factory=CorrectionParams)
     observer: ObserverParams = field(default_factory=ObserverParams)
@@ -201,6 +209,10 @@ class Scenario:
     duration_s: float = check.param(0.0, 'simulated time; 0: the whole path', 's',
                                     minimum=0.0)
 
+    def __post_init__(self):
+        if self.plant_robot is None:
+            object.__setattr__(self, 'plant_robot', self.robot)
+
     def validate(self) -> 'Scenario':
         check.choice('process_model', self.process_model, PROCESS_MODELS)
         check.choice('encoder_case', self.encoder_case, tuple(ENCODER_CASES))
@@ -210,13 +222,13 @@ class Scenario:
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int) or value < 1:
                 raise ValueError(f'{name} must be a positive integer, got {value!r}')
-        for part in (self.robot, self.controller, self.correction, self.observer,
-                     self.observer_robot,
+        for part in (self.robot, self.plant_robot, self.controller, self.correction,
+                     self.observer, self.observer_robot,
                      self.path, self.workpiece, self.milling, self.fsw):
             part.validate()
         if self.process_model == 'fsw':
             # a weld the robot cannot hold is refused here, naming the motor limit
-            check_holdable(FswModel(self.fsw, self.path), self.robot)
+            check_holdable(FswModel(self.fsw, self.path), self.plant_robot)
         return self
 
     @property
@@ -244,23 +256,39 @@ NODE_NAMES = ('plant_simulator', 'encoder_quantizer', 'axis_controller', 'proces
               'observer', 'bag_recorder')
 
 
-def parameter_files(node_name: str, scenario_file=None, extra=()) -> list:
-    """List the files a node is given, in order: robot.yaml, scenario, own file, extras."""
+def parameter_files(node_name: str, scenario_file=None, extra=(), robots=(None, None)) -> list:
+    """
+    List the files a node is given, in order: robot.yaml, robots, scenario, own file, extras.
+
+    ``robots`` (model file, true-robot file), either None: the model file goes to every
+    node, the true robot's to the world's nodes only (core/robot_file.py).
+    """
     cfg = config_dir()
     scenario_file = Path(scenario_file) if scenario_file else cfg / 'scenario_paper.yaml'
     if not scenario_file.is_file():
         # named as the scenario: a stray word (``--namespace robot 1``) lands here
         raise ValueError(f'scenario {str(scenario_file)!r}: no such file')
-    files = [cfg / 'robot.yaml', scenario_file]
+    files = [cfg / 'robot.yaml'] + robot_files(node_name, robots) + [scenario_file]
     own = cfg / f'{node_name}.yaml'
     if own.exists():
         files.append(own)
     return files + [Path(p) for p in extra]
 
 
-def node_parameters(scenario_file=None, extra=()) -> dict:
+def robot_files(node_name: str, robots=(None, None)) -> list:
+    """Return the robot files of a node: the model for all, the true robot for the world's."""
+    from .robot_file import WORLD_NODES
+    model, true_robot = robots or (None, None)
+    files = [Path(model)] if model else []
+    if true_robot and node_name in WORLD_NODES:
+        files.append(Path(true_robot))
+    return files
+
+
+def node_parameters(scenario_file=None, extra=(), robots=(None, None)) -> dict:
     """{node: {dotted name: value}} as each node of the graph reads its files."""
-    return {name: load_parameter_files(parameter_files(name, scenario_file, extra), name)
+    return {name: load_parameter_files(parameter_files(name, scenario_file, extra, robots),
+                                       name)
             for name in NODE_NAMES}
 
 
@@ -273,7 +301,10 @@ def scenario_from_parameters(params: dict, name: str = None, overrides: dict = N
     encoder = params['encoder_quantizer']
     values = dict(
         name=str(name or plant.get('scenario.name', 'scenario')),
-        robot=build_group('plant_simulator', plant, 'robot', RobotParams),
+        # each node's robot.* is the robot it assumes: the controller's is the model,
+        # the plant's the true robot (the same unless a true robot is given)
+        robot=build_group('axis_controller', controller, 'robot', RobotParams),
+        plant_robot=build_group('plant_simulator', plant, 'robot', RobotParams),
         controller=build_group('axis_controller', controller, 'controller', ControllerParams),
         correction=build_group('axis_controller', controller, 'correction', CorrectionParams),
         observer=build_group('observer', observer, 'observer', ObserverParams),
@@ -295,19 +326,22 @@ def scenario_from_parameters(params: dict, name: str = None, overrides: dict = N
     return Scenario(**values).validate()
 
 
-def load_scenario(scenario_file=None, overrides: dict = None, extra=()) -> Scenario:
+def load_scenario(scenario_file=None, overrides: dict = None, extra=(),
+                  robots=(None, None)) -> Scenario:
     """
     Build a :class:`Scenario` from config/robot.yaml, a scenario file and the node files.
 
     The same files, in the same order, parameterise the nodes of the graph. A value
     the core refuses raises ValueError in one line naming the parameter and the file
     that gave it: ``fsw.tilt_deg must be <= 5.0, got 9.0 (in config/scenario_fsw.yaml)``.
+    ``robots``: (model file, true-robot file), see :func:`parameter_files`.
     """
     try:
-        return scenario_from_parameters(node_parameters(scenario_file, extra),
+        return scenario_from_parameters(node_parameters(scenario_file, extra, robots),
                                         overrides=overrides)
     except GroupError as error:
-        raise ValueError(f'{error} (in {_source_of(error, scenario_file, extra)})') from None
+        source = _source_of(error, scenario_file, extra, robots)
+        raise ValueError(f'{error} (in {source})') from None
     except ValueError as error:
         named = re.match(r'[A-Za-z_]\w*', str(error))
         if overrides and named and named.group(0) in overrides:
@@ -319,10 +353,10 @@ def _scenario_path(scenario_file) -> Path:
     return Path(scenario_file) if scenario_file else config_dir() / 'scenario_paper.yaml'
 
 
-def _source_of(error: GroupError, scenario_file, extra) -> Path:
+def _source_of(error: GroupError, scenario_file, extra, robots=(None, None)) -> Path:
     """Return the last file that sets the refused parameter for its node (else the scenario)."""
     source = None
-    for path in parameter_files(error.node, scenario_file, extra):
+    for path in parameter_files(error.node, scenario_file, extra, robots):
         values = file_values(path, error.node)
         if error.name in values or any(k.startswith(error.name + '.') for k in values):
             source = path

@@ -9,6 +9,9 @@ Per control step k, exactly as the graph does it (DESIGN, Time):
 4. the axis controllers compute gamma_m,k from the measurement and the
    reference at t_k; the process model computes F_k from x_k;
 5. the plant integrates to x_k+1 with gamma_m,k and F_k held.
+
+The plant and the process use the true robot (``Scenario.plant_robot``); the
+controller's gains, the correction and the observer use the model(s).
 """
 
 from dataclasses import dataclass
@@ -111,7 +114,11 @@ class ClosedLoop:
     def __init__(self, scenario: Scenario, observer_params: ObserverParams = None):
         scenario.validate()
         self.scenario = scenario
+        # the model (controller, correction) and the true robot (plant, process): one
+        # object when they are equal, so that a run without a true robot is today's
         self.model = model = RobotModel(scenario.robot)
+        self.plant_model = plant_model = model if scenario.plant_robot == scenario.robot \
+            else RobotModel(scenario.plant_robot)
         self.dt_ns = period_ns(scenario.control_period_s)
         self.dt_s = ns_to_s(self.dt_ns)
         self.encoder = make_encoder(scenario)
@@ -128,13 +135,14 @@ class ClosedLoop:
                                       RobotModel(scenario.observer_robot))
         # the tool-path correction uses the controller's model (robot.yaml, as the node does)
         self.correction = PathCorrection(scenario.correction, model, scenario.path)
-        self.x = initial_state_of_path(model, scenario.path)
+        # the plant node starts from its own (true) robot's inverse kinematics
+        self.x = initial_state_of_path(plant_model, scenario.path)
         self.gamma_prev = (0.0, 0.0)
         self.k = 0
 
     def step(self) -> tuple:
         """Run step k; return its row (stamp_ns, x, q_meas, qd_meas, gamma, F, q_ref, ...)."""
-        model, dt_s, x, k = self.model, self.dt_s, self.x, self.k
+        model, plant_model, dt_s, x, k = self.model, self.plant_model, self.dt_s, self.x, self.k
         stamp_ns = k * self.dt_ns
         t_s = ns_to_s(stamp_ns)
         q_meas, qd_meas = self.encoder.step((x[4], x[5]), (x[6], x[7]), dt_s)
@@ -144,7 +152,9 @@ class ClosedLoop:
         else:
             observer.step(q_meas, qd_meas, self.gamma_prev, dt_s)
         q_hat, qd_hat, f_hat = observer.estimate()
-        fx, fy, fz = self.process_wrench(t_s, *tool_point(model, (x[0], x[1]), (x[2], x[3])))
+        # the process force acts on the true tool (the process node reads the true robot)
+        fx, fy, fz = self.process_wrench(t_s, *tool_point(plant_model, (x[0], x[1]),
+                                                          (x[2], x[3])))
         force = (fx, fy)
         correction = self.correction
         if correction.active:
@@ -155,7 +165,7 @@ class ClosedLoop:
             q_ref, qd_ref = joint_reference(model, self.scenario.path, t_s)
             q_mref, qd_mref = q_ref, qd_ref
         gamma = self.controller.step(q_mref, qd_mref, q_meas, qd_meas, dt_s)
-        self.x = plant_step(model, x, gamma, force, dt_s, self.scenario.plant_substeps)
+        self.x = plant_step(plant_model, x, gamma, force, dt_s, self.scenario.plant_substeps)
         self.gamma_prev = gamma
         self.k = k + 1
         return (stamp_ns, x, q_meas, qd_meas, gamma, force, q_ref, qd_ref,

@@ -1,0 +1,86 @@
+"""
+Robot files: a model (``--model FILE``) or a true robot (``--true-robot FILE``).
+
+A robot file has the layout and keys of config/robot.yaml (``/**: ros__parameters:
+robot: ...``); a key it leaves out keeps the value of the robot it is laid over
+(robot.yaml for a model, the model for a true robot). For the nodes it is one more
+parameter file after robot.yaml: every node gets the model, the plant and the
+process (the world: :data:`WORLD_NODES`) get the true robot after it.
+"""
+
+from .robot import RobotParams
+from .scenario import build_group, flatten, GroupError, read_parameter_file
+
+# The nodes that stand for the world, not for the controller: the plant integrates the
+# true robot and the process acts on the true tool; every other node keeps the model.
+WORLD_NODES = ('plant_simulator', 'process_force')
+# robot.yaml's keys beside robot.*: accepted in a robot file only with robot.yaml's value,
+# so that a copy of robot.yaml is a robot file but the graph's period stays one
+SHARED_KEYS = ('joint_names', 'control_period_s')
+
+
+def robot_file_values(path, shared: dict = None) -> dict:
+    """
+    Return the ``robot.*`` dotted names of a robot file; ValueError (one line) if refused.
+
+    ``shared`` ({key: value}) holds robot.yaml's values of :data:`SHARED_KEYS`: a
+    file may repeat them, not change them. Every other key is refused, naming it
+    and the file.
+    """
+    values = {}
+    for section, body in read_parameter_file(path).items():
+        if section != '/**':
+            raise ValueError(f'{path}: section {section!r}: a robot file has the layout of '
+                             "robot.yaml, one '/**' section")
+        if not isinstance(body, dict) or not isinstance(body.get('ros__parameters'), dict):
+            raise ValueError(f'{path}: section {section!r} has no ros__parameters')
+        values.update(flatten(body['ros__parameters']))
+    known = RobotParams.__dataclass_fields__
+    for name, value in values.items():
+        prefix, _, rest = name.partition('.')
+        if prefix == 'robot' and rest in known:
+            continue
+        if name in SHARED_KEYS and shared is not None and value == shared.get(name):
+            continue
+        if name in SHARED_KEYS:
+            raise ValueError(f"{path}: {name} {value!r} differs from robot.yaml's: a robot "
+                             'file changes robot.* only')
+        raise ValueError(f'{path}: unknown key {name!r} (a robot file holds robot.<field>: '
+                         f'{", ".join(sorted(known))})')
+    return {k: v for k, v in values.items() if k.startswith('robot.')}
+
+
+def robot_over(base: RobotParams, path, shared: dict = None) -> RobotParams:
+    """
+    Return ``base`` with a robot file's values laid over it, validated.
+
+    A value RobotParams refuses raises ValueError in one line naming the key and the
+    file: ``robot.joint_stiffness_nm_per_rad must be ... (in truth.yaml)``.
+    """
+    values = {f'robot.{k}': v for k, v in base.to_dict().items()}
+    values.update(robot_file_values(path, shared))
+    try:
+        return build_group('robot file', values, 'robot', RobotParams)
+    except GroupError as error:
+        raise ValueError(f'{error} (in {path})') from None
+
+
+def differences(model: RobotParams, plant: RobotParams) -> dict:
+    """Return {field: (model value, plant value)} of the fields where the two differ."""
+    a, b = model.to_dict(), plant.to_dict()
+    return {name: (a[name], b[name]) for name in a if a[name] != b[name]}
+
+
+def describe_differences(model: RobotParams, plant: RobotParams) -> str:
+    """Return 'plant differs from the model: key: model -> plant; ...' ('' if equal)."""
+    diff = differences(model, plant)
+    if not diff:
+        return ''
+    return 'plant differs from the model: ' + '; '.join(
+        f'{name}: {_text(m)} -> {_text(p)}' for name, (m, p) in diff.items())
+
+
+def _text(value) -> str:
+    if isinstance(value, list):
+        return '[' + ', '.join(f'{v:.4g}' for v in value) + ']'
+    return f'{value:.4g}' if isinstance(value, float) else str(value)
