@@ -71,9 +71,8 @@ def differences(model: RobotParams, plant: RobotParams) -> dict:
     return {name: (a[name], b[name]) for name in a if a[name] != b[name]}
 
 
-def describe_differences(model: RobotParams, plant: RobotParams) -> str:
-    """Return 'plant differs from the model: key: model -> plant; ...' ('' if equal)."""
-    diff = differences(model, plant)
+def describe_differences(diff: dict) -> str:
+    """Return 'plant differs from the model: key: model -> plant; ...' of :func:`differences`."""
     if not diff:
         return ''
     return 'plant differs from the model: ' + '; '.join(
@@ -84,3 +83,22 @@ def _text(value) -> str:
     if isinstance(value, list):
         return '[' + ', '.join(f'{v:.4g}' for v in value) + ']'
     return f'{value:.4g}' if isinstance(value, float) else str(value)
+
+
+def check_robot_files(model=None, true_robot=None) -> tuple:
+    """
+    Return (model, plant) RobotParams of ``--model`` and ``--true-robot`` files, checked.
+
+    The model is robot.yaml with the model file laid over it, the plant the model with
+    the true robot's file over it (either file None: nothing laid). ValueError in one
+    line naming the key and the file if one is refused.
+    """
+    from .scenario import config_dir, load_parameter_files
+    base_file = config_dir() / 'robot.yaml'
+    values = load_parameter_files([base_file], 'robot file')
+    shared = {k: values[k] for k in SHARED_KEYS if k in values}
+    robot = build_group('robot.yaml', values, 'robot', RobotParams)
+    if model:
+        robot = robot_over(robot, model, shared)
+    plant = robot_over(robot, true_robot, shared) if true_robot else robot
+    return robot, plant

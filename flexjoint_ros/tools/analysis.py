@@ -12,6 +12,7 @@ from ..core import metrics, model_error
 from ..core.fsw import FswModel
 from ..core.milling import MillingModel
 from ..core.robot import RobotModel
+from ..core.robot_file import describe_differences, differences
 from ..core.scenario import ENCODER_CASES, Scenario
 from ..core.simulation import History, observe
 from .param_changes import describe, observer_retunes
@@ -236,7 +237,8 @@ def paper_table(history: History, scenario: Scenario, cases=CASES, changes=(),
     """
     t_s = history.t_s
     windows = windows_of(scenario, t_s)
-    model = RobotModel(scenario.robot)
+    # the true tool's error: the plant's robot (the model's unless a true robot is given)
+    model = RobotModel(scenario.plant_robot)
     x = history.state
     along, across = metrics.tool_errors(model, x[:, :2], scenario.path, t_s)
     out = {'scenario': scenario.name, 'process_model': scenario.process_model,
@@ -245,6 +247,10 @@ def paper_table(history: History, scenario: Scenario, cases=CASES, changes=(),
            'windows': windows, 'cases': {}, 'sources': {}, 'contact_delay_s': {}}
     if changes:
         out['parameter_changes'] = list(changes)
+    differs = differences(scenario.robot, scenario.plant_robot)
+    if differs:
+        # only then: a run on the model alone keeps today's table
+        out['plant_differs'] = {name: list(pair) for name, pair in differs.items()}
     if 'steady_cut' in windows:
         out['steady_force_n'] = metrics.steady_force(t_s, history.force, windows)
     elif 'weld' in windows:
@@ -312,6 +318,11 @@ def _delay_text(table: dict, case: str, delay_s) -> str:
     return 'never' if delay_s is None else f'{1e3 * delay_s:.1f} ms'
 
 
+def plant_differs_line(table: dict) -> str:
+    """Return 'plant differs from the model: key: model -> plant; ...' of a table."""
+    return describe_differences(table['plant_differs'])
+
+
 def format_table(table: dict) -> str:
     """Human-readable table: ours beside each figure the paper states."""
     correction = table.get('correction', 'none')
@@ -329,6 +340,8 @@ def format_table(table: dict) -> str:
             lines.append(f"steady cut force  F_x {f['x']:8.2f} N   F_y {f['y']:8.2f} N   "
                          f"(paper: F_y about {PAPER['steady_force_y_n']:.0f} N)")
     lines += changes_lines(table)
+    if table.get('plant_differs'):
+        lines.append(plant_differs_line(table))
     if not table['windows']:
         # a run without a cut: a header over no rows and an empty tracking list said nothing
         return '\n'.join(lines + ['no cut: no window to measure'])

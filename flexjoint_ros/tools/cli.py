@@ -24,6 +24,19 @@ def _progress(step: int, n_steps: int, started=[None]) -> None:  # noqa: B006 - 
           f'{rate:8.0f} steps/s', file=sys.stderr, flush=True)
 
 
+def robot_files(args) -> tuple:
+    """
+    Return (model file, true-robot file) of ``--model``, ``--true-robot``, checked.
+
+    A file with an unknown key or a bad value raises ValueError in one line naming the
+    key and the file (exit status 2), before any work.
+    """
+    from ..core.robot_file import check_robot_files
+    robots = (getattr(args, 'model', None), getattr(args, 'true_robot', None))
+    check_robot_files(*robots)
+    return robots
+
+
 def cmd_paper_table(args) -> int:
     """Simulate in process and print the paper table (and plots with --plots)."""
     from ..core.scenario import load_scenario
@@ -33,7 +46,7 @@ def cmd_paper_table(args) -> int:
     overrides = {'duration_s': args.duration} if args.duration else {}
     if args.case:
         overrides['encoder_case'] = args.case
-    scenario = load_scenario(args.scenario, overrides or None)
+    scenario = load_scenario(args.scenario, overrides or None, robots=robot_files(args))
     if args.p:
         scenario = _with_observer_tuning(scenario, args.p)
     if args.correction:
@@ -120,7 +133,8 @@ def cmd_run(args) -> int:
     from .bagdata import history_of, scenario_of
     from .runner import run_graph, RunError
 
-    scenario = load_scenario(args.scenario)
+    robots = robot_files(args)
+    scenario = load_scenario(args.scenario, robots=robots)
     name = scenario.name
     observer_params = {}
     if args.p:
@@ -140,7 +154,7 @@ def cmd_run(args) -> int:
     try:
         run_graph(args.scenario, bag, args.duration, args.single_process, args.domain_id,
                   args.wait_subscribers, args.timeout, correction=args.correction,
-                  observer_params=observer_params, **_cell_options(args))
+                  observer_params=observer_params, robots=robots, **_cell_options(args))
     except RunError as error:
         print(f'flexjoint run: {error}', file=sys.stderr)
         return error.exit_status
@@ -200,6 +214,11 @@ def cmd_replay(args) -> int:
     if _out_in_use('replay', args.out):
         return 2
     changes = tuning_from_file(args.params) if args.params else {}
+    if args.model:
+        # the observer, replay's one model user, assumes the file's robot.* values
+        from ..core.robot_file import robot_file_values
+        robot_files(args)
+        changes.update(robot_file_values(args.model))
     changes.update(parse_assignments(args.p))
     changes.update(parse_model_errors(args.model_error))
     result = replay(args.bag, changes, args.case)
@@ -274,6 +293,18 @@ def _case_names() -> str:
     return ' | '.join(ENCODER_CASES)
 
 
+def _robot_options(parser, true_robot: bool = True) -> None:
+    """Add ``--model FILE`` (and ``--true-robot FILE``): robot files in robot.yaml's layout."""
+    parser.add_argument('--model', type=Path, default=None, metavar='FILE',
+                        help="the model every model user reads (gains, correction, observer; "
+                        "the plant too unless --true-robot): robot.yaml's layout, a key left "
+                        "out is robot.yaml's")
+    if true_robot:
+        parser.add_argument('--true-robot', type=Path, default=None, metavar='FILE',
+                            help="the true robot the plant alone integrates (and the process "
+                            "sees): robot.yaml's layout, a key left out is the model's")
+
+
 def build_parser() -> argparse.ArgumentParser:
     # the -p and --grid names, from the fields
     from .replay import accepted_names
@@ -291,6 +322,7 @@ def build_parser() -> argparse.ArgumentParser:
                    "quantized_exact_speed); the other cases are observer passes")
     p.add_argument('-p', action='append', default=[], metavar='NAME:=VALUE',
                    help=f'one observer parameter: {accepted_names()}; repeatable')
+    _robot_options(p)
     p.set_defaults(func=cmd_paper_table)
 
     p = sub.add_parser('run', help='run the node graph, record a bag, print the table')
@@ -332,6 +364,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument('--nodes', default=None, metavar='N1,N2,...',
                    help='start only these nodes here (the rest on another host, same fixed '
                    '--domain-id); the part without bag_recorder writes no bag')
+    _robot_options(p)
     p.set_defaults(func=cmd_run)
 
     p = sub.add_parser('replay', help='re-estimate a recorded bag with a new observer tuning')
@@ -350,6 +383,7 @@ def build_parser() -> argparse.ArgumentParser:
                    + _case_names())
     p.add_argument('--out', type=Path, default=None, help='write a new bag with the estimates')
     p.add_argument('--json', action='store_true', help='print the result as JSON')
+    _robot_options(p, true_robot=False)
     p.set_defaults(func=cmd_replay)
 
     p = sub.add_parser('sweep', help='metrics of a grid of observer tunings over a recorded bag')

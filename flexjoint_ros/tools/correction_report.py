@@ -73,7 +73,7 @@ def comparison_rows(runs: dict, windows: dict) -> list:
             'steady along max / rms (m) | steady across max / rms (m) |',
             '|---|---|---|---|---|']
     for mode, (history, scenario) in runs.items():
-        along, across = tool_errors(RobotModel(scenario.robot), history.state[:, :2],
+        along, across = tool_errors(RobotModel(scenario.plant_robot), history.state[:, :2],
                                     scenario.path, history.t_s)
         cells = []
         for name in ('entry', 'steady_cut'):
@@ -91,7 +91,7 @@ def write_figures(runs: dict, windows: dict, out_dir) -> list:
 
     fig, axes = plt.subplots(2, 1, figsize=(10, 6.5), sharex=True)
     for mode, (history, scenario) in runs.items():
-        along, across = tool_errors(RobotModel(scenario.robot), history.state[:, :2],
+        along, across = tool_errors(RobotModel(scenario.plant_robot), history.state[:, :2],
                                     scenario.path, history.t_s)
         for ax, err in zip(axes, (along, across)):
             ax.plot(history.t_s, err * 1e6, color=colours[mode], lw=0.8, label=LABELS[mode])
@@ -116,7 +116,7 @@ def write_figures(runs: dict, windows: dict, out_dir) -> list:
     fig, ax = plt.subplots(figsize=(8, 6))
     t0, t1 = windows['entry']
     for mode, (history, scenario) in runs.items():
-        model = RobotModel(scenario.robot)
+        model = RobotModel(scenario.plant_robot)    # the true tool: the plant's robot
         m = (history.t_s >= t0 - 0.05) & (history.t_s <= t1 + 0.05)
         tool = forward_kinematics_array(model, history.state[m, :2])
         ax.plot(tool[:, 0] * 1e3, tool[:, 1] * 1e3, color=colours[mode], lw=1.2,

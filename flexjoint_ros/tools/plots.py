@@ -146,7 +146,7 @@ def write_figures(history, scenario, estimates: dict, windows: dict, out_dir,
 
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
-    model = RobotModel(scenario.robot)
+    model = RobotModel(scenario.plant_robot)        # the true tool: the plant's robot
     t_s = history.t_s
     x = history.state
     tool = forward_kinematics_array(model, x[:, :2])

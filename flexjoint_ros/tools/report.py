@@ -23,6 +23,7 @@ from .analysis import (
     PAPER,
     paper_levels,
     paper_table,
+    plant_differs_line,
     REPLAY_KEY,
     tuning_label,
 )
@@ -44,6 +45,10 @@ def summary_markdown(table: dict, bag) -> str:
         else:
             lines += [f"Steady-cut force: F_x = {f['x']:.2f} N, F_y = {f['y']:.2f} N "
                       f"(paper: F_y about {PAPER['steady_force_y_n']:.0f} N).", '']
+    if table.get('plant_differs'):
+        # the plant integrated a true robot apart from the model (--true-robot)
+        lines += [f'**{plant_differs_line(table).capitalize()}** (model -> plant; the '
+                  'controller, the correction and the observer used the model).', '']
     if table.get('parameter_changes'):
         lines += ['**Retuned run.** ' + changes_lines(table)[0].capitalize(), '']
         lines += [f'- {line.strip()}' for line in changes_lines(table)[1:]] + ['']

@@ -171,13 +171,14 @@ def recorded_topics(process_model: str = 'milling') -> list:
 def build_run(scenario_file, bag_path: Path, duration_s, wait_subscribers: int,
               rate: float = None, wait_timeout_s: float = None,
               correction: str = None, observer_params: dict = None,
-              namespace: str = topics.ROOT) -> tuple:
+              namespace: str = topics.ROOT, robots=(None, None)) -> tuple:
     """
     Write the runner's parameter overrides; return (overrides file, run_info YAML).
 
     The sections are ``/**/<node>``: they reach the node in any namespace (a bare
     ``<node>:`` reaches only ``/<node>``). run_info records the ``namespace``, which
-    the bag tools strip from the bag's topic names (tools/bagdata.py).
+    the bag tools strip from the bag's topic names (tools/bagdata.py), and, with
+    ``robots`` (model file, true-robot file), both robots under ``robots``.
     """
     overrides = {}
     if correction is not None:
@@ -203,17 +204,21 @@ def build_run(scenario_file, bag_path: Path, duration_s, wait_subscribers: int,
         path.write_text(yaml.safe_dump(doc), encoding='utf-8')
 
     write()
-    params = node_parameters(scenario_file, [path])
+    params = node_parameters(scenario_file, [path], robots)
     for node in params.values():
         node.pop('run_info_yaml', None)
-    info = yaml.safe_dump({
+    info = {
         'scenario': params['plant_simulator'].get('scenario.name', 'scenario'),
         'scenario_file': str(scenario_file or 'config/scenario_paper.yaml'),
         'namespace': topics.namespace(namespace),
         'package_version': __version__,
         'node_parameters': params,
         'correction': correction_note(params['axis_controller'].get('correction.mode', 'none')),
-    }, sort_keys=True)
+    }
+    if any(robots or ()):
+        # only then: a run on robot.yaml alone keeps today's run_info, bit for bit
+        info['robots'] = robots_note(params, robots)
+    info = yaml.safe_dump(info, sort_keys=True)
     plant['run_info_yaml'] = info
     overrides[RECORDER] = {
         'bag_path': str(bag_path),
@@ -223,6 +228,24 @@ def build_run(scenario_file, bag_path: Path, duration_s, wait_subscribers: int,
                                             'flexjoint_ros.version': __version__})}
     write()
     return path, info
+
+
+def robots_note(params: dict, robots) -> dict:
+    """
+    Return run_info's ``robots``: the model's and the plant's file and robot.* values.
+
+    The model is what the axis controller reads, the plant what the plant node reads
+    (node_parameters holds each node's too; this says it at a glance).
+    """
+    model_file, true_file = robots
+    note = {}
+    for key, node, path in (('model', 'axis_controller', model_file),
+                            ('plant', PLANT, true_file or model_file)):
+        values = params[node]
+        note[key] = {'file': str(path) if path else 'config/robot.yaml',
+                     'robot': {k[len('robot.'):]: v for k, v in values.items()
+                               if k.startswith('robot.')}}
+    return note
 
 
 def correction_note(mode: str) -> dict:
@@ -235,10 +258,10 @@ def correction_note(mode: str) -> dict:
 
 
 def node_arguments(node: str, scenario_file, overrides_file: Path,
-                   namespace: str = topics.ROOT) -> list:
+                   namespace: str = topics.ROOT, robots=(None, None)) -> list:
     """Return a node's ROS arguments: its parameter files in order, and its namespace."""
     args = ['--ros-args']
-    for path in parameter_files(node, scenario_file, [overrides_file]):
+    for path in parameter_files(node, scenario_file, [overrides_file], robots):
         args += ['--params-file', str(path)]
     if topics.namespace(namespace) != topics.ROOT:
         args += ['-r', f'__ns:={topics.namespace(namespace)}']
@@ -370,7 +393,8 @@ def run_graph(scenario_file=None, bag_path: Path = None, duration_s=None,
               wait_subscribers: int = 0, timeout_s: float = None,
               discovery: str = 'localhost', peers=(), nodes=None, rate: float = None,
               wait_timeout_s: float = None, correction: str = None,
-              observer_params: dict = None, namespace: str = topics.ROOT) -> Path:
+              observer_params: dict = None, namespace: str = topics.ROOT,
+              robots=(None, None)) -> Path:
     """
     Run the graph and return the bag directory; RunError names what failed.
 
@@ -382,7 +406,8 @@ def run_graph(scenario_file=None, bag_path: Path = None, duration_s=None,
     ``observer_params`` ({'observer.method': 'kalman', ..}) the observer's parameters;
     ``namespace`` moves every topic of the graph (``-r __ns:=`` for each node, the
     runner's own node, the recorder's topics), so that robots in other namespaces
-    share the domain.
+    share the domain; ``robots`` (model file, true-robot file) give every node the model
+    and the plant and process nodes the true robot after it (core/robot_file.py).
     """
     namespace = topics.namespace(namespace)
     nodes = check_nodes(nodes)
@@ -390,7 +415,7 @@ def run_graph(scenario_file=None, bag_path: Path = None, duration_s=None,
         raise ValueError(f'--rate must be > 0, got {rate}')
     overrides_file, _ = build_run(scenario_file, bag_path, duration_s, wait_subscribers,
                                   rate, wait_timeout_s, correction, observer_params,
-                                  namespace)
+                                  namespace, robots)
     if domain_id is None:
         lease = free_domain_id()
     else:
@@ -409,7 +434,7 @@ def run_graph(scenario_file=None, bag_path: Path = None, duration_s=None,
                        namespace)
 
     def arguments(node: str) -> list:
-        return node_arguments(node, scenario_file, overrides_file, namespace)
+        return node_arguments(node, scenario_file, overrides_file, namespace, robots)
 
     try:
         # before any process, in a domain of its own: a refusal is the only line printed

@@ -14,7 +14,7 @@ import pytest
 from flexjoint_ros.core import model_error
 from flexjoint_ros.core.plant import step as plant_step
 from flexjoint_ros.core.robot import RobotModel, RobotParams
-from flexjoint_ros.core.robot_file import describe_differences, robot_over
+from flexjoint_ros.core.robot_file import describe_differences, differences, robot_over
 from flexjoint_ros.core.scenario import config_dir, load_scenario, Scenario
 from flexjoint_ros.core.simulation import ClosedLoop, observe_measurements, simulate
 
@@ -72,10 +72,10 @@ def test_a_robot_file_lays_its_keys_over_the_model(truth_file):
     plant = robot_over(RobotParams(), truth_file)
     assert plant.joint_stiffness_nm_per_rad == (3.303e4, 8.01e3)
     assert plant.motor_inertias_kg_m2 == RobotParams().motor_inertias_kg_m2
-    text = describe_differences(RobotParams(), plant)
+    text = describe_differences(differences(RobotParams(), plant))
     assert text == ('plant differs from the model: joint_stiffness_nm_per_rad: '
                     '[3.67e+04, 8900] -> [3.303e+04, 8010]')
-    assert describe_differences(plant, plant) == ''
+    assert describe_differences(differences(plant, plant)) == ''
     # a copy of robot.yaml is a robot file (its shared keys repeated, not changed)
     shared = {'joint_names': ['joint1', 'joint2'], 'control_period_s': 1e-4}
     assert robot_over(RobotParams(), config_dir() / 'robot.yaml', shared) == RobotParams()
