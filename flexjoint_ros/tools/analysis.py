@@ -12,9 +12,9 @@ from ..core import metrics, model_error
 from ..core.fsw import FswModel
 from ..core.milling import MillingModel
 from ..core.robot import RobotModel
-from ..core.robot_file import describe_differences, differences
 from ..core.scenario import ENCODER_CASES, Scenario
 from ..core.simulation import History, observe
+from ..robot_file import describe_differences, differences
 from .param_changes import describe, observer_retunes
 
 REPLAY_KEY = 'flexjoint_ros.replay'   # custom data of a bag written by ``replay --out``

@@ -31,7 +31,7 @@ def robot_files(args) -> tuple:
     A file with an unknown key or a bad value raises ValueError in one line naming the
     key and the file (exit status 2), before any work.
     """
-    from ..core.robot_file import check_robot_files
+    from ..robot_file import check_robot_files
     robots = (getattr(args, 'model', None), getattr(args, 'true_robot', None))
     check_robot_files(*robots)
     return robots
@@ -39,8 +39,8 @@ def robot_files(args) -> tuple:
 
 def cmd_paper_table(args) -> int:
     """Simulate in process and print the paper table (and plots with --plots)."""
-    from ..core.scenario import load_scenario
     from ..core.simulation import simulate
+    from ..param_files import load_scenario
     from .analysis import format_table, paper_table
 
     overrides = {'duration_s': args.duration} if args.duration else {}
@@ -128,7 +128,7 @@ def cmd_report(args) -> int:
 
 def cmd_run(args) -> int:
     """Run the node graph, record the bag, print the table from the bag."""
-    from ..core.scenario import load_scenario
+    from ..param_files import load_scenario
     from .analysis import format_table, paper_table
     from .bagdata import history_of, scenario_of
     from .runner import run_graph, RunError
@@ -216,7 +216,7 @@ def cmd_replay(args) -> int:
     changes = tuning_from_file(args.params) if args.params else {}
     if args.model:
         # the observer, replay's one model user, assumes the file's robot.* values
-        from ..core.robot_file import robot_file_values
+        from ..robot_file import robot_file_values
         robot_files(args)
         changes.update(robot_file_values(args.model))
     changes.update(parse_assignments(args.p))

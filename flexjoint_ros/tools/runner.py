@@ -22,7 +22,7 @@ import time
 import yaml
 
 from .. import __version__
-from ..core.scenario import NODE_NAMES, node_parameters, node_section, parameter_files
+from ..param_files import NODE_NAMES, node_parameters, node_section, parameter_files
 from ..ros import topics, transport
 from .preflight import check_run, NodeRefusedError, RefusedRunError
 
@@ -407,7 +407,7 @@ def run_graph(scenario_file=None, bag_path: Path = None, duration_s=None,
     ``namespace`` moves every topic of the graph (``-r __ns:=`` for each node, the
     runner's own node, the recorder's topics), so that robots in other namespaces
     share the domain; ``robots`` (model file, true-robot file) give every node the model
-    and the plant and process nodes the true robot after it (core/robot_file.py).
+    and the plant and process nodes the true robot after it (robot_file.py).
     """
     namespace = topics.namespace(namespace)
     nodes = check_nodes(nodes)

@@ -14,9 +14,9 @@ import pytest
 from flexjoint_ros.core import model_error
 from flexjoint_ros.core.plant import step as plant_step
 from flexjoint_ros.core.robot import RobotModel, RobotParams
-from flexjoint_ros.core.robot_file import describe_differences, differences, robot_over
-from flexjoint_ros.core.scenario import config_dir, load_scenario, Scenario
+from flexjoint_ros.core.scenario import Scenario
 from flexjoint_ros.core.simulation import ClosedLoop, observe_measurements, simulate
+from flexjoint_ros.param_files import load_scenario
 
 DURATION_S = 0.03
 TRUTH = """/**:
@@ -66,35 +66,3 @@ def test_the_plant_integrates_the_true_robot_and_the_observer_keeps_the_model(tr
         scenario.robot, 1e-4)
     assert np.array_equal(f_hat, history.est_force)
     assert np.array_equal(q_hat, history.est_q)
-
-
-def test_a_robot_file_lays_its_keys_over_the_model(truth_file):
-    plant = robot_over(RobotParams(), truth_file)
-    assert plant.joint_stiffness_nm_per_rad == (3.303e4, 8.01e3)
-    assert plant.motor_inertias_kg_m2 == RobotParams().motor_inertias_kg_m2
-    text = describe_differences(differences(RobotParams(), plant))
-    assert text == ('plant differs from the model: joint_stiffness_nm_per_rad: '
-                    '[3.67e+04, 8900] -> [3.303e+04, 8010]')
-    assert describe_differences(differences(plant, plant)) == ''
-    # a copy of robot.yaml is a robot file (its shared keys repeated, not changed)
-    shared = {'joint_names': ['joint1', 'joint2'], 'control_period_s': 1e-4}
-    assert robot_over(RobotParams(), config_dir() / 'robot.yaml', shared) == RobotParams()
-
-
-@pytest.mark.parametrize('body, words', [
-    ('    robot:\n      joint_stifness_nm_per_rad: [1.0, 1.0]\n',
-     ["unknown key 'robot.joint_stifness_nm_per_rad'"]),
-    ('    robot:\n      joint_stiffness_nm_per_rad: [-1.0, 1.0]\n',
-     ['robot.joint_stiffness_nm_per_rad', 'bad.yaml']),
-    ('    control_period_s: 2.0e-4\n', ['control_period_s', 'differs']),
-    ('    observer:\n      a: 100.0\n', ["unknown key 'observer.a'"]),
-])
-def test_a_bad_robot_file_is_refused_in_one_line_naming_key_and_file(tmp_path, body, words):
-    path = tmp_path / 'bad.yaml'
-    path.write_text('/**:\n  ros__parameters:\n' + body, encoding='utf-8')
-    with pytest.raises(ValueError) as error:
-        robot_over(RobotParams(), path, {'control_period_s': 1e-4})
-    text = str(error.value)
-    assert '\n' not in text and str(path) in text
-    for word in words:
-        assert word in text

@@ -9,8 +9,10 @@ import pytest
 from test_tool_parameter_errors import assert_one_line, cli
 import yaml
 
-from flexjoint_ros.core.scenario import config_dir, load_scenario, parameter_files
+from flexjoint_ros.core.robot import RobotParams
 from flexjoint_ros.core.simulation import simulate
+from flexjoint_ros.param_files import config_dir, load_scenario, parameter_files
+from flexjoint_ros.robot_file import describe_differences, differences, robot_over
 from flexjoint_ros.tools import runner
 from flexjoint_ros.tools.analysis import format_table, paper_table
 from flexjoint_ros.tools.report import summary_markdown
@@ -87,3 +89,35 @@ def test_a_bad_robot_file_is_refused_in_one_line_naming_key_and_file(tmp_path, c
     result = cli(*command, option, bad, *extra)
     assert_one_line(result, 'robot.joint_stiffness_nm_per_rad', str(bad))
     assert not (tmp_path / 'bag').exists()
+
+
+def test_a_robot_file_lays_its_keys_over_the_model(files):
+    plant = robot_over(RobotParams(), files[1])
+    assert plant.joint_stiffness_nm_per_rad == (3.303e4, 8.01e3)
+    assert plant.motor_inertias_kg_m2 == RobotParams().motor_inertias_kg_m2
+    text = describe_differences(differences(RobotParams(), plant))
+    assert text == ('plant differs from the model: joint_stiffness_nm_per_rad: '
+                    '[3.67e+04, 8900] -> [3.303e+04, 8010]')
+    assert describe_differences(differences(plant, plant)) == ''
+    # a copy of robot.yaml is a robot file (its shared keys repeated, not changed)
+    shared = {'joint_names': ['joint1', 'joint2'], 'control_period_s': 1e-4}
+    assert robot_over(RobotParams(), config_dir() / 'robot.yaml', shared) == RobotParams()
+
+
+@pytest.mark.parametrize('body, words', [
+    ('    robot:\n      joint_stifness_nm_per_rad: [1.0, 1.0]\n',
+     ["unknown key 'robot.joint_stifness_nm_per_rad'"]),
+    ('    robot:\n      joint_stiffness_nm_per_rad: [-1.0, 1.0]\n',
+     ['robot.joint_stiffness_nm_per_rad', 'bad.yaml']),
+    ('    control_period_s: 2.0e-4\n', ['control_period_s', 'differs']),
+    ('    observer:\n      a: 100.0\n', ["unknown key 'observer.a'"]),
+])
+def test_a_bad_robot_file_is_refused_naming_key_and_file(tmp_path, body, words):
+    path = tmp_path / 'bad.yaml'
+    path.write_text('/**:\n  ros__parameters:\n' + body, encoding='utf-8')
+    with pytest.raises(ValueError) as error:
+        robot_over(RobotParams(), path, {'control_period_s': 1e-4})
+    text = str(error.value)
+    assert '\n' not in text and str(path) in text
+    for word in words:
+        assert word in text

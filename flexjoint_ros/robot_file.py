@@ -1,6 +1,8 @@
 """
 Robot files: a model (``--model FILE``) or a true robot (``--true-robot FILE``).
 
+Beside param_files (the file layout and node names, no rclpy), not in the core.
+
 A robot file has the layout and keys of config/robot.yaml (``/**: ros__parameters:
 robot: ...``); a key it leaves out keeps the value of the robot it is laid over
 (robot.yaml for a model, the model for a true robot). For the nodes it is one more
@@ -8,8 +10,9 @@ parameter file after robot.yaml: every node gets the model, the plant and the
 process (the world: :data:`WORLD_NODES`) get the true robot after it.
 """
 
-from .robot import RobotParams
-from .scenario import build_group, flatten, GroupError, read_parameter_file
+from .core.robot import RobotParams
+from .core.scenario import build_group, GroupError
+from .param_files import flatten, read_parameter_file
 
 # The nodes that stand for the world, not for the controller: the plant integrates the
 # true robot and the process acts on the true tool; every other node keeps the model.
@@ -93,7 +96,7 @@ def check_robot_files(model=None, true_robot=None) -> tuple:
     the true robot's file over it (either file None: nothing laid). ValueError in one
     line naming the key and the file if one is refused.
     """
-    from .scenario import config_dir, load_parameter_files
+    from .param_files import config_dir, load_parameter_files
     base_file = config_dir() / 'robot.yaml'
     values = load_parameter_files([base_file], 'robot file')
     shared = {k: values[k] for k in SHARED_KEYS if k in values}
