@@ -247,8 +247,14 @@ def cmd_sweep(args) -> int:
     if _out_in_use('sweep', args.out, args.bag / 'sweep'):
         return 2
     grid = [parse_grid(spec) for spec in args.grid]
+    model = None
+    if args.model:
+        # the observer, the sweep's one model user, assumes the file's robot.* values
+        from ..robot_file import robot_file_values
+        robot_files(args)
+        model = robot_file_values(args.model)
     try:
-        print(format_summary(sweep(args.bag, grid, args.case, args.out)))
+        print(format_summary(sweep(args.bag, grid, args.case, args.out, model=model)))
     except NoCutError as error:
         print(f'{error}; sweep wrote nothing', file=sys.stderr)
     return 0
@@ -400,6 +406,7 @@ def build_parser() -> argparse.ArgumentParser:
                    + _case_names())
     p.add_argument('--out', type=Path, default=None,
                    help='directory for sweep.csv, sweep.json, sweep.png (default BAG/sweep)')
+    _robot_options(p, true_robot=False)
     p.set_defaults(func=cmd_sweep)
 
     p = sub.add_parser('play', help='publish a bag to a live observer (lockstep or --rate)')

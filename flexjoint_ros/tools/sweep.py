@@ -164,7 +164,8 @@ def _label(point: dict) -> str:
                      for k, v in point.items())
 
 
-def sweep(bag, grid: list, case: str = None, out_dir=None, write: bool = True) -> dict:
+def sweep(bag, grid: list, case: str = None, out_dir=None, write: bool = True,
+          model: dict = None) -> dict:
     """
     Evaluate every combination of ``grid`` over ``bag``; write the outputs; return them.
 
@@ -176,13 +177,14 @@ def sweep(bag, grid: list, case: str = None, out_dir=None, write: bool = True) -
     ``case``, ``grid``, ``window_times``, ``samples``, ``seconds`` (of the
     observer passes), ``groups`` (number of passes: one per vectorised hgo group, one
     per Kalman tuning) and ``paths`` (written
-    files; none with ``write=False``).
+    files; none with ``write=False``). ``model``: ``robot.*`` values laid over the
+    recorded tuning's robot before the grid (``--model FILE``, as replay's).
     """
     bag = Path(bag)
     points = grid_points(grid)
     if not points:
         raise ReplayError('--grid: no tuning to evaluate')
-    recorded = recorded_tuning(bag)
+    recorded = {**recorded_tuning(bag), **(model or {})}
     resolved = []
     for point in points:
         try:

@@ -177,6 +177,22 @@ def test_a_model_error_sweep_is_replay_with_that_error(recorded_bag, tmp_path):
 
 
 
+def test_a_sweep_on_a_model_file_is_replay_on_that_model(recorded_bag, tmp_path):
+    """``sweep --model FILE``: the grid over the file's robot, as ``replay --model FILE``."""
+    model = {'robot.joint_stiffness_nm_per_rad': [3.303e4, 8.01e3]}
+    result = sweep(recorded_bag, [parse_grid('a=1000,2000')], write=False, model=model)
+    assert result['recorded']['observer.a'] == 2000.0
+    for point, row in zip(result['points'], result['rows']):
+        reference = replay(recorded_bag, {**model, **point})['windows']
+        plain = replay(recorded_bag, point)['windows']
+        for window, metrics in reference.items():
+            assert np.allclose(row[window]['force_err_max_n'], metrics['force_err_max_n'],
+                               rtol=RTOL, atol=0.0)
+        # the model moved the estimate: a softer K reads another force
+        assert reference['steady_cut']['force_err_max_n'] != \
+            plain['steady_cut']['force_err_max_n']
+
+
 def test_a_method_by_model_error_sweep_names_both_in_each_row(recorded_bag, tmp_path):
     """--grid method=hgo,kalman --grid model_error.stiffness=..: 6 rows, each replay's."""
     grid = [parse_grid('method=hgo,kalman'), parse_grid('model_error.stiffness=-0.1,0,0.1')]
