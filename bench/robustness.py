@@ -1,0 +1,187 @@
+"""
+Robustness of the closed loop to a wrong model (issue 20, item 3, without damping).
+
+The plant is true (Table 1, ``Scenario.plant_robot``); every model user (the
+controller's gains, the tool-path correction, the observer) assumes the model with
+one parameter group off by e (core/model_error.py: stiffness, rotor_inertia,
+link_mass, joint_friction, motor_friction) at -20, -10, +10, +20 %. The paper's
+full milling pass through the in-process core loop (equal to the graph's bag bit for
+bit, test_estimator_graph.py) for two estimators on their sensors:
+
+- ``hgo``: the paper's observer, quantized position with measured speed
+  (``quantized_exact_speed``, the paper's closed loop);
+- ``kalman``: the Kalman filter on the encoder alone (``quantized_fd_speed``: the
+  controller's speed by differences too), config/observer.yaml's position-only tuning;
+
+each with no correction and with ``--correction estimated``. Metrics: the tool error
+along / across the path, max over the entry and over the steady cut.
+
+Prints the progress on stderr, two markdown tables (steady cut, entry) and the goal
+checks of issue 20 (the corrected loop at +-20 % never worse than the uncorrected one
+with the same model; at +-10 % a steady cut <= 1e-4 m), then the last line
+``robustness_corrected_steady_worst_10pct: value m`` (the corrected loop's worst
+steady-cut max, along or across, over every group at +-10 % and both estimators).
+A run is a full pass, about 40-60 s of CPU on this machine: the 84 runs take about
+30 min on 2 workers.
+
+    .venv/bin/python bench/robustness.py [--duration S] [--workers N] [--groups G,..]
+                                         [--json FILE]
+"""
+
+import argparse
+from dataclasses import replace
+import json
+import multiprocessing
+import sys
+import time
+
+import numpy as np
+
+from flexjoint_ros.core import model_error
+from flexjoint_ros.core.metrics import tool_errors
+from flexjoint_ros.core.robot import RobotModel
+from flexjoint_ros.core.simulation import simulate
+from flexjoint_ros.param_files import load_scenario
+from flexjoint_ros.tools.analysis import windows_of
+
+ERRORS = (-0.2, -0.1, 0.1, 0.2)
+# estimator: (observer.method, the closed loop's measurement case)
+ESTIMATORS = {'hgo': ('hgo', 'quantized_exact_speed'),
+              'kalman': ('kalman', 'quantized_fd_speed')}
+MODES = ('none', 'estimated')
+WINDOWS = ('steady_cut', 'entry')
+STEADY_GOAL_M = 1e-4           # issue 20: at +-10 % in any group, steady cut <= 1e-4 m
+
+
+def scenario_of(estimator: str, mode: str, group: str, error: float, duration_s=None):
+    """Return the scenario: the plant on Table 1, every model user on the assumed model."""
+    method, case = ESTIMATORS[estimator]
+    overrides = {'encoder_case': case, **({'duration_s': duration_s} if duration_s else {})}
+    base = load_scenario(overrides=overrides)
+    assumed = model_error.assumed_robot(base.robot, {group: error} if group else {})
+    return replace(base, robot=assumed, observer_robot=assumed, plant_robot=base.robot,
+                   observer=replace(base.observer, method=method),
+                   correction=replace(base.correction, mode=mode)).validate()
+
+
+def run(key: tuple) -> tuple:
+    """Run one loop; return (key, {window: {'along_max_m', 'across_max_m'}} or 'diverged')."""
+    estimator, mode, group, error, duration_s = key
+    scenario = scenario_of(estimator, mode, group, error, duration_s)
+    started = time.monotonic()
+    try:
+        with np.errstate(over='raise', invalid='raise'):
+            history = simulate(scenario)
+    except (ValueError, FloatingPointError, OverflowError) as failure:
+        return key, {'diverged': ' '.join(str(failure).split())[:80]}, time.monotonic() - started
+    if not np.all(np.isfinite(history.state)):
+        return key, {'diverged': 'non-finite state'}, time.monotonic() - started
+    # the true tool: the plant's robot (Table 1)
+    along, across = tool_errors(RobotModel(scenario.plant_robot), history.state[:, :2],
+                                scenario.path, history.t_s)
+    windows = windows_of(scenario, history.t_s)
+    out = {}
+    for name in WINDOWS:
+        t0, t1 = windows[name]
+        m = (history.t_s >= t0) & (history.t_s <= t1)
+        out[name] = {'along_max_m': float(np.abs(along[m]).max()),
+                     'across_max_m': float(np.abs(across[m]).max())}
+    return key, out, time.monotonic() - started
+
+
+def worst(row: dict, window: str) -> float:
+    """Return the worse of along and across over ``window`` (inf for a diverged loop)."""
+    if 'diverged' in row:
+        return float('inf')
+    return max(row[window]['along_max_m'], row[window]['across_max_m'])
+
+
+def cell(row: dict, window: str) -> str:
+    if 'diverged' in row:
+        return 'diverged'
+    return f"{row[window]['along_max_m']:.1e} / {row[window]['across_max_m']:.1e}"
+
+
+def tables(results: dict, groups) -> list:
+    """Markdown lines: per window, a row per estimator, correction and group."""
+    lines = []
+    for window in WINDOWS:
+        title = 'steady cut' if window == 'steady_cut' else 'entry'
+        lines += ['', f'Tool error max along / across (m), {title}; plant Table 1, the model '
+                  'with one group scaled by 1 + e:', '',
+                  '| estimator | correction | group | e = -20 % | -10 % | exact model | +10 % '
+                  '| +20 % |', '|---|---|---|---|---|---|---|---|']
+        for estimator in ESTIMATORS:
+            for mode in MODES:
+                exact = results[(estimator, mode, None, 0.0)]
+                for group in groups:
+                    cells = [cell(results[(estimator, mode, group, e)], window)
+                             for e in ERRORS]
+                    cells.insert(2, cell(exact, window))
+                    lines.append(f'| {estimator} | {mode} | {group} | ' + ' | '.join(cells)
+                                 + ' |')
+    return lines
+
+
+def goal_lines(results: dict, groups) -> tuple:
+    """Return (lines, worst corrected steady at +-10 %) of issue 20's robustness goals."""
+    lines = ['', 'Goals (issue 20, for the corrected loop; here without damping):']
+    worst_10 = 0.0
+    for estimator in ESTIMATORS:
+        worse, over = [], []
+        for group in groups:
+            for e in ERRORS:
+                corrected = worst(results[(estimator, 'estimated', group, e)], 'steady_cut')
+                plain = worst(results[(estimator, 'none', group, e)], 'steady_cut')
+                if abs(e) == 0.2 and corrected > plain:
+                    worse.append(f'{group} {100 * e:+.0f} % ({corrected:.1e} > {plain:.1e} m)')
+                if abs(e) == 0.1:
+                    worst_10 = max(worst_10, corrected)
+                    if corrected > STEADY_GOAL_M:
+                        over.append(f'{group} {100 * e:+.0f} % ({corrected:.1e} m)')
+        lines.append(f'- {estimator}, +-20 %, never worse than uncorrected: '
+                     + ('met' if not worse else f'missed in {len(worse)}: ' + '; '.join(worse)))
+        lines.append(f'- {estimator}, +-10 %, steady cut <= {STEADY_GOAL_M:.0e} m: '
+                     + ('met' if not over else f'missed in {len(over)}: ' + '; '.join(over)))
+    return lines, worst_10
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[1])
+    parser.add_argument('--duration', type=float, default=None,
+                        help='simulated seconds (default: the whole pass)')
+    parser.add_argument('--workers', type=int, default=2, help='processes, at most 2')
+    parser.add_argument('--groups', default=','.join(model_error.GROUPS),
+                        help='model-error groups, comma separated')
+    parser.add_argument('--json', default=None, help='also write the results as JSON')
+    args = parser.parse_args(argv)
+    groups = [g for g in args.groups.split(',') if g]
+    model_error.validate({g: 0.0 for g in groups})
+    keys = [(est, mode, None, 0.0, args.duration) for est in ESTIMATORS for mode in MODES]
+    keys += [(est, mode, group, e, args.duration) for est in ESTIMATORS for mode in MODES
+             for group in groups for e in ERRORS]
+    results = {}
+    started = time.monotonic()
+    workers = max(1, min(2, args.workers))    # a shared 2-core machine
+    with multiprocessing.Pool(workers) as pool:
+        for done, (key, row, seconds) in enumerate(pool.imap_unordered(run, keys), 1):
+            results[key[:4]] = row
+            label = f'{key[0]} {key[1]} ' + (f'{key[2]} {100 * key[3]:+.0f} %' if key[2]
+                                              else 'exact model')
+            verdict = row.get('diverged') or \
+                f"steady {worst(row, 'steady_cut'):.2e} m, entry {worst(row, 'entry'):.2e} m"
+            print(f'  [{done:3d}/{len(keys)}] {label:40s} {verdict}  ({seconds:5.1f} s; '
+                  f'{time.monotonic() - started:6.0f} s in all)', file=sys.stderr, flush=True)
+    print('\n'.join(tables(results, groups)))
+    lines, worst_10 = goal_lines(results, groups)
+    print('\n'.join(lines))
+    if args.json:
+        with open(args.json, 'w', encoding='utf-8') as stream:
+            json.dump([{'estimator': k[0], 'correction': k[1], 'group': k[2], 'error': k[3],
+                        **row} for k, row in results.items()], stream, indent=2)
+    print(f'robustness_corrected_steady_worst_10pct: {worst_10:.3e} m')
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())
