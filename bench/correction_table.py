@@ -33,8 +33,13 @@ def measure(case: str, mode: str, duration_s: float = None) -> dict:
     scenario = load_scenario(overrides={'encoder_case': case,
                                         **({'duration_s': duration_s} if duration_s else {})})
     scenario = replace(scenario, correction=replace(scenario.correction, mode=mode))
-    history = simulate(scenario)
-    along, across = tool_errors(RobotModel(scenario.robot), history.state[:, :2],
+    return window_errors(scenario, simulate(scenario))
+
+
+def window_errors(scenario, history) -> dict:
+    """{window: {along|across_max|rms_m}}: the true tool's error over the entry, steady cut."""
+    # the true tool: the plant's robot (the model's unless a true robot is given)
+    along, across = tool_errors(RobotModel(scenario.plant_robot), history.state[:, :2],
                                 scenario.path, history.t_s)
     windows = windows_of(scenario, history.t_s)
     out = {}

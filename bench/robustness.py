@@ -35,21 +35,19 @@ import multiprocessing
 import sys
 import time
 
+from correction_table import window_errors
 import numpy as np
 
 from flexjoint_ros.core import model_error
-from flexjoint_ros.core.metrics import tool_errors
-from flexjoint_ros.core.robot import RobotModel
 from flexjoint_ros.core.simulation import simulate
 from flexjoint_ros.param_files import load_scenario
-from flexjoint_ros.tools.analysis import windows_of
 
 ERRORS = (-0.2, -0.1, 0.1, 0.2)
 # estimator: (observer.method, the closed loop's measurement case)
 ESTIMATORS = {'hgo': ('hgo', 'quantized_exact_speed'),
               'kalman': ('kalman', 'quantized_fd_speed')}
 MODES = ('none', 'estimated')
-WINDOWS = ('steady_cut', 'entry')
+WINDOWS = ('steady_cut', 'entry')      # the table's order; correction_table measures both
 STEADY_GOAL_M = 1e-4           # issue 20: at +-10 % in any group, steady cut <= 1e-4 m
 
 
@@ -76,17 +74,7 @@ def run(key: tuple) -> tuple:
         return key, {'diverged': ' '.join(str(failure).split())[:80]}, time.monotonic() - started
     if not np.all(np.isfinite(history.state)):
         return key, {'diverged': 'non-finite state'}, time.monotonic() - started
-    # the true tool: the plant's robot (Table 1)
-    along, across = tool_errors(RobotModel(scenario.plant_robot), history.state[:, :2],
-                                scenario.path, history.t_s)
-    windows = windows_of(scenario, history.t_s)
-    out = {}
-    for name in WINDOWS:
-        t0, t1 = windows[name]
-        m = (history.t_s >= t0) & (history.t_s <= t1)
-        out[name] = {'along_max_m': float(np.abs(along[m]).max()),
-                     'across_max_m': float(np.abs(across[m]).max())}
-    return key, out, time.monotonic() - started
+    return key, window_errors(scenario, history), time.monotonic() - started
 
 
 def worst(row: dict, window: str) -> float:
