@@ -188,7 +188,8 @@ def analytic_loop_matrix(loop: ClosedLoop) -> np.ndarray:
         raise ValueError(f'the analytic loop has no observer: mode none or truth, got {mode!r}')
     if scenario.encoder_case != 'exact':
         raise ValueError('the analytic loop assumes exact measurements')
-    model = loop.model
+    # the plant and the process on the true robot, the cascade and the correction on the model
+    model, plant_model = loop.model, loop.plant_model
     dt = loop.dt_s
     gains = loop.controller.gains
     n = np.array(scenario.robot.gear_ratios)
@@ -200,13 +201,13 @@ def analytic_loop_matrix(loop: ClosedLoop) -> np.ndarray:
     kp = np.array([g.k_p for g in gains])
     x = loop.x
     t_s = loop.k * dt
-    force = loop.process(*tool_point(model, (x[0], x[1]), (x[2], x[3])))
+    force = loop.process(*tool_point(plant_model, (x[0], x[1]), (x[2], x[3])))
     # the torque of step k at the point: the plant's Jacobian is taken with it held
     gamma = copy.deepcopy(loop).step()[4]
-    a_c, b_gamma, b_force = plant_jacobian(model, x, gamma, force)
+    a_c, b_gamma, b_force = plant_jacobian(plant_model, x, gamma, force)
     phi, gam_gamma = zero_order_hold(a_c, b_gamma, dt)
     _, gam_force = zero_order_hold(a_c, b_force, dt)
-    dfdq, dfdqd = force_sensitivity(loop.process, model, x)
+    dfdq, dfdqd = force_sensitivity(loop.process, plant_model, x)
 
     size = BASE_SIZE
     # the process force of step k, from the plant state of step k

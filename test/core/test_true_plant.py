@@ -11,7 +11,7 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from flexjoint_ros.core import model_error
+from flexjoint_ros.core import linearization as lin, model_error
 from flexjoint_ros.core.plant import step as plant_step
 from flexjoint_ros.core.robot import RobotModel, RobotParams
 from flexjoint_ros.core.scenario import Scenario
@@ -66,3 +66,19 @@ def test_the_plant_integrates_the_true_robot_and_the_observer_keeps_the_model(tr
         scenario.robot, 1e-4)
     assert np.array_equal(f_hat, history.est_force)
     assert np.array_equal(q_hat, history.est_q)
+
+
+def test_the_derived_linearisation_holds_with_a_true_plant(truth_file):
+    """The hand-derived one-step map takes the plant's robot where the code does (1e-6)."""
+    scenario = load_scenario(overrides={'encoder_case': 'exact'}, robots=(None, truth_file))
+    scenario = replace(scenario, correction=replace(scenario.correction, mode='truth'))
+    loop = ClosedLoop(scenario)
+    for _ in range(50):
+        loop.step()
+    analytic = lin.analytic_loop_matrix(loop)
+    numerical = lin.numerical_loop_matrix(loop)[:lin.BASE_SIZE, :lin.BASE_SIZE]
+    assert np.abs(analytic - numerical).max() <= 1e-6 * np.abs(numerical).max()
+    # with the model's K in the plant's rows it would miss by far more than the tolerance
+    loop.plant_model = loop.model
+    assert np.abs(lin.analytic_loop_matrix(loop) - numerical).max() > \
+        100 * 1e-6 * np.abs(numerical).max()
