@@ -53,6 +53,27 @@ def robot_file_values(path, shared: dict = None) -> dict:
     return {k: v for k, v in values.items() if k.startswith('robot.')}
 
 
+def robot_file_text(robot: RobotParams, names=None, comment: str = '') -> str:
+    """
+    Return a robot file (robot.yaml's layout) holding the fields ``names`` of ``robot``.
+
+    ``names`` None: every field that has a value. A field left out keeps the value
+    below it where the file is read (:func:`robot_over`); ``comment`` (lines) heads the
+    file. Read back with :func:`robot_over` it gives ``robot``.
+    """
+    import yaml
+    values = robot.to_dict()
+    names = list(names) if names is not None else [k for k, v in values.items()
+                                                   if v is not None]
+    unknown = [n for n in names if n not in values]
+    if unknown:
+        raise ValueError(f'names: {unknown[0]!r} is no robot field')
+    body = yaml.safe_dump({'/**': {'ros__parameters': {'robot': {n: values[n] for n in names}}}},
+                          sort_keys=False)
+    head = ''.join(f'# {line}\n' for line in comment.splitlines())
+    return head + body
+
+
 def robot_over(base: RobotParams, path, shared: dict = None) -> RobotParams:
     """
     Return ``base`` with a robot file's values laid over it, validated.

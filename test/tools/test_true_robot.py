@@ -5,6 +5,8 @@ The graph run with a true robot is in test/ros/test_estimator_graph.py (bit for 
 with the core loop); here the parts that need no graph, each cheap.
 """
 
+from dataclasses import replace
+
 import pytest
 from test_tool_parameter_errors import assert_one_line, cli
 import yaml
@@ -12,7 +14,12 @@ import yaml
 from flexjoint_ros.core.robot import RobotParams
 from flexjoint_ros.core.simulation import simulate
 from flexjoint_ros.param_files import config_dir, load_scenario, parameter_files
-from flexjoint_ros.robot_file import describe_differences, differences, robot_over
+from flexjoint_ros.robot_file import (
+    describe_differences,
+    differences,
+    robot_file_text,
+    robot_over,
+)
 from flexjoint_ros.tools import runner
 from flexjoint_ros.tools.analysis import format_table, paper_table
 from flexjoint_ros.tools.report import summary_markdown
@@ -121,3 +128,16 @@ def test_a_bad_robot_file_is_refused_naming_key_and_file(tmp_path, body, words):
     assert '\n' not in text and str(path) in text
     for word in words:
         assert word in text
+
+
+def test_a_written_robot_file_reads_back_as_its_robot(tmp_path):
+    truth = replace(RobotParams(), joint_stiffness_nm_per_rad=(3.1e4, 9.2e3),
+                    motor_inertias_kg_m2=(1.7e-4, 0.9e-4))
+    path = tmp_path / 'identified.yaml'
+    path.write_text(robot_file_text(truth, comment='identified\nfrom bag X'), encoding='utf-8')
+    assert path.read_text().startswith('# identified\n# from bag X\n/**:')
+    assert robot_over(RobotParams(), path) == truth
+    # a file of two fields leaves the others to the robot below
+    path.write_text(robot_file_text(truth, ['joint_stiffness_nm_per_rad']), encoding='utf-8')
+    assert robot_over(RobotParams(), path) == replace(
+        RobotParams(), joint_stiffness_nm_per_rad=(3.1e4, 9.2e3))
