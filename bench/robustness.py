@@ -16,15 +16,19 @@ bit, test_estimator_graph.py) for two estimators on their sensors:
 each with no correction and with ``--correction estimated``. Metrics: the tool error
 along / across the path, max over the entry and over the steady cut.
 
-Prints the progress on stderr, two markdown tables (steady cut, entry) and the goal
-checks of issue 20 (the corrected loop at +-20 % never worse than the uncorrected one
-with the same model; at +-10 % a steady cut <= 1e-4 m), then the last line
+Prints the progress on stderr, two markdown tables (steady cut, entry: the worse of
+along and across in each cell) and the goal checks of issue 20 (the corrected loop at
++-20 % never worse than the uncorrected one with the same model; at +-10 % a steady cut
+<= 1e-4 m), then the last line
 ``robustness_corrected_steady_worst_10pct: value m`` (the corrected loop's worst
 steady-cut max, along or across, over every group at +-10 % and both estimators).
-A run is a full pass, about 40-60 s of CPU on this machine: the 84 runs take about
-30 min on 2 workers.
+A run is a full pass, 40-60 s of CPU on this machine (up to 115 s of wall time when
+it is shared): the 84 runs take 30-60 min on 2 workers. ``--log FILE`` appends each
+finished run as a JSON line and ``--resume FILE`` skips the runs such a file holds;
+``--only EST:MODE,..`` runs those rows first and alone (e.g. ``kalman:estimated``).
 
     .venv/bin/python bench/robustness.py [--duration S] [--workers N] [--groups G,..]
+                                         [--only EST:MODE,..] [--log FILE] [--resume FILE]
                                          [--json FILE]
 """
 
@@ -81,13 +85,18 @@ def worst(row: dict, window: str) -> float:
     """Return the worse of along and across over ``window`` (inf for a diverged loop)."""
     if 'diverged' in row:
         return float('inf')
+    if 'worst_m' in row[window]:      # a resumed run logged by its worst value alone
+        return row[window]['worst_m']
     return max(row[window]['along_max_m'], row[window]['across_max_m'])
 
 
-def cell(row: dict, window: str) -> str:
+def cell(row, window: str) -> str:
+    """Return a table cell: the worse of along and across, 'diverged', or 'not run'."""
+    if row is None:
+        return 'not run'
     if 'diverged' in row:
         return 'diverged'
-    return f"{row[window]['along_max_m']:.1e} / {row[window]['across_max_m']:.1e}"
+    return f'{worst(row, window):.1e}'
 
 
 def tables(results: dict, groups) -> list:
@@ -95,15 +104,15 @@ def tables(results: dict, groups) -> list:
     lines = []
     for window in WINDOWS:
         title = 'steady cut' if window == 'steady_cut' else 'entry'
-        lines += ['', f'Tool error max along / across (m), {title}; plant Table 1, the model '
-                  'with one group scaled by 1 + e:', '',
+        lines += ['', f'Tool error max, the worse of along and across (m), {title}; plant '
+                  'Table 1, every model user on the model with one group scaled by 1 + e:', '',
                   '| estimator | correction | group | e = -20 % | -10 % | exact model | +10 % '
                   '| +20 % |', '|---|---|---|---|---|---|---|---|']
         for estimator in ESTIMATORS:
             for mode in MODES:
-                exact = results[(estimator, mode, None, 0.0)]
+                exact = results.get((estimator, mode, None, 0.0))
                 for group in groups:
-                    cells = [cell(results[(estimator, mode, group, e)], window)
+                    cells = [cell(results.get((estimator, mode, group, e)), window)
                              for e in ERRORS]
                     cells.insert(2, cell(exact, window))
                     lines.append(f'| {estimator} | {mode} | {group} | ' + ' | '.join(cells)
@@ -119,8 +128,13 @@ def goal_lines(results: dict, groups) -> tuple:
         worse, over = [], []
         for group in groups:
             for e in ERRORS:
-                corrected = worst(results[(estimator, 'estimated', group, e)], 'steady_cut')
-                plain = worst(results[(estimator, 'none', group, e)], 'steady_cut')
+                row = results.get((estimator, 'estimated', group, e))
+                if row is None:
+                    continue
+                corrected = worst(row, 'steady_cut')
+                # the uncorrected loop with the same model, else (not run) with the exact one
+                plain = worst(results.get((estimator, 'none', group, e))
+                              or results[(estimator, 'none', None, 0.0)], 'steady_cut')
                 if abs(e) == 0.2 and corrected > plain:
                     worse.append(f'{group} {100 * e:+.0f} % ({corrected:.1e} > {plain:.1e} m)')
                 if abs(e) == 0.1:
@@ -142,18 +156,37 @@ def main(argv=None) -> int:
     parser.add_argument('--groups', default=','.join(model_error.GROUPS),
                         help='model-error groups, comma separated')
     parser.add_argument('--json', default=None, help='also write the results as JSON')
+    parser.add_argument('--only', default=None, metavar='EST:MODE,..',
+                        help='run only these rows (the exact models always)')
+    parser.add_argument('--log', default=None, help='append each finished run (JSON lines)')
+    parser.add_argument('--resume', default=None, help='skip the runs of such a log')
     args = parser.parse_args(argv)
     groups = [g for g in args.groups.split(',') if g]
     model_error.validate({g: 0.0 for g in groups})
+    rows = [(est, mode) for est in ESTIMATORS for mode in MODES]
+    if args.only:
+        rows = [tuple(item.split(':')) for item in args.only.split(',')]
+        unknown = [r for r in rows if len(r) != 2 or r[0] not in ESTIMATORS or r[1] not in MODES]
+        if unknown:
+            parser.error(f'--only: unknown row {":".join(unknown[0])}')
     keys = [(est, mode, None, 0.0, args.duration) for est in ESTIMATORS for mode in MODES]
-    keys += [(est, mode, group, e, args.duration) for est in ESTIMATORS for mode in MODES
+    keys += [(est, mode, group, e, args.duration) for est, mode in rows
              for group in groups for e in ERRORS]
     results = {}
+    if args.resume:
+        with open(args.resume, encoding='utf-8') as stream:
+            for line in stream:
+                item = json.loads(line)
+                results[tuple(item['key'])] = item['row']
+        keys = [k for k in keys if k[:4] not in results]
     started = time.monotonic()
     workers = max(1, min(2, args.workers))    # a shared 2-core machine
     with multiprocessing.Pool(workers) as pool:
         for done, (key, row, seconds) in enumerate(pool.imap_unordered(run, keys), 1):
             results[key[:4]] = row
+            if args.log:
+                with open(args.log, 'a', encoding='utf-8') as stream:
+                    stream.write(json.dumps({'key': list(key[:4]), 'row': row}) + '\n')
             label = f'{key[0]} {key[1]} ' + (f'{key[2]} {100 * key[3]:+.0f} %' if key[2]
                                               else 'exact model')
             verdict = row.get('diverged') or \
