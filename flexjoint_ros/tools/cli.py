@@ -37,6 +37,15 @@ def robot_files(args) -> tuple:
     return robots
 
 
+def _model_changes(args) -> dict:
+    """Return ``--model``'s robot.* values (checked): replay's and sweep's one model user."""
+    if not args.model:
+        return {}
+    from ..robot_file import robot_file_values
+    robot_files(args)
+    return robot_file_values(args.model)
+
+
 def cmd_paper_table(args) -> int:
     """Simulate in process and print the paper table (and plots with --plots)."""
     from ..core.simulation import simulate
@@ -214,11 +223,7 @@ def cmd_replay(args) -> int:
     if _out_in_use('replay', args.out):
         return 2
     changes = tuning_from_file(args.params) if args.params else {}
-    if args.model:
-        # the observer, replay's one model user, assumes the file's robot.* values
-        from ..robot_file import robot_file_values
-        robot_files(args)
-        changes.update(robot_file_values(args.model))
+    changes.update(_model_changes(args))
     changes.update(parse_assignments(args.p))
     changes.update(parse_model_errors(args.model_error))
     result = replay(args.bag, changes, args.case)
@@ -247,14 +252,9 @@ def cmd_sweep(args) -> int:
     if _out_in_use('sweep', args.out, args.bag / 'sweep'):
         return 2
     grid = [parse_grid(spec) for spec in args.grid]
-    model = None
-    if args.model:
-        # the observer, the sweep's one model user, assumes the file's robot.* values
-        from ..robot_file import robot_file_values
-        robot_files(args)
-        model = robot_file_values(args.model)
     try:
-        print(format_summary(sweep(args.bag, grid, args.case, args.out, model=model)))
+        print(format_summary(sweep(args.bag, grid, args.case, args.out,
+                                   model=_model_changes(args))))
     except NoCutError as error:
         print(f'{error}; sweep wrote nothing', file=sys.stderr)
     return 0
