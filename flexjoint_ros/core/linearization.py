@@ -354,7 +354,8 @@ def analytic_loop_matrix(loop: ClosedLoop) -> np.ndarray:
                          'estimated is taken numerically (numerical_loop_matrix)')
     if loop.encoder.quantize_position:
         raise ValueError('the analytic loop has no quantizer: use linearisable(loop)')
-    model = loop.model
+    # the plant and the process on the true robot, the cascade and the correction on the model
+    model, plant_model = loop.model, loop.plant_model
     dt = loop.dt_s
     gains = loop.controller.gains
     n = np.array(scenario.robot.gear_ratios)
@@ -366,14 +367,14 @@ def analytic_loop_matrix(loop: ClosedLoop) -> np.ndarray:
     kp = np.array([g.k_p for g in gains])
     x = loop.x
     t_s = loop.k * dt
-    force = loop.process(*tool_point(model, (x[0], x[1]), (x[2], x[3])))
+    force = loop.process(*tool_point(plant_model, (x[0], x[1]), (x[2], x[3])))
     # the torque (and the estimate) of step k at the point: the Jacobians are taken there
     after = copy.deepcopy(loop)
     gamma = after.step()[4]
-    a_c, b_gamma, b_force = plant_jacobian(model, x, gamma, force)
+    a_c, b_gamma, b_force = plant_jacobian(plant_model, x, gamma, force)
     phi, gam_gamma = zero_order_hold(a_c, b_gamma, dt)
     _, gam_force = zero_order_hold(a_c, b_force, dt)
-    dfdq, dfdqd = force_sensitivity(loop.process, model, x)
+    dfdq, dfdqd = force_sensitivity(loop.process, plant_model, x)
 
     where = layout(loop)
     size = sum(p.size for p in loop_parts(loop))

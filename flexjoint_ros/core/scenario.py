@@ -73,10 +73,18 @@ def section(params: dict, prefix: str) -> dict:
 
 @dataclass(frozen=True)
 class Scenario:
-    """Everything one closed-loop run needs, as core objects."""
+    """
+    Everything one closed-loop run needs, as core objects.
+
+    ``robot`` is the model that the controller's gains and the correction use;
+    ``observer_robot`` the observer's; ``plant_robot`` the true robot the plant
+    integrates and the process sees (None: the model, ``robot``). A replace() of
+    ``robot`` alone leaves an already set plant_robot as it was: the plant stays true.
+    """
 
     name: str = 'paper_milling'
     robot: RobotParams = field(default_factory=RobotParams)
+    plant_robot: RobotParams = None
     controller: ControllerParams = field(default_factory=ControllerParams)
     correction: CorrectionParams = field(default_factory=CorrectionParams)
     observer: ObserverParams = field(default_factory=ObserverParams)
@@ -99,6 +107,10 @@ class Scenario:
     duration_s: float = check.param(0.0, 'simulated time; 0: the whole path', 's',
                                     minimum=0.0)
 
+    def __post_init__(self):
+        if self.plant_robot is None:
+            object.__setattr__(self, 'plant_robot', self.robot)
+
     def validate(self) -> 'Scenario':
         check.choice('process_model', self.process_model, PROCESS_MODELS)
         check.choice('encoder_case', self.encoder_case, tuple(ENCODER_CASES))
@@ -108,14 +120,14 @@ class Scenario:
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int) or value < 1:
                 raise ValueError(f'{name} must be a positive integer, got {value!r}')
-        for part in (self.robot, self.controller, self.correction, self.observer,
-                     self.observer_robot,
+        for part in (self.robot, self.plant_robot, self.controller, self.correction,
+                     self.observer, self.observer_robot,
                      self.path, self.workpiece, self.milling, self.fsw):
             part.validate()
         self.loop_correction.validate()     # a combination that cannot help is refused here
         if self.process_model == 'fsw':
             # a weld the robot cannot hold is refused here, naming the motor limit
-            check_holdable(FswModel(self.fsw, self.path), self.robot)
+            check_holdable(FswModel(self.fsw, self.path), self.plant_robot)
         # an estimator RK4 cannot integrate at the control period is refused here, with
         # the limit of its discretisation (core/bounds.py)
         try:
@@ -152,7 +164,10 @@ def scenario_from_parameters(params: dict, name: str = None, overrides: dict = N
     encoder = params['encoder_quantizer']
     values = dict(
         name=str(name or plant.get('scenario.name', 'scenario')),
-        robot=build_group('plant_simulator', plant, 'robot', RobotParams),
+        # each node's robot.* is the robot it assumes: the controller's is the model,
+        # the plant's the true robot (the same unless a true robot is given)
+        robot=build_group('axis_controller', controller, 'robot', RobotParams),
+        plant_robot=build_group('plant_simulator', plant, 'robot', RobotParams),
         controller=build_group('axis_controller', controller, 'controller', ControllerParams),
         correction=build_group('axis_controller', controller, 'correction', CorrectionParams),
         observer=build_group('observer', observer, 'observer', ObserverParams),

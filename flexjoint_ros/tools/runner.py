@@ -150,7 +150,8 @@ def recorded_topics(process_model: str = 'milling', visualizer: bool = False) ->
 def build_run(scenario_file, bag_path: Path, duration_s, wait_subscribers: int,
               rate: float = None, wait_timeout_s: float = None,
               correction: str = None, observer_params: dict = None,
-              namespace: str = topics.ROOT, visualizer: bool = False) -> tuple:
+              namespace: str = topics.ROOT, visualizer: bool = False,
+              robots=(None, None)) -> tuple:
     """
     Write the runner's parameter overrides; return (overrides file, run_info YAML).
 
@@ -161,7 +162,8 @@ def build_run(scenario_file, bag_path: Path, duration_s, wait_subscribers: int,
 
     The sections are ``/**/<node>``: they reach the node in any namespace (a bare
     ``<node>:`` reaches only ``/<node>``). run_info records the ``namespace``, which
-    the bag tools strip from the bag's topic names (tools/bagdata.py).
+    the bag tools strip from the bag's topic names (tools/bagdata.py), and, with
+    ``robots`` (model file, true-robot file), both robots under ``robots``.
     """
     overrides = {}
     if correction is not None:
@@ -193,7 +195,7 @@ def build_run(scenario_file, bag_path: Path, duration_s, wait_subscribers: int,
         path.write_text(yaml.safe_dump(doc), encoding='utf-8')
 
     write()
-    params = node_parameters(scenario_file, [path])
+    params = node_parameters(scenario_file, [path], robots)
     if params['axis_controller'].get('correction.mode', 'none') != 'none':
         # the axis controller cannot see the observer's and the encoder's parameters: the
         # correction is told what its estimate is made from (core/correction.refusal)
@@ -202,17 +204,21 @@ def build_run(scenario_file, bag_path: Path, duration_s, wait_subscribers: int,
             'correction.speed_source': params['encoder_quantizer'].get('speed_source',
                                                                       'exact')})
         write()
-        params = node_parameters(scenario_file, [path])
+        params = node_parameters(scenario_file, [path], robots)
     for node in params.values():
         node.pop('run_info_yaml', None)
-    info = yaml.safe_dump({
+    info = {
         'scenario': params['plant_simulator'].get('scenario.name', 'scenario'),
         'scenario_file': str(scenario_file or 'config/scenario_paper.yaml'),
         'namespace': topics.namespace(namespace),
         'package_version': __version__,
         'node_parameters': params,
         'correction': correction_note(params['axis_controller'].get('correction.mode', 'none')),
-    }, sort_keys=True)
+    }
+    if any(robots or ()):
+        # only then: a run on robot.yaml alone keeps today's run_info, bit for bit
+        info['robots'] = robots_note(params, robots)
+    info = yaml.safe_dump(info, sort_keys=True)
     plant['run_info_yaml'] = info
     overrides[RECORDER] = {
         'bag_path': str(bag_path),
@@ -225,6 +231,24 @@ def build_run(scenario_file, bag_path: Path, duration_s, wait_subscribers: int,
     return path, info
 
 
+def robots_note(params: dict, robots) -> dict:
+    """
+    Return run_info's ``robots``: the model's and the plant's file and robot.* values.
+
+    The model is what the axis controller reads, the plant what the plant node reads
+    (node_parameters holds each node's too; this says it at a glance).
+    """
+    model_file, true_file = robots
+    note = {}
+    for key, node, path in (('model', 'axis_controller', model_file),
+                            ('plant', PLANT, true_file or model_file)):
+        values = params[node]
+        note[key] = {'file': str(path) if path else 'config/robot.yaml',
+                     'robot': {k[len('robot.'):]: v for k, v in values.items()
+                               if k.startswith('robot.')}}
+    return note
+
+
 def correction_note(mode: str) -> dict:
     """Return the run's tool-path correction as run_info states it (``truth`` as a bound)."""
     note = {'mode': mode}
@@ -235,10 +259,10 @@ def correction_note(mode: str) -> dict:
 
 
 def node_arguments(node: str, scenario_file, overrides_file: Path,
-                   namespace: str = topics.ROOT) -> list:
+                   namespace: str = topics.ROOT, robots=(None, None)) -> list:
     """Return a node's ROS arguments: its parameter files in order, and its namespace."""
     args = ['--ros-args']
-    for path in parameter_files(node, scenario_file, [overrides_file]):
+    for path in parameter_files(node, scenario_file, [overrides_file], robots):
         args += ['--params-file', str(path)]
     if topics.namespace(namespace) != topics.ROOT:
         args += ['-r', f'__ns:={topics.namespace(namespace)}']
@@ -346,7 +370,8 @@ def run_graph(scenario_file=None, bag_path: Path = None, duration_s=None,
               discovery: str = 'localhost', peers=(), nodes=None, rate: float = None,
               wait_timeout_s: float = None, correction: str = None,
               observer_params: dict = None, namespace: str = topics.ROOT,
-              visualizer: bool = True, foxglove_port: int = None) -> Path:
+              visualizer: bool = True, foxglove_port: int = None,
+              robots=(None, None)) -> Path:
     """
     Run the graph and return the bag directory; RunError names what failed.
 
@@ -362,6 +387,8 @@ def run_graph(scenario_file=None, bag_path: Path = None, duration_s=None,
     with ``nodes`` given it runs where ``nodes`` names it. ``foxglove_port`` serves the
     run to the Foxglove app on that port (tools/live_view.py): on 127.0.0.1, or on every
     interface with ``discovery`` 'subnet'.
+    ``robots`` (model file, true-robot file) give every node the model and the plant
+    and process nodes the true robot after it (robot_file.py).
     """
     namespace = topics.namespace(namespace)
     split = bool(nodes)
@@ -372,7 +399,7 @@ def run_graph(scenario_file=None, bag_path: Path = None, duration_s=None,
         raise ValueError(f'--rate must be > 0, got {rate}')
     overrides_file, _ = build_run(scenario_file, bag_path, duration_s, wait_subscribers,
                                   rate, wait_timeout_s, correction, observer_params,
-                                  namespace, VISUALIZER in nodes)
+                                  namespace, VISUALIZER in nodes, robots)
     if domain_id is None:
         lease = free_domain_id()
     else:
@@ -391,7 +418,7 @@ def run_graph(scenario_file=None, bag_path: Path = None, duration_s=None,
                        + (VISUALIZER in nodes), namespace)
 
     def arguments(node: str) -> list:
-        return node_arguments(node, scenario_file, overrides_file, namespace)
+        return node_arguments(node, scenario_file, overrides_file, namespace, robots)
 
 
     try:
