@@ -76,9 +76,13 @@ def test_the_derived_linearisation_holds_with_a_true_plant(truth_file):
     for _ in range(50):
         loop.step()
     analytic = lin.analytic_loop_matrix(loop)
-    numerical = lin.numerical_loop_matrix(loop)[:lin.BASE_SIZE, :lin.BASE_SIZE]
+    cols = lin.derived_columns(loop)        # the parts the analytic map derives
+    numerical = lin.numerical_loop_matrix(loop)[np.ix_(cols, cols)]
     assert np.abs(analytic - numerical).max() <= 1e-6 * np.abs(numerical).max()
     # with the model's K in the plant's rows it would miss by far more than the tolerance
+    # (the plant's own block: other parts' larger entries would set the scale)
+    plant = np.arange(lin.layout(loop)['plant'].stop)
     loop.plant_model = loop.model
-    assert np.abs(lin.analytic_loop_matrix(loop) - numerical).max() > \
-        100 * 1e-6 * np.abs(numerical).max()
+    wrong = lin.analytic_loop_matrix(loop)[np.ix_(plant, plant)]
+    assert np.abs(wrong - numerical[np.ix_(plant, plant)]).max() > \
+        100 * 1e-6 * np.abs(numerical[np.ix_(plant, plant)]).max()
