@@ -93,13 +93,18 @@ def plant_jacobian(model: RobotModel, x, gamma, force) -> tuple:
 
 
 def zero_order_hold(a: np.ndarray, b: np.ndarray, dt_s: float) -> tuple:
-    """(Phi, Gamma) of x' = A x + B u with u held over dt_s: one expm of [[A, B], [0, 0]]."""
-    n, m = b.shape
-    block = np.zeros((n + m, n + m))
-    block[:n, :n] = a
-    block[:n, n:] = b
+    """
+    (Phi, Gamma) of x' = A x + B u with u held over dt_s: one expm of [[A, B], [0, 0]].
+
+    A stack of systems (..., n, n) and (..., n, m) goes through one batched expm
+    (core/identification.py: every pose and parameter step of a Jacobian at once).
+    """
+    n, m = b.shape[-2:]
+    block = np.zeros(b.shape[:-2] + (n + m, n + m))
+    block[..., :n, :n] = a
+    block[..., :n, n:] = b
     e = expm(block * dt_s)
-    return e[:n, :n], e[:n, n:]
+    return e[..., :n, :n], e[..., :n, n:]
 
 
 def force_sensitivity(process, model: RobotModel, x, step_m: float = 1e-7) -> tuple:

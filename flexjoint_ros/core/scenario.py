@@ -16,6 +16,7 @@ import yaml
 from . import validation as check
 from .controller import ControllerParams
 from .correction import CorrectionParams
+from .excitation import ExcitationParams
 from .fsw import check_holdable, FswModel, FswParams
 from .milling import MillingParams, Workpiece
 from .observer import ObserverParams
@@ -84,7 +85,7 @@ def read_parameter_file(path) -> dict:
 GROUPS = {'robot': RobotParams, 'controller': ControllerParams, 'observer': ObserverParams,
           'correction': CorrectionParams,
           'path': LinePath, 'workpiece': Workpiece, 'milling': MillingParams,
-          'fsw': FswParams}
+          'fsw': FswParams, 'excitation': ExcitationParams}
 
 
 def check_group_names(values: dict, path) -> None:
@@ -187,6 +188,7 @@ class Scenario:
     workpiece: Workpiece = field(default_factory=Workpiece)
     milling: MillingParams = field(default_factory=MillingParams)
     fsw: FswParams = field(default_factory=FswParams)
+    excitation: ExcitationParams = field(default_factory=ExcitationParams)
     process_model: str = check.param('milling', f'process: {" | ".join(PROCESS_MODELS)}')
     encoder_case: str = check.param('quantized_exact_speed',
                                     f'encoder case: {" | ".join(ENCODER_CASES)}')
@@ -212,8 +214,16 @@ class Scenario:
                 raise ValueError(f'{name} must be a positive integer, got {value!r}')
         for part in (self.robot, self.controller, self.correction, self.observer,
                      self.observer_robot,
-                     self.path, self.workpiece, self.milling, self.fsw):
+                     self.path, self.workpiece, self.milling, self.fsw, self.excitation):
             part.validate()
+        if self.excitation.enabled:
+            # the identification run: the arm free of any process, the paper loop alone
+            if self.process_model != 'none':
+                raise ValueError('excitation.enabled needs process_model none, got '
+                                 f'{self.process_model!r}')
+            if self.correction.mode != 'none':
+                raise ValueError('excitation.enabled needs correction.mode none, got '
+                                 f'{self.correction.mode!r}')
         if self.process_model == 'fsw':
             # a weld the robot cannot hold is refused here, naming the motor limit
             check_holdable(FswModel(self.fsw, self.path), self.robot)
@@ -221,8 +231,10 @@ class Scenario:
 
     @property
     def run_duration_s(self) -> float:
-        """Simulated time of the run: ``duration_s`` if set, else the whole path."""
-        return self.duration_s if self.duration_s > 0.0 else self.path.duration_s
+        """Simulated time of the run: ``duration_s`` if set, else the whole path (or poses)."""
+        if self.duration_s > 0.0:
+            return self.duration_s
+        return self.excitation.duration_s if self.excitation.enabled else self.path.duration_s
 
 
 def config_dir() -> Path:
@@ -282,6 +294,7 @@ def scenario_from_parameters(params: dict, name: str = None, overrides: dict = N
         workpiece=build_group('process_force', force, 'workpiece', Workpiece),
         milling=build_group('process_force', force, 'milling', MillingParams),
         fsw=build_group('process_force', force, 'fsw', FswParams),
+        excitation=build_group('axis_controller', controller, 'excitation', ExcitationParams),
         process_model=str(force.get('process_model', 'milling')),
         encoder_case=encoder_case_name(bool(encoder.get('quantize_position', True)),
                                        str(encoder.get('speed_source', 'exact'))),

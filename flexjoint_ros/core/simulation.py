@@ -18,6 +18,7 @@ import numpy as np
 from .controller import CascadeController, gains_from_bandwidths
 from .correction import PathCorrection
 from .encoder import EncoderQuantizer
+from .excitation import Excitation
 from .fsw import FswModel, FswParams
 from .kalman import make_observer
 from .milling import MillingModel, MillingParams, Workpiece
@@ -99,6 +100,11 @@ def initial_state_of_path(model: RobotModel, path) -> tuple:
     return rest_state(*inverse_kinematics(model, x0, y0, path.elbow))
 
 
+def initial_state(model: RobotModel, path, excitation: Excitation) -> tuple:
+    """Plant at rest, joints unloaded, at the first held pose (identification) or line start."""
+    return excitation.initial_state() if excitation.active else initial_state_of_path(model, path)
+
+
 class ClosedLoop:
     """
     The closed loop's parts and state at step k; :meth:`step` runs step k (module docstring).
@@ -128,7 +134,8 @@ class ClosedLoop:
                                       RobotModel(scenario.observer_robot))
         # the tool-path correction uses the controller's model (robot.yaml, as the node does)
         self.correction = PathCorrection(scenario.correction, model, scenario.path)
-        self.x = initial_state_of_path(model, scenario.path)
+        self.excitation = Excitation(scenario.excitation)
+        self.x = initial_state(model, scenario.path, self.excitation)
         self.gamma_prev = (0.0, 0.0)
         self.k = 0
 
@@ -151,6 +158,9 @@ class ClosedLoop:
             # step k's estimate (or true force): the graph's controller waits for it
             source = correction_source(correction.params.mode, f_hat, force)
             q_mref, qd_mref, q_ref, qd_ref = correction.references(t_s, source, dt_s)
+        elif self.excitation.active:
+            q_ref, qd_ref = self.excitation.reference(t_s)
+            q_mref, qd_mref = q_ref, qd_ref
         else:
             q_ref, qd_ref = joint_reference(model, self.scenario.path, t_s)
             q_mref, qd_mref = q_ref, qd_ref
