@@ -17,6 +17,7 @@ from sensor_msgs.msg import JointState
 
 from ..core.controller import CascadeController, ControllerParams, gains_from_bandwidths
 from ..core.correction import CorrectionParams, PathCorrection
+from ..core.excitation import Excitation, ExcitationParams
 from ..core.robot import RobotModel
 from ..core.timebase import ns_to_s
 from ..core.trajectory import joint_reference, LinePath
@@ -39,6 +40,9 @@ class AxisControllerNode(GraphNode):
         self.model = RobotModel(self.robot)
         self.path = build('path', LinePath,
                           declare_dataclass(self, 'path', LinePath(), read_only=True))
+        # the identification run's references (core/excitation.py), in place of the path's
+        self.excitation = Excitation(build('excitation', ExcitationParams, declare_dataclass(
+            self, 'excitation', ExcitationParams(), read_only=True)))
         params = build('controller', ControllerParams,
                        declare_dataclass(self, 'controller', ControllerParams()))
         self.controller = CascadeController(gains_from_bandwidths(params, self.robot),
@@ -134,6 +138,9 @@ class AxisControllerNode(GraphNode):
         t_s = ns_to_s(stamp_ns)
         if correction.active:
             q_mref, qd_mref, q_ref, qd_ref = correction.references(t_s, force, self.dt_s)
+        elif self.excitation.active:
+            q_ref, qd_ref = self.excitation.reference(t_s)
+            q_mref, qd_mref = q_ref, qd_ref
         else:
             q_ref, qd_ref = joint_reference(self.model, self.path, t_s)
             q_mref, qd_mref = q_ref, qd_ref

@@ -29,9 +29,10 @@ from std_msgs.msg import String
 import yaml
 
 from .. import __version__
+from ..core.excitation import Excitation, ExcitationParams
 from ..core.plant import elastic_torque, step as plant_step
 from ..core.robot import RobotModel
-from ..core.simulation import initial_state_of_path
+from ..core.simulation import initial_state
 from ..core.timebase import ns_to_s
 from ..core.timeouts import BOUNDS, check_timeout, PlantTimeouts
 from ..core.trajectory import LinePath
@@ -115,6 +116,9 @@ class PlantSimulatorNode(GraphNode):
         self.model = RobotModel(self.robot)
         self.path = build('path', LinePath,
                           declare_dataclass(self, 'path', LinePath(), read_only=True))
+        # an identification run starts at its first pose and lasts its poses (core/excitation.py)
+        self.excitation = Excitation(build('excitation', ExcitationParams, declare_dataclass(
+            self, 'excitation', ExcitationParams(), read_only=True)))
         self.substeps = declare_scenario_field(self, 'plant_substeps', 'plant_substeps')
         duration_s = declare_scenario_field(self, 'scenario.duration_s', 'duration_s')
         self.scenario_name = declare(self, 'scenario.name', 'paper_milling',
@@ -136,10 +140,11 @@ class PlantSimulatorNode(GraphNode):
         if duration_s < 0.0:
             raise ParameterError(f"parameter 'scenario.duration_s': must be >= 0, "
                                  f'got {duration_s}')
-        run_s = duration_s if duration_s > 0.0 else self.path.duration_s
+        run_s = duration_s if duration_s > 0.0 else (
+            self.excitation.duration_s if self.excitation.active else self.path.duration_s)
         self.n_steps = int(round(run_s / self.dt_s)) + 1
 
-        self.x = initial_state_of_path(self.model, self.path)
+        self.x = initial_state(self.model, self.path, self.excitation)
         self.step_index = 0
         self.gamma = None
         self.force = None
