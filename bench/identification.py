@@ -34,6 +34,7 @@ import json  # noqa: E402
 from pathlib import Path  # noqa: E402
 import sys  # noqa: E402
 import time  # noqa: E402
+from types import SimpleNamespace  # noqa: E402
 
 import numpy as np  # noqa: E402
 
@@ -59,6 +60,8 @@ NAMES = ('K1', 'K2', 'Jm1', 'Jm2', 'fm1', 'fm2', 'fq1', 'fq2')
 # relative error goals per parameter group (issue 21)
 GOALS = {'K': 0.01, 'Jm': 0.02, 'fq': 0.10, 'fm': 0.25}
 TOOL_GOAL_M = 2e-5
+# the identification runs of the plants (q_m, gamma, state), reused by a later bench run
+CACHE = Path('bags/identification/runs')
 
 
 def goal_of(name: str) -> float:
@@ -87,8 +90,17 @@ def run_plant(index: int, with_loop: bool) -> dict:
     truth = true_robot(PLANTS[index])
     scenario = replace(load_scenario(config_dir() / 'scenario_identify.yaml'),
                        plant_robot=truth)
+    cache = CACHE / f'plant_{index + 1}.npz'
     started = time.monotonic()
-    history = simulate(scenario)
+    if cache.is_file():
+        # the run of this plant, kept: a change of the estimator reruns only the fit
+        history = SimpleNamespace(**dict(np.load(cache)))
+    else:
+        run = simulate(scenario)
+        history = SimpleNamespace(measured_q_m=run.measured_q_m, gamma_m=run.gamma_m,
+                                  state=run.state)
+        CACHE.mkdir(parents=True, exist_ok=True)
+        np.savez(cache, **vars(history))
     sim_s = time.monotonic() - started
     started = time.monotonic()
     result = ident.identify(history.measured_q_m, history.gamma_m, scenario.control_period_s,

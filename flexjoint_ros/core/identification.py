@@ -43,7 +43,9 @@ PARAMETERS = ('joint_stiffness_nm_per_rad', 'motor_inertias_kg_m2',
 # check): a run that reaches it is not linear and refused
 COMMAND_LIMIT_V = 10.0
 # a line whose torque does not stand this far above its scatter over periods is not excited
-MIN_LINE_SNR = 10.0
+MIN_LINE_SNR = 5.0
+# the fit's bounds on log(parameter / start): a factor 4 either way
+LOG_BOUND = np.log(4.0)
 
 
 class IdentificationError(ValueError):
@@ -153,6 +155,7 @@ class Identification:
     start_residual_rms: float    # the same at the start
     n_residuals: int
     iterations: int
+    dt_s: float                  # the control period the model was discretised at
 
     def as_json(self) -> dict:
         """``{"parameters": {NAME: {"value", "ci95"}}, "poses", "fit"}`` (docs/interfaces.md)."""
@@ -183,10 +186,8 @@ def _noise_level(spectra: PoseSpectra, frf: np.ndarray, pool: int = 3) -> np.nda
         raise IdentificationError('excitation.periods must be >= 2 to measure the noise')
     # the variance of a mean over the periods
     var = error.var(axis=0, ddof=1) / periods
-    kernel = np.ones(2 * pool + 1)
-    counts = np.convolve(np.ones(len(var)), kernel, mode='same')
-    pooled = np.stack([np.convolve(var[:, i], kernel, mode='same') / counts
-                       for i in range(2)], axis=1)
+    pooled = np.array([var[max(0, line - pool):line + pool + 1].mean(axis=0)
+                       for line in range(len(var))])
     floor = (1e-9 * np.abs(spectra.q_m)) ** 2 + 1e-30
     return np.sqrt(pooled + floor)
 
@@ -196,6 +197,7 @@ class _Fit:
 
     def __init__(self, start: RobotParams, spectra: list, weights: list, dt_s: float,
                  step: float = 1e-6):
+        # weights None: the complex log of predicted / measured line, the robust first stage
         self.start, self.spectra, self.weights, self.dt_s = start, spectra, weights, dt_s
         self.start_values = parameter_vector(start)
         self.step = step
@@ -214,10 +216,21 @@ class _Fit:
         index = 0
         for _ in log_scales:
             parts = []
-            for s, w in zip(self.spectra, self.weights):
+            for k, s in enumerate(self.spectra):
                 frf = _frf_of(phi[index], gam[index], s.omega_rad_s, self.dt_s)
                 index += 1
-                error = (s.q_m - np.einsum('lij,lj->li', frf, s.gamma)) / w
+                predicted = np.einsum('lij,lj->li', frf, s.gamma)
+                if self.weights is None:
+                    # the excited motor of each line (the other's line may be ~0), its log
+                    # error weighted down where the line is not above its noise
+                    lines = np.arange(len(s.axis))
+                    measured = s.q_m[lines, s.axis]
+                    scatter = s.q_m_periods[:, lines, s.axis].std(axis=0) / np.sqrt(
+                        s.q_m_periods.shape[0])
+                    snr = np.abs(measured) / (scatter + 1e-300)
+                    error = np.log(predicted[lines, s.axis] / measured) * (snr / (snr + 10.0))
+                else:
+                    error = (s.q_m - predicted) / self.weights[k]
                 parts.append(error.real.ravel())
                 parts.append(error.imag.ravel())
             out.append(np.concatenate(parts))
@@ -251,7 +264,13 @@ def check_run(q_m: np.ndarray, gamma: np.ndarray, dt_s: float, excitation: Excit
     if not excitation.active:
         raise IdentificationError('not an identification run (excitation.enabled is false)')
     limit = COMMAND_LIMIT_V * np.array(robot.torque_constants_nm_per_v)
-    peak = np.abs(gamma).max(axis=0)
+    # over the analysed periods: a move between poses may touch the limit, the fit reads
+    # only the periods (a saturated period is not linear)
+    n_period = int(round(excitation.params.period_s / dt_s))
+    analysed = [gamma[int(round(start_s / dt_s)):int(round(start_s / dt_s)) + n * n_period]
+                for _, start_s, n in excitation.analysed_windows()]
+    peak = np.abs(np.concatenate(analysed)).max(axis=0) if sum(map(len, analysed)) else \
+        np.zeros(2)
     for axis in range(2):
         if peak[axis] >= limit[axis]:
             raise IdentificationError(
@@ -300,18 +319,22 @@ def identify(q_m: np.ndarray, gamma: np.ndarray, dt_s: float, params: Excitation
     start_values = parameter_vector(start)
     theta = np.zeros(len(start_values))
     iterations = 0
-    start_rms = None
-    # weights from the scatter at the current model; twice: at the start, then at the fit
-    for _ in range(2):
+    # stage 0: the complex log of predicted / measured motor line, whose landscape has no
+    # cliffs at resonances shifted by a model 30 % off (the noise-weighted error of such a
+    # start falls into a local minimum); then twice weighted by the scatter at the current
+    # model, the stage-0 fit's and the final one's
+    for stage in range(3):
         robot = with_parameters(start, start_values * np.exp(theta))
-        weights = [_noise_level(s, model_frf(robot, s.pose, s.omega_rad_s, dt_s))
-                   for s in spectra]
+        weights = None if stage == 0 else [
+            _noise_level(s, model_frf(robot, s.pose, s.omega_rad_s, dt_s)) for s in spectra]
         problem = _Fit(start, spectra, weights, dt_s)
-        if start_rms is None:
-            start_rms = float(np.sqrt(np.mean(problem.residuals(theta) ** 2)))
+        if stage == 1:
+            start_rms = float(np.sqrt(np.mean(problem.residuals(np.zeros_like(theta)) ** 2)))
+        # bounded: a weakly seen friction (f_m2 N2^2 is 1.6 % of axis 2's damping) must not
+        # run off to zero, where its log has no gradient and drags the others along
         fit = optimize.least_squares(problem.residuals, theta, jac=problem.jacobian,
-                                     method='lm', x_scale=1.0, xtol=1e-12, ftol=1e-12,
-                                     gtol=1e-12)
+                                     method='trf', bounds=(-LOG_BOUND, LOG_BOUND),
+                                     x_scale=1.0, xtol=1e-12, ftol=1e-12, gtol=1e-12)
         theta = fit.x
         iterations += int(fit.nfev)
     residual = fit.fun
@@ -327,4 +350,4 @@ def identify(q_m: np.ndarray, gamma: np.ndarray, dt_s: float, params: Excitation
     return Identification(start=start, robot=with_parameters(start, values), values=values,
                           ci95=ci95, spectra=spectra, residual_rms=float(np.sqrt(s2)),
                           start_residual_rms=start_rms, n_residuals=len(residual),
-                          iterations=iterations)
+                          iterations=iterations, dt_s=dt_s)

@@ -278,6 +278,22 @@ def cmd_play(args) -> int:
     return 0
 
 
+def cmd_identify(args) -> int:
+    """Identify K, J_m, f_m, f_q per axis from an identification bag; write a robot file."""
+    from .identify import format_result, identify_bag, robot_file_text
+
+    started = time.monotonic()
+    _, result = identify_bag(args.bag)
+    args.out.write_text(robot_file_text(result, args.bag), encoding='utf-8')
+    if args.json:
+        print(json.dumps(result.as_json(), indent=1))
+    else:
+        print(format_result(result))
+        print(f'wrote {args.out} ({time.monotonic() - started:.1f} s); use it with '
+              f'--model {args.out}')
+    return 0
+
+
 def cmd_bag_recover(args) -> int:
     """Salvage the complete chunks of a bag whose recorder died."""
     from ..bag.recover import recover
@@ -427,6 +443,14 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument('--out', type=Path, default=None, help='directory (default BAG/report)')
     p.add_argument('--json', action='store_true', help='print the figure list and table')
     p.set_defaults(func=cmd_report)
+
+    p = sub.add_parser('identify', help='K, J_m, f_m, f_q per axis from an identification bag '
+                       '(motor side only)')
+    p.add_argument('bag', type=Path, help='bag of config/scenario_identify.yaml')
+    p.add_argument('--out', type=Path, required=True, metavar='FILE',
+                   help="robot file (robot.yaml's layout) for --model FILE")
+    p.add_argument('--json', action='store_true', help='print the estimates as JSON')
+    p.set_defaults(func=cmd_identify)
 
     p = sub.add_parser('bag', help='bag utilities')
     bag_sub = p.add_subparsers(dest='bag_command', required=True)

@@ -88,6 +88,23 @@ def replay_document(bag):
     return yaml.safe_load(text) if text else None
 
 
+def identification_section(bag, out_dir, figures: list, say) -> str:
+    """Identify an identification run's bag, draw its figure; return the summary's section."""
+    from ..core.identification import IdentificationError
+    from .identification_plot import FIGURE, write_identification_figure
+    from .identify import format_result, identify_bag
+
+    say('identification')
+    try:
+        _, result = identify_bag(bag)
+    except IdentificationError as error:
+        return f'\n## Identification\n\nNot identified: {error}\n'
+    figures += write_identification_figure(result, out_dir)
+    return ('\n## Identification\n\n```\n' + format_result(result) + '\n```\n\n'
+            f'- [{FIGURE}]({FIGURE}): measured lines and the fitted model per pose, '
+            'and the residuals\n')
+
+
 def write_report(bag, out_dir=None) -> dict:
     """Write the figures and summary.md; return {'table': .., 'figures': [...], 'summary': ..}."""
     out_dir = Path(out_dir) if out_dir else Path(bag) / 'report'
@@ -114,6 +131,8 @@ def write_report(bag, out_dir=None) -> dict:
     figures = write_figures(history, scenario, estimates, table['windows'], out_dir,
                             tunings=labels, progress=lambda name: say(f'figure {name}'))
     text = summary_markdown(table, bag)
+    if scenario.excitation.enabled:
+        text += identification_section(bag, out_dir, figures, say)
     loop_windows = table['windows']
     if 'weld' in loop_windows:
         # a weld's traverse as the correction figures' entry (its speed ramp) and steady part
