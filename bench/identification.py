@@ -114,7 +114,11 @@ def run_plant(index: int, with_loop: bool) -> dict:
               'deflection_peak_rad': np.abs(history.state[:, 4:6]
                                             - history.state[:, 0:2]).max(axis=0).tolist()}
     if with_loop:
-        record['tool_table1_m'] = steady_tool_error(RobotParams(), truth)
+        # Table 1's loop does not depend on the fit: kept beside the run
+        kept = CACHE / f'plant_{index + 1}_table1_tool.json'
+        if not kept.is_file():
+            kept.write_text(json.dumps(steady_tool_error(RobotParams(), truth)))
+        record['tool_table1_m'] = json.loads(kept.read_text())
         record['tool_identified_m'] = steady_tool_error(result.robot, truth)
     print(f'  plant {index + 1}: simulate {sim_s:.0f} s, identify {identify_s:.1f} s',
           file=sys.stderr, flush=True)

@@ -187,7 +187,7 @@ class Excitation:
     def reference(self, t_s: float) -> tuple:
         """Joint references (q_ref, qd_ref) at ``t_s``: the held pose plus the multisine."""
         p = self.params
-        index = min(int(t_s // p.segment_s), len(self.poses) - 1)
+        index = min(max(int(t_s // p.segment_s), 0), len(self.poses) - 1)
         local = t_s - index * p.segment_s
         start = self.poses[max(index - 1, 0)]
         end = self.poses[index]
