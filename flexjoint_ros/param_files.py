@@ -17,6 +17,7 @@ import yaml
 
 from .core.controller import ControllerParams
 from .core.correction import CorrectionParams
+from .core.excitation import ExcitationParams
 from .core.fsw import FswParams
 from .core.milling import MillingParams, Workpiece
 from .core.observer import ObserverParams
@@ -68,7 +69,7 @@ def read_parameter_file(path) -> dict:
 GROUPS = {'robot': RobotParams, 'controller': ControllerParams, 'observer': ObserverParams,
           'correction': CorrectionParams,
           'path': LinePath, 'workpiece': Workpiece, 'milling': MillingParams,
-          'fsw': FswParams}
+          'fsw': FswParams, 'excitation': ExcitationParams}
 
 
 def check_group_names(values: dict, path) -> None:
