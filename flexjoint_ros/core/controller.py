@@ -19,9 +19,17 @@ Reading of eqs. 37-38 that reproduces every printed gain (docs/paper_corrections
 
 Both loops are discrete at the control period (integrators by backward Euler);
 the test measures the bandwidths from simulated responses.
+
+A real amplifier (issue 20, off by default): its output is limited to +-V_max, so
+the torque to +-K_e V_max per axis; while it is limited, neither integrator takes a
+step that would push further into the limit (conditional integration: the classic
+anti-windup of a cascade, the outer loop held when the inner one saturates). And the
+torque computed from the measurement of step k may be applied from step k+1
+(:class:`ComputationDelay`).
 """
 
 from dataclasses import dataclass, fields
+import math
 
 from . import validation as check
 
@@ -54,12 +62,16 @@ class ControllerParams:
         'rad/s', above=0.0)
     velocity_damping_ratio: tuple = check.param(
         (0.8, 0.8), 'xi: velocity-loop damping ratio per axis (eq. 37)', above=0.0)
+    voltage_limit_v: tuple = check.param(
+        (0.0, 0.0), 'amplifier output limit +-V per axis (torque limit K_e V, with '
+        'anti-windup); 0: no limit (the paper)', 'V', minimum=0.0)
 
     def validate(self) -> 'ControllerParams':
         """Raise ValueError naming the first bad field."""
         w0 = check.pair('velocity_bandwidth_rad_s', self.velocity_bandwidth_rad_s, positive=True)
         w1 = check.pair('position_bandwidth_rad_s', self.position_bandwidth_rad_s, positive=True)
         check.pair('velocity_damping_ratio', self.velocity_damping_ratio, positive=True)
+        check.pair('voltage_limit_v', self.voltage_limit_v, nonnegative=True)
         for axis in range(2):
             if w1[axis] >= w0[axis]:
                 raise ValueError(
@@ -100,6 +112,12 @@ def gains_from_bandwidths(params: ControllerParams, robot) -> tuple:
     return tuple(out)
 
 
+def torque_limits(params: ControllerParams, robot) -> tuple:
+    """Rotor torque limit per axis, N m: K_e V_max (0: no limit)."""
+    return tuple(params.voltage_limit_v[axis] * robot.torque_constants_nm_per_v[axis]
+                 for axis in range(2))
+
+
 class CascadeController:
     """
     Both axes' cascades; state is the two integrators of each axis.
@@ -108,13 +126,19 @@ class CascadeController:
     and returns the rotor torques gamma_m (N m) to hold over [t_k, t_k+1).
     """
 
-    def __init__(self, gains: tuple, gear_ratios: tuple, torque_constants: tuple):
+    def __init__(self, gains: tuple, gear_ratios: tuple, torque_constants: tuple,
+                 torque_limits: tuple = (0.0, 0.0)):
         if len(gains) != 2:
             raise ValueError(f'gains must hold 2 axes, got {len(gains)}')
         self.gains = tuple(gains)
         self.gear_ratios = check.pair('gear_ratios', gear_ratios, positive=True)
         self.torque_constants = check.pair('torque_constants', torque_constants, positive=True)
+        self.set_torque_limits(torque_limits)
         self.reset()
+
+    def set_torque_limits(self, torque_limits: tuple) -> None:
+        """Limit |gamma_m| per axis to ``torque_limits`` (N m; 0: no limit) from the next step."""
+        self.torque_limits = check.pair('torque_limits', torque_limits, nonnegative=True)
 
     def reset(self) -> None:
         """Zero both integrators of both axes."""
@@ -148,8 +172,53 @@ class CascadeController:
         """Both loops of both axes for one period: return gamma_m (N m) per axis."""
         out = [0.0, 0.0]
         for axis in range(2):
-            omega_ref = self.position_loop(axis, q_ref[axis] - q_m[axis],
-                                           qd_ref[axis] - qd_m[axis], dt_s)
-            out[axis] = self.velocity_loop(axis, omega_ref, self.gear_ratios[axis] * qd_m[axis],
-                                           dt_s)
+            error = q_ref[axis] - q_m[axis]
+            omega_ref = self.position_loop(axis, error, qd_ref[axis] - qd_m[axis], dt_s)
+            omega = self.gear_ratios[axis] * qd_m[axis]
+            out[axis] = self.velocity_loop(axis, omega_ref, omega, dt_s)
+            limit = self.torque_limits[axis]
+            if limit > 0.0 and abs(out[axis]) > limit:
+                out[axis] = self._saturate(axis, out[axis], error, omega_ref - omega, dt_s)
         return (out[0], out[1])
+
+    def _saturate(self, axis: int, gamma: float, error_rad: float, speed_error_rad_s: float,
+                  dt_s: float) -> float:
+        """
+        Anti-windup: return the limited torque; undo the integrations that push further out.
+
+        Both integrators raise the torque with their input's sign (k_ip, k_i > 0), so an
+        input of the saturated torque's sign would only wind them up.
+        """
+        sign = math.copysign(1.0, gamma)
+        if speed_error_rad_s * sign > 0.0:
+            self.velocity_integral[axis] -= speed_error_rad_s * dt_s
+        if error_rad * sign > 0.0:
+            self.position_integral[axis] -= error_rad * dt_s
+        return sign * self.torque_limits[axis]
+
+
+class ComputationDelay:
+    """
+    A computation delay of ``steps`` (0 or 1) control periods between measurement and torque.
+
+    ``push(gamma)`` takes the torque computed from the measurement of step k and returns
+    the one to apply over [t_k, t_k+1): the same (0 steps) or that of step k-1 (1 step;
+    zero at step 0, the amplifier's output before the first computation).
+    """
+
+    def __init__(self, steps: int):
+        if steps not in (0, 1) or isinstance(steps, bool):
+            raise ValueError(f'computation_delay_steps must be 0 or 1, got {steps!r}')
+        self.steps = steps
+        self.reset()
+
+    def reset(self) -> None:
+        """Nothing computed yet: the torque pending for the next step is zero."""
+        self.pending = (0.0, 0.0)
+
+    def push(self, gamma: tuple) -> tuple:
+        """Return the torque to apply this step, given the one computed this step."""
+        # pending is the last torque computed whatever the delay, so that with none it is
+        # a state nothing reads (core/linearization.py: no spurious eigenvalue 1)
+        applied, self.pending = self.pending, gamma
+        return gamma if self.steps == 0 else applied

@@ -8,16 +8,20 @@ Two independent ways to the one-step map of small deviations, so each checks the
   the motor line), discretised with the inputs held (zero-order hold, the matrix
   exponential); the cascade of eqs. 37-38 as the controller computes it (backward
   Euler integrators); the correction (C1)-(C2) of core/correction.py, whose force
-  is the true one (mode ``truth``) or none; the process force's sensitivity to the
-  tool position and speed (the cut deepens as the tool moves into the stock), the
-  one part taken from the milling model by central differences. Exact measurements.
+  is the true one (mode ``truth``) or none; the joint-mode damping (D1) of
+  core/damping.py with the true link speed (``truth``) or none; the process
+  force's sensitivity to the tool position and speed (the cut deepens as the tool
+  moves into the stock), the one part taken from the milling model by central
+  differences. Exact measurements.
 - :func:`numerical_loop_matrix`: finite differences of one step of the production
   code itself (the plant's RK4, the controller, the correction filter, the process
   force and, in mode ``estimated``, the observer), state by state.
 
 A deviation state: plant x (8), the controller's integrators (position 2, velocity
 2), the correction's filtered force (2), then the observer's z (8), the previous
-measurement it interpolates from (4) and the torque of the previous step (2).
+measurement it interpolates from (4) and the torque of the previous step (2);
+last the actuator's (issue 20): the torque pending in the computation delay (2) and
+the current loop's torque (2), constant zero columns when those are off.
 """
 
 import copy
@@ -126,7 +130,8 @@ def loop_state(loop: ClosedLoop) -> np.ndarray:
     filtered = loop.correction.force_filtered or (0.0, 0.0)
     return np.array(list(loop.x) + loop.controller.position_integral
                     + loop.controller.velocity_integral + list(filtered) + list(obs.z)
-                    + list(pq) + list(pv) + list(loop.gamma_prev), dtype=float)
+                    + list(pq) + list(pv) + list(loop.gamma_prev) + list(loop.delay.pending)
+                    + list(loop.torque_state), dtype=float)
 
 
 def set_loop_state(loop: ClosedLoop, state) -> None:
@@ -139,6 +144,8 @@ def set_loop_state(loop: ClosedLoop, state) -> None:
     loop.observer.z = tuple(v[14:22])
     loop.observer._previous = ((v[22], v[23]), (v[24], v[25]))
     loop.gamma_prev = (v[26], v[27])
+    loop.delay.pending = (v[28], v[29])
+    loop.torque_state = (v[30], v[31])
 
 
 def loop_at(scenario, k: int) -> ClosedLoop:
@@ -153,7 +160,7 @@ def loop_at(scenario, k: int) -> ClosedLoop:
 
 def numerical_loop_matrix(loop: ClosedLoop, rel_step: float = 1e-7) -> np.ndarray:
     """
-    Finite-difference Jacobian (28x28) of one step of the production loop from ``loop``.
+    Finite-difference Jacobian (32x32) of one step of the production loop from ``loop``.
 
     Each state is moved up and down by ``rel_step`` (relative, at least absolute 1e-7)
     in a copy of the loop, which runs one step; the loop itself is left as it was.
@@ -180,7 +187,8 @@ def analytic_loop_matrix(loop: ClosedLoop) -> np.ndarray:
     Return the derived one-step map (14x14) of plant, integrator and filter deviations.
 
     Mode none or truth (no observer in the loop: its deviations do not reach the
-    plant), exact measurements; linearised about ``loop``'s state at its step k.
+    plant), damping (D1) none or truth, exact measurements, ideal actuator (no torque
+    limit reached); linearised about ``loop``'s state at its step k.
     """
     scenario = loop.scenario
     mode = scenario.correction.mode
@@ -188,6 +196,11 @@ def analytic_loop_matrix(loop: ClosedLoop) -> np.ndarray:
         raise ValueError(f'the analytic loop has no observer: mode none or truth, got {mode!r}')
     if scenario.encoder_case != 'exact':
         raise ValueError('the analytic loop assumes exact measurements')
+    if scenario.damping.mode not in ('none', 'truth'):
+        raise ValueError('the analytic loop has no observer: damping none or truth, got '
+                         f'{scenario.damping.mode!r}')
+    if scenario.computation_delay_steps or scenario.current_loop_bandwidth_rad_s:
+        raise ValueError('the analytic loop assumes the ideal actuator')
     model = loop.model
     dt = loop.dt_s
     gains = loop.controller.gains
@@ -231,6 +244,11 @@ def analytic_loop_matrix(loop: ClosedLoop) -> np.ndarray:
         # d/dt of K^-1 J(q_ref)^T F_f: the reference moves, and the filter's increment
         rate = (k_inv @ (jt_at(t_s + h) - jt_at(t_s - h)) / (2 * h) @ filt
                 + k_inv @ jt_at(t_s) @ (filt - np.eye(2, size, 12)) / dt)
+    # the damping (D1) in mode truth: the motor reference moves by -K^-1 C (qd - qd_ref)
+    damping = scenario.damping
+    if damping.mode == 'truth':
+        c = np.array(damping.link_damping_nms_per_rad) / np.array([model.k1, model.k2])
+        offset = offset - c[:, None] * np.eye(2, size, 2)
     # the cascade, as CascadeController.step computes it (eqs. 37-38)
     e = offset - np.eye(2, size, 4)                 # q_m,ref - q_m
     e_rate = rate - np.eye(2, size, 6)              # qd_m,ref - qd_m

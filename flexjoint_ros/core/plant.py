@@ -120,3 +120,28 @@ def elastic_torque(model: RobotModel, x: tuple) -> tuple:
 def rest_state(q1: float, q2: float) -> tuple:
     """Plant at rest with unloaded springs at link angles (q1, q2)."""
     return (q1, q2, 0.0, 0.0, q1, q2, 0.0, 0.0)
+
+
+def current_loop_step(bandwidth_rad_s: float, torque: tuple, command: tuple,
+                      dt_s: float) -> tuple:
+    """
+    One period of the amplifier's first-order current loop: return (torque at t_k+1, mean).
+
+    gamma' = w_c (gamma_cmd - gamma) with the command held over the period, solved
+    exactly: gamma(t) = gamma_cmd + (gamma_k - gamma_cmd) e^(-w_c t). The plant's RK4
+    holds its torque input over the period, so it is given the exact mean of that
+    response, gamma_cmd + (gamma_k - gamma_cmd) (1 - e^(-w_c dt)) / (w_c dt): the
+    impulse the rotor receives over the period is exact, only its timing inside the
+    period is lost (a fraction of dt, against joint modes 30x slower). ``bandwidth_rad_s``
+    0 is the ideal loop: the command itself, both ways.
+    """
+    if bandwidth_rad_s == 0.0:
+        return command, command
+    decay = math.exp(-bandwidth_rad_s * dt_s)
+    mean_part = -math.expm1(-bandwidth_rad_s * dt_s) / (bandwidth_rad_s * dt_s)
+    out, mean = [0.0, 0.0], [0.0, 0.0]
+    for axis in range(2):
+        gap = torque[axis] - command[axis]
+        out[axis] = command[axis] + gap * decay
+        mean[axis] = command[axis] + gap * mean_part
+    return (out[0], out[1]), (mean[0], mean[1])

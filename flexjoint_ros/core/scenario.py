@@ -16,6 +16,7 @@ import yaml
 from . import validation as check
 from .controller import ControllerParams
 from .correction import CorrectionParams
+from .damping import DampingParams
 from .fsw import check_holdable, FswModel, FswParams
 from .milling import MillingParams, Workpiece
 from .observer import ObserverParams
@@ -82,7 +83,7 @@ def read_parameter_file(path) -> dict:
 # The parameter groups that are fields of one core dataclass, in every node that declares
 # them (``declare_dataclass``): a name under such a prefix that is no field is a typo.
 GROUPS = {'robot': RobotParams, 'controller': ControllerParams, 'observer': ObserverParams,
-          'correction': CorrectionParams,
+          'correction': CorrectionParams, 'damping': DampingParams,
           'path': LinePath, 'workpiece': Workpiece, 'milling': MillingParams,
           'fsw': FswParams}
 
@@ -181,6 +182,7 @@ class Scenario:
     robot: RobotParams = field(default_factory=RobotParams)
     controller: ControllerParams = field(default_factory=ControllerParams)
     correction: CorrectionParams = field(default_factory=CorrectionParams)
+    damping: DampingParams = field(default_factory=DampingParams)
     observer: ObserverParams = field(default_factory=ObserverParams)
     observer_robot: RobotParams = field(default_factory=RobotParams)
     path: LinePath = field(default_factory=LinePath)
@@ -200,17 +202,31 @@ class Scenario:
                                       minimum=1)
     duration_s: float = check.param(0.0, 'simulated time; 0: the whole path', 's',
                                     minimum=0.0)
+    # the real actuator (issue 20), each off by default: the paper's ideal one
+    computation_delay_steps: int = check.param(
+        0, 'control periods between the measurement and the torque it gives (0 | 1)',
+        minimum=0, maximum=1)
+    current_loop_bandwidth_rad_s: float = check.param(
+        0.0, 'first-order current loop of the amplifier; 0: ideal (the torque as commanded)',
+        'rad/s', minimum=0.0)
 
     def validate(self) -> 'Scenario':
         check.choice('process_model', self.process_model, PROCESS_MODELS)
         check.choice('encoder_case', self.encoder_case, tuple(ENCODER_CASES))
         check.scalar('control_period_s', self.control_period_s, minimum=1e-9)
         check.scalar('duration_s', self.duration_s, nonnegative=True)
+        check.scalar('current_loop_bandwidth_rad_s', self.current_loop_bandwidth_rad_s,
+                     nonnegative=True)
+        if self.computation_delay_steps not in (0, 1) or isinstance(
+                self.computation_delay_steps, bool):
+            raise ValueError('computation_delay_steps must be 0 or 1, got '
+                             f'{self.computation_delay_steps!r}')
         for name in ('counts_per_rev', 'plant_substeps'):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int) or value < 1:
                 raise ValueError(f'{name} must be a positive integer, got {value!r}')
-        for part in (self.robot, self.controller, self.correction, self.observer,
+        for part in (self.robot, self.controller, self.correction, self.damping,
+                     self.observer,
                      self.observer_robot,
                      self.path, self.workpiece, self.milling, self.fsw):
             part.validate()
@@ -276,6 +292,7 @@ def scenario_from_parameters(params: dict, name: str = None, overrides: dict = N
         robot=build_group('plant_simulator', plant, 'robot', RobotParams),
         controller=build_group('axis_controller', controller, 'controller', ControllerParams),
         correction=build_group('axis_controller', controller, 'correction', CorrectionParams),
+        damping=build_group('axis_controller', controller, 'damping', DampingParams),
         observer=build_group('observer', observer, 'observer', ObserverParams),
         observer_robot=build_group('observer', observer, 'robot', RobotParams),
         path=build_group('axis_controller', controller, 'path', LinePath),
@@ -289,6 +306,8 @@ def scenario_from_parameters(params: dict, name: str = None, overrides: dict = N
         control_period_s=float(plant.get('control_period_s', 1e-4)),
         plant_substeps=int(plant.get('plant_substeps', 1)),
         duration_s=float(plant.get('scenario.duration_s', 0.0)),
+        computation_delay_steps=int(controller.get('computation_delay_steps', 0)),
+        current_loop_bandwidth_rad_s=float(plant.get('current_loop_bandwidth_rad_s', 0.0)),
     )
     if overrides:
         values.update(overrides)

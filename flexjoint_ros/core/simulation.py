@@ -9,20 +9,28 @@ Per control step k, exactly as the graph does it (DESIGN, Time):
 4. the axis controllers compute gamma_m,k from the measurement and the
    reference at t_k; the process model computes F_k from x_k;
 5. the plant integrates to x_k+1 with gamma_m,k and F_k held.
+
+Options of issue 20, each off by default: in step 4 the joint-mode damping
+(core/damping.py) with the observer's (or the true) link speed of step k, the
+torque limit, and a computation delay (the torque published at t_k is the one
+computed at t_k-1); in step 5 the amplifier's current loop between the published
+torque and the plant (plant.current_loop_step), whose delivered torque (the
+drive's measured current) is what the observer of step k+1 integrates with.
 """
 
 from dataclasses import dataclass
 
 import numpy as np
 
-from .controller import CascadeController, gains_from_bandwidths
+from .controller import CascadeController, ComputationDelay, gains_from_bandwidths, torque_limits
 from .correction import PathCorrection
+from .damping import damped_reference
 from .encoder import EncoderQuantizer
 from .fsw import FswModel, FswParams
 from .kalman import make_observer
 from .milling import MillingModel, MillingParams, Workpiece
 from .observer import ObserverParams
-from .plant import rest_state, step as plant_step
+from .plant import current_loop_step, rest_state, step as plant_step
 from .robot import inverse_kinematics, RobotModel, tool_point
 from .scenario import ENCODER_CASES, PROCESS_MODELS, Scenario
 from .timebase import ns_to_s, period_ns
@@ -117,7 +125,9 @@ class ClosedLoop:
         self.encoder = make_encoder(scenario)
         self.controller = CascadeController(
             gains_from_bandwidths(scenario.controller, scenario.robot),
-            scenario.robot.gear_ratios, scenario.robot.torque_constants_nm_per_v)
+            scenario.robot.gear_ratios, scenario.robot.torque_constants_nm_per_v,
+            torque_limits(scenario.controller, scenario.robot))
+        self.delay = ComputationDelay(scenario.computation_delay_steps)
         self.process_wrench = make_process_wrench(
             scenario.process_model, scenario.milling, scenario.workpiece, scenario.fsw,
             scenario.path)
@@ -130,6 +140,8 @@ class ClosedLoop:
         self.correction = PathCorrection(scenario.correction, model, scenario.path)
         self.x = initial_state_of_path(model, scenario.path)
         self.gamma_prev = (0.0, 0.0)
+        # the amplifier's torque at t_k (its current loop's state), N m at the rotor
+        self.torque_state = (0.0, 0.0)
         self.k = 0
 
     def step(self) -> tuple:
@@ -154,9 +166,17 @@ class ClosedLoop:
         else:
             q_ref, qd_ref = joint_reference(model, self.scenario.path, t_s)
             q_mref, qd_mref = q_ref, qd_ref
-        gamma = self.controller.step(q_mref, qd_mref, q_meas, qd_meas, dt_s)
-        self.x = plant_step(model, x, gamma, force, dt_s, self.scenario.plant_substeps)
-        self.gamma_prev = gamma
+        damping = self.scenario.damping
+        if damping.needs_link_speed:
+            qd_link = correction_source(damping.mode, qd_hat, (x[2], x[3]))
+            q_mref = damped_reference(damping, (model.k1, model.k2), q_mref, qd_link, qd_ref)
+        gamma = self.delay.push(self.controller.step(q_mref, qd_mref, q_meas, qd_meas, dt_s))
+        self.torque_state, applied = current_loop_step(
+            self.scenario.current_loop_bandwidth_rad_s, self.torque_state, gamma, dt_s)
+        self.x = plant_step(model, x, applied, force, dt_s, self.scenario.plant_substeps)
+        # the observer is given the torque the amplifier delivered over the period (its
+        # measured current): the command itself with the ideal current loop
+        self.gamma_prev = applied
         self.k = k + 1
         return (stamp_ns, x, q_meas, qd_meas, gamma, force, q_ref, qd_ref,
                 q_hat, qd_hat, f_hat, fz)
@@ -182,7 +202,11 @@ def simulate(scenario: Scenario, n_steps: int = None, progress=None,
 
 
 def correction_source(mode: str, estimated_force: tuple, true_force: tuple):
-    """Return the force a correction mode feeds forward: the estimate, the truth, or None."""
+    """
+    Return what a mode uses: the estimate, the truth, or None (mode ``none``).
+
+    The correction's force fed forward; the damping's link speed fed back (core/damping.py).
+    """
     if mode == 'estimated':
         return estimated_force
     if mode == 'truth':

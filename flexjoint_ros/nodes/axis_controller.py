@@ -10,19 +10,39 @@ estimated_wrench (process_force/wrench) stamped t_k and servoes the motors to
 the corrected references of core/correction.py, so that the link, not the
 motor, follows the path. With ``wait_for_estimate`` it also waits for
 observer/joint_states stamped t_k before answering.
+
+Issue 20: with ``damping.mode`` ``estimated`` (``truth``) it waits for the link
+speed of step k, observer/joint_states (plant/joint_states), and damps the joint
+modes through the motor reference (core/damping.py); ``controller.voltage_limit_v``
+limits the torque (anti-windup); ``computation_delay_steps`` 1 publishes at t_k the
+torque computed at t_k-1 (the one the amplifier applies over [t_k, t_k+1)).
 """
 
 from geometry_msgs.msg import WrenchStamped
 from sensor_msgs.msg import JointState
 
-from ..core.controller import CascadeController, ControllerParams, gains_from_bandwidths
+from ..core.controller import (
+    CascadeController,
+    ComputationDelay,
+    ControllerParams,
+    gains_from_bandwidths,
+    torque_limits,
+)
 from ..core.correction import CorrectionParams, PathCorrection
+from ..core.damping import damped_reference, DampingParams
 from ..core.robot import RobotModel
 from ..core.timebase import ns_to_s
 from ..core.trajectory import joint_reference, LinePath
 from ..ros import qos, topics
 from ..ros.param_log import ParameterChangeLog
-from ..ros.parameters import build, declare, declare_dataclass, RuntimeUpdates
+from ..ros.parameters import (
+    build,
+    declare,
+    declare_dataclass,
+    declare_scenario_field,
+    ParameterError,
+    RuntimeUpdates,
+)
 from ..ros.spin import exit_with
 from .base import GraphNode
 
@@ -32,6 +52,8 @@ class AxisControllerNode(GraphNode):
     EXPECTED_SUBSCRIBERS = {topics.MOTOR_TORQUE: 3}
     # the force each correction mode feeds forward (core.simulation.correction_source)
     FORCE_TOPICS = {'estimated': topics.ESTIMATED_WRENCH, 'truth': topics.PROCESS_WRENCH}
+    # the link state whose speed each damping mode feeds back (core.simulation.correction_source)
+    LINK_TOPICS = {'estimated': topics.OBSERVER_JOINT_STATES, 'truth': topics.PLANT_JOINT_STATES}
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
@@ -43,7 +65,17 @@ class AxisControllerNode(GraphNode):
                        declare_dataclass(self, 'controller', ControllerParams()))
         self.controller = CascadeController(gains_from_bandwidths(params, self.robot),
                                             self.robot.gear_ratios,
-                                            self.robot.torque_constants_nm_per_v)
+                                            self.robot.torque_constants_nm_per_v,
+                                            torque_limits(params, self.robot))
+        # the damping and the delay are chosen at start: each changes what a step waits for
+        self.damping = build('damping', DampingParams,
+                             declare_dataclass(self, 'damping', DampingParams(), read_only=True))
+        delay_steps = declare_scenario_field(self, 'computation_delay_steps',
+                                             'computation_delay_steps')
+        if delay_steps not in (0, 1):
+            raise ParameterError("parameter 'computation_delay_steps': must be 0 or 1, "
+                                 f'got {delay_steps}')
+        self.delay = ComputationDelay(delay_steps)
         self.wait_for_estimate = declare(
             self, 'wait_for_estimate', False,
             'answer step k only after the observer estimate stamped t_k', read_only=True)
@@ -77,15 +109,23 @@ class AxisControllerNode(GraphNode):
                 WrenchStamped, topic, lambda data, t=topic: self.on_force(t, data), qos.DEEP)
             if mode == self.correction.params.mode:
                 subs[topic] = sub
-        if self.wait_for_estimate:
+        # the link states of the damping: step k's (stamp, q, qd) per topic (qd is fed back)
+        self.link_states = {}
+        link_topic = self.LINK_TOPICS.get(self.damping.mode)
+        if self.wait_for_estimate or link_topic == topics.OBSERVER_JOINT_STATES:
             self.step_gate(topics.OBSERVER_JOINT_STATES)
             self.est_sub = self.step_subscription(JointState, topics.OBSERVER_JOINT_STATES,
                                                   self.on_estimate, qos.DEEP)
             subs[topics.OBSERVER_JOINT_STATES] = self.est_sub
+        if link_topic == topics.PLANT_JOINT_STATES:
+            self.step_gate(topics.PLANT_JOINT_STATES)
+            subs[topics.PLANT_JOINT_STATES] = self.step_subscription(
+                JointState, topics.PLANT_JOINT_STATES, self.on_link_state, qos.DEEP)
         self.start_readiness({topics.MOTOR_TORQUE: self.pub}, subs)
 
     def apply_gains(self, params: ControllerParams) -> None:
         self.controller.set_gains(gains_from_bandwidths(params, self.robot))
+        self.controller.set_torque_limits(torque_limits(params, self.robot))
 
     def on_measurement(self, msg) -> None:
         step = self.read_step_joint_state(msg, topics.ENCODER_JOINT_STATES)
@@ -113,6 +153,14 @@ class AxisControllerNode(GraphNode):
         if step is not None and step[0]:
             # the estimate of step k arrives once; step k+1's needs step k's torque first
             self.estimate_stamp_ns = step[1][0]
+            self.link_states[topics.OBSERVER_JOINT_STATES] = step[1][:3]
+            self._answer()
+
+    def on_link_state(self, msg) -> None:
+        step = self.read_step_joint_state(msg, topics.PLANT_JOINT_STATES)
+        if step is not None and step[0]:
+            # the true link state of step k (the damping's bound, mode truth)
+            self.link_states[topics.PLANT_JOINT_STATES] = step[1][:3]
             self._answer()
 
     def _answer(self) -> None:
@@ -130,6 +178,11 @@ class AxisControllerNode(GraphNode):
             if stamp_and_force is None or stamp_and_force[0] != stamp_ns:
                 return
             force = stamp_and_force[1]
+        link = None
+        if self.damping.needs_link_speed:
+            link = self.link_states.get(self.LINK_TOPICS[self.damping.mode])
+            if link is None or link[0] != stamp_ns:
+                return
         self.pending_measurement = None
         t_s = ns_to_s(stamp_ns)
         if correction.active:
@@ -137,7 +190,10 @@ class AxisControllerNode(GraphNode):
         else:
             q_ref, qd_ref = joint_reference(self.model, self.path, t_s)
             q_mref, qd_mref = q_ref, qd_ref
-        gamma = self.controller.step(q_mref, qd_mref, q_m, qd_m, self.dt_s)
+        if link is not None:
+            q_mref = damped_reference(self.damping, (self.model.k1, self.model.k2), q_mref,
+                                      link[2], qd_ref)
+        gamma = self.delay.push(self.controller.step(q_mref, qd_mref, q_m, qd_m, self.dt_s))
         self.last_output = self.joint_state_bytes(stamp_ns, q_ref, qd_ref, gamma)
         self.pub.publish(self.last_output)
 

@@ -11,6 +11,11 @@ k-1 (applied over [t_k-1, t_k)); it is published on observer/joint_states
 on estimated_wrench (force of the robot on the workpiece, tool0 axes). Off the
 lockstep's critical path, it reads with a deep queue and may lag; it never drops
 a sample of the graph, and takes each topic's stamps once, in order, from 0.
+
+With ``current_loop_bandwidth_rad_s`` > 0 (issue 20; set under ``/**`` so that the
+plant reads the same) it integrates with the torque the amplifier delivered over
+[t_k-1, t_k), the drive's measured current, through the plant's own current-loop
+model (core.plant.current_loop_step), not the command.
 """
 
 from collections import deque
@@ -20,10 +25,17 @@ from sensor_msgs.msg import JointState
 
 from ..core.kalman import make_observer
 from ..core.observer import ObserverParams
+from ..core.plant import current_loop_step
 from ..core.robot import joint_torque, RobotModel
 from ..ros import qos, topics
 from ..ros.param_log import ParameterChangeLog
-from ..ros.parameters import build, declare_dataclass, RuntimeUpdates
+from ..ros.parameters import (
+    build,
+    declare_dataclass,
+    declare_scenario_field,
+    ParameterError,
+    RuntimeUpdates,
+)
 from ..ros.spin import exit_with
 from .base import GraphNode
 
@@ -42,6 +54,12 @@ class ObserverNode(GraphNode):
         params = build('observer', ObserverParams,
                        declare_dataclass(self, 'observer', ObserverParams()))
         self.core = make_observer(params, self.model)
+        self.current_loop_rad_s = float(declare_scenario_field(
+            self, 'current_loop_bandwidth_rad_s', 'current_loop_bandwidth_rad_s'))
+        if not self.current_loop_rad_s >= 0.0:
+            raise ParameterError("parameter 'current_loop_bandwidth_rad_s': must be >= 0, "
+                                 f'got {self.current_loop_rad_s}')
+        self.torque_state = (0.0, 0.0)   # the amplifier's torque at the last stamp, N m
         # a new tuning takes effect at the next estimate (apply_tuning): next_stamp_ns
         self.param_log = ParameterChangeLog(self, lambda: self.next_stamp_ns)
         # a method change (or one adding the ekf/kalman force-rate states) is refused at
@@ -103,8 +121,11 @@ class ObserverNode(GraphNode):
                 # first sample: the robot at rest, joints unloaded (docs/interfaces.md)
                 self.core.reset(q_m, qd_m)
             elif self.torques:
-                # the torque stamped t_k-1, applied over [t_k-1, t_k)
-                self.core.step(q_m, qd_m, self.torques.popleft(), self.dt_s)
+                # the torque stamped t_k-1, applied over [t_k-1, t_k) (as delivered)
+                self.torque_state, torque = current_loop_step(
+                    self.current_loop_rad_s, self.torque_state, self.torques.popleft(),
+                    self.dt_s)
+                self.core.step(q_m, qd_m, torque, self.dt_s)
             else:
                 return
             self.measurements.popleft()

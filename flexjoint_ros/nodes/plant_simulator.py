@@ -29,7 +29,7 @@ from std_msgs.msg import String
 import yaml
 
 from .. import __version__
-from ..core.plant import elastic_torque, step as plant_step
+from ..core.plant import current_loop_step, elastic_torque, step as plant_step
 from ..core.robot import RobotModel
 from ..core.simulation import initial_state_of_path
 from ..core.timebase import ns_to_s
@@ -116,6 +116,9 @@ class PlantSimulatorNode(GraphNode):
         self.path = build('path', LinePath,
                           declare_dataclass(self, 'path', LinePath(), read_only=True))
         self.substeps = declare_scenario_field(self, 'plant_substeps', 'plant_substeps')
+        # the amplifier's current loop between the commanded torque and the rotor (issue 20)
+        self.current_loop_rad_s = float(declare_scenario_field(
+            self, 'current_loop_bandwidth_rad_s', 'current_loop_bandwidth_rad_s'))
         duration_s = declare_scenario_field(self, 'scenario.duration_s', 'duration_s')
         self.scenario_name = declare(self, 'scenario.name', 'paper_milling',
                                      'scenario name (run_info)', read_only=True)
@@ -133,6 +136,9 @@ class PlantSimulatorNode(GraphNode):
         self.resend_every = declare_setting(self, 'test_resend_every_n_steps')
         if self.substeps < 1:
             raise ParameterError(f"parameter 'plant_substeps': must be >= 1, got {self.substeps}")
+        if not self.current_loop_rad_s >= 0.0:
+            raise ParameterError("parameter 'current_loop_bandwidth_rad_s': must be >= 0, "
+                                 f'got {self.current_loop_rad_s}')
         if duration_s < 0.0:
             raise ParameterError(f"parameter 'scenario.duration_s': must be >= 0, "
                                  f'got {duration_s}')
@@ -144,6 +150,7 @@ class PlantSimulatorNode(GraphNode):
         self.gamma = None
         self.force = None
         self.gamma_applied = (0.0, 0.0)
+        self.torque_state = (0.0, 0.0)   # the current loop's torque at t_k, N m
         self.started = False
         self.finished = False
         self.ready_nodes = set()
@@ -271,8 +278,9 @@ class PlantSimulatorNode(GraphNode):
             self.get_logger().info(f'finished {self.n_steps} steps at t = '
                                    f'{ns_to_s(self.step_index * self.dt_ns):.4f} s')
             return
-        self.x = plant_step(self.model, self.x, self.gamma, self.force, self.dt_s,
-                            self.substeps)
+        self.torque_state, torque = current_loop_step(
+            self.current_loop_rad_s, self.torque_state, self.gamma, self.dt_s)
+        self.x = plant_step(self.model, self.x, torque, self.force, self.dt_s, self.substeps)
         self.gamma_applied = self.gamma
         self.gamma = self.force = None
         self.step_index += 1

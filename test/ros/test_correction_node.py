@@ -7,6 +7,8 @@ equal to the core loop bit for bit, and run_info marking the truth bound.
 """
 
 from dataclasses import replace
+import math
+from pathlib import Path
 
 from conftest import node_cli_args, spin_for, spin_until
 from geometry_msgs.msg import WrenchStamped
@@ -16,10 +18,12 @@ from rclpy.parameter import Parameter
 from run_helpers import record
 from test_node_parameter_errors import assert_fatal_line, run_node
 from test_nodes import _controller_io, DT_NS, DT_S, MODEL, NAMES, SCENARIO
+import yaml
 
 from flexjoint_ros.core.controller import CascadeController, gains_from_bandwidths
 from flexjoint_ros.core.correction import PathCorrection
 from flexjoint_ros.core.metrics import tool_errors
+from flexjoint_ros.core.scenario import config_dir
 from flexjoint_ros.core.simulation import simulate
 from flexjoint_ros.core.timebase import ns_to_s
 from flexjoint_ros.core.trajectory import joint_reference
@@ -85,13 +89,40 @@ def test_a_bad_correction_stops_the_controller_naming_it(override, words):
     assert_fatal_line(result, *words)
 
 
-@pytest.mark.parametrize('mode', ['estimated', 'truth'])
-def test_the_corrected_graph_records_the_core_loop_bit_for_bit(tmp_path, mode):
-    """With the correction on, the observer (or the force model) is on the critical path."""
-    bag, result = record(tmp_path / 'bag', 0.62, '--correction', mode)
+def actuator_scenario(tmp_path, damping: str) -> Path:
+    """
+    Write the paper's scenario with the damping ``damping`` and the real actuator (issue 20).
+
+    Delay 1, a 10 V amplifier and a 2 kHz current loop (under ``/**``: the plant and
+    the observer both read it).
+    """
+    doc = yaml.safe_load((config_dir() / 'scenario_paper.yaml').read_text(encoding='utf-8'))
+    doc['/**']['ros__parameters']['current_loop_bandwidth_rad_s'] = 2.0 * math.pi * 2000.0
+    doc['/**/axis_controller'] = {'ros__parameters': {
+        'damping': {'mode': damping}, 'computation_delay_steps': 1,
+        'controller': {'voltage_limit_v': [10.0, 10.0]}}}
+    path = tmp_path / 'scenario_actuator.yaml'
+    path.write_text(yaml.safe_dump(doc), encoding='utf-8')
+    return path
+
+
+@pytest.mark.parametrize('mode, damping', [('estimated', None), ('truth', None),
+                                           ('estimated', 'estimated'), ('truth', 'truth')])
+def test_the_corrected_graph_records_the_core_loop_bit_for_bit(tmp_path, mode, damping):
+    """
+    With the correction on, the observer (or the force model) is on the critical path.
+
+    And with the damping (issue 20) and the real actuator: delay, limit, current loop.
+    """
+    extra = (str(actuator_scenario(tmp_path, damping)),) if damping else ()
+    bag, result = record(tmp_path / 'bag', 0.62, '--correction', mode, *extra)
     history = history_of(bag)
     scenario = scenario_of(bag)
     assert scenario.correction.mode == mode
+    if damping:
+        assert scenario.damping.mode == damping and scenario.computation_delay_steps == 1
+        assert scenario.current_loop_bandwidth_rad_s > 0.0
+        assert scenario.controller.voltage_limit_v == (10.0, 10.0)
     core = simulate(scenario)
     for field in FIELDS:
         assert np.array_equal(getattr(history, field), getattr(core, field)), field

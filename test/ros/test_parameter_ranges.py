@@ -25,6 +25,7 @@ from rclpy.context import Context
 
 from flexjoint_ros.core.controller import ControllerParams
 from flexjoint_ros.core.correction import CorrectionParams
+from flexjoint_ros.core.damping import DampingParams
 from flexjoint_ros.core.fsw import FswParams
 from flexjoint_ros.core.milling import MillingParams, Workpiece
 from flexjoint_ros.core.node_settings import check_setting, NodeSettings
@@ -36,7 +37,8 @@ from flexjoint_ros.core.trajectory import LinePath
 from flexjoint_ros.ros.parameters import ParameterError
 
 GROUPS = {'robot': RobotParams, 'observer': ObserverParams, 'controller': ControllerParams,
-          'correction': CorrectionParams, 'path': LinePath, 'milling': MillingParams,
+          'correction': CorrectionParams, 'damping': DampingParams, 'path': LinePath,
+          'milling': MillingParams,
           'workpiece': Workpiece, 'fsw': FswParams, '': PlantTimeouts}
 NUMERIC = {ParameterType.PARAMETER_DOUBLE, ParameterType.PARAMETER_INTEGER,
            ParameterType.PARAMETER_DOUBLE_ARRAY, ParameterType.PARAMETER_INTEGER_ARRAY}
@@ -44,7 +46,9 @@ INT64 = (-2 ** 63, 2 ** 63 - 1)
 # the run-level parameters a node declares from a Scenario field: parameter -> field
 SCENARIO_FIELDS = {'control_period_s': 'control_period_s', 'plant_substeps': 'plant_substeps',
                    'scenario.duration_s': 'duration_s', 'counts_per_rev': 'counts_per_rev',
-                   'process_model': 'process_model'}
+                   'process_model': 'process_model',
+                   'computation_delay_steps': 'computation_delay_steps',
+                   'current_loop_bandwidth_rad_s': 'current_loop_bandwidth_rad_s'}
 
 
 def _node(context, tmp_path, name, *extra):
