@@ -218,7 +218,7 @@ class ComputationDelay:
 
     def push(self, gamma: tuple) -> tuple:
         """Return the torque to apply this step, given the one computed this step."""
-        # pending is the last torque computed whatever the delay, so that with none it is
-        # a state nothing reads (core/linearization.py: no spurious eigenvalue 1)
+        if self.steps == 0:
+            return gamma
         applied, self.pending = self.pending, gamma
-        return gamma if self.steps == 0 else applied
+        return applied

@@ -68,7 +68,8 @@ def test_the_derived_damped_loop_is_the_production_loops_and_has_zeta_02(entry_l
     """(D1) in the derived one-step map equals finite differences; it lifts zeta to >= 0.2."""
     damped = entry_loops['truth', 'truth']
     analytic = lin.analytic_loop_matrix(damped)
-    numerical = lin.numerical_loop_matrix(damped)[:lin.BASE_SIZE, :lin.BASE_SIZE]
+    cols = lin.derived_columns(damped)
+    numerical = lin.numerical_loop_matrix(damped)[np.ix_(cols, cols)]
     assert np.abs(analytic - numerical).max() <= 1e-6 * np.abs(numerical).max()
     dt_s = damped.dt_s
     zeta = least_damped_zeta(analytic, dt_s)
