@@ -59,17 +59,7 @@ def scenario_of(correction: str, damping: str, actuator: dict, scenario_file=Non
                                       voltage_limit_v=(limit, limit))).validate()
 
 
-def least_damped(matrix: np.ndarray, dt_s: float) -> tuple:
-    """(zeta, |lambda| rad/s) of the least damped oscillatory eigenvalue of a one-step map."""
-    z = np.linalg.eigvals(matrix)
-    z = z[(np.abs(z) > 1e-9) & (z.imag > 1e-12)]
-    lam = np.log(z) / dt_s
-    zeta = -lam.real / np.abs(lam)
-    i = int(np.argmin(zeta))
-    return float(zeta[i]), float(abs(lam[i]))
-
-
-def frozen_time_zetas(scenario, points: dict, filter_held: bool) -> dict:
+def frozen_time_zetas(scenario, points: dict) -> dict:
     """
     {point: (zeta, rad/s, spectral radius)} of the loop with exact measurements.
 
@@ -81,11 +71,8 @@ def frozen_time_zetas(scenario, points: dict, filter_held: bool) -> dict:
     for name, k in sorted(points.items(), key=lambda item: item[1]):
         while loop.k < k:
             loop.step()
-        matrix = lin.numerical_loop_matrix(loop)
-        if filter_held:
-            # no correction: its filter is not in the loop and holds (eigenvalue 1)
-            matrix = np.delete(np.delete(matrix, [12, 13], 0), [12, 13], 1)
-        out[name] = least_damped(matrix, loop.dt_s) + (lin.spectral_radius(matrix),)
+        modes = lin.loop_modes(loop)
+        out[name] = (modes['zeta'], modes['omega_rad_s'], modes['radius'])
     return out
 
 
@@ -145,7 +132,7 @@ def main(argv=None) -> int:
         try:
             points = {p: k for p, k in POINTS.items()
                       if k * scenario.control_period_s < scenario.run_duration_s}
-            zetas = frozen_time_zetas(scenario, points, correction == 'none')
+            zetas = frozen_time_zetas(scenario, points)
             results[name] = (zetas, tool_figures(run(scenario), scenario))
         except (ValueError, FloatingPointError, OverflowError, KeyError) as error:
             results[name] = ({}, {'diverged': str(error)})

@@ -44,11 +44,7 @@ def configured(scenario, correction='none', damping='none', **changes):
 
 
 def least_damped_zeta(matrix: np.ndarray, dt_s: float) -> float:
-    """Return zeta of the least damped oscillatory eigenvalue of a one-step map."""
-    z = np.linalg.eigvals(matrix)
-    z = z[(np.abs(z) > 1e-9) & (z.imag > 1e-12)]
-    lam = np.log(z) / dt_s
-    return float((-lam.real / np.abs(lam)).min())
+    return lin.least_damped_mode(matrix, dt_s)['zeta']
 
 
 @pytest.fixture(scope='module')
