@@ -83,6 +83,9 @@ def test_a_bad_correction_at_runtime_is_refused_and_a_good_one_taken(
 @pytest.mark.parametrize('override, words', [
     ('correction.mode:=estimate', ("'correction'", 'mode')),
     ('correction.blend_s:=0.0', ("'correction'", 'blend_s')),
+    ('damping.mode:=observer', ("'damping'", 'mode')),
+    ('damping.link_damping_nms_per_rad:=[150.0]', ("'damping'", 'link_damping_nms_per_rad')),
+    ('computation_delay_steps:=2', ('computation_delay_steps', 'Max: 1')),
 ])
 def test_a_bad_correction_stops_the_controller_naming_it(override, words):
     result = run_node('axis_controller', node_cli_args('axis_controller', override))
