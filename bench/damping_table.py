@@ -30,6 +30,8 @@ from flexjoint_ros.tools.analysis import windows_of
 # first contact at 0.5307 s, full engagement 0.675 s, exit from 8.197 s, last contact 8.342 s
 POINTS = {'entry 0.54 s': 5400, 'engaging 0.62 s': 6200, 'steady 2.0 s': 20000,
           'exit 8.28 s': 82800}
+# after the last contact: the exit's ringing first (the path decelerates from 8.65 s)
+RINGING_S = 0.3
 # 2 kHz current loop, a 10 V amplifier: the real actuator of issue 20
 CURRENT_LOOP_RAD_S = 2.0 * np.pi * 2000.0
 ACTUATOR = {'computation_delay_steps': 1, 'current_loop_bandwidth_rad_s': CURRENT_LOOP_RAD_S}
@@ -95,8 +97,10 @@ def tool_figures(history, scenario) -> dict:
         t0, t1 = windows[name]
         m = (t >= t0) & (t <= t1)
         out[name] = (float(np.abs(along[m]).max()), float(np.abs(across[m]).max()))
-    after = t > windows['whole_cut'][1]
-    out['after_last_contact'] = float(worst[after].max()) if after.any() else float('nan')
+    last = windows['whole_cut'][1]
+    for name, end in (('after_contact_0.3s', last + RINGING_S), ('after_contact', t[-1])):
+        m = (t > last) & (t <= end)
+        out[name] = float(worst[m].max()) if m.any() else float('nan')
     return out
 
 
@@ -145,15 +149,15 @@ def main(argv=None) -> int:
         print(f'| {name} | ' + ' | '.join(cells) + ' |')
     print()
     print('| configuration | entry along / across | steady along / across '
-          '| after last contact |')
-    print('|---|---|---|---|')
+          f'| {RINGING_S:g} s after the last contact | after it, to the end |')
+    print('|---|---|---|---|---|')
     for name, (_, tool) in results.items():
         if 'diverged' in tool:
-            print(f"| {name} | diverged: {tool['diverged']} | | |")
+            print(f"| {name} | diverged: {tool['diverged']} | | | |")
             continue
         entry, steady = tool['entry'], tool['steady_cut']
         print(f'| {name} | {entry[0]:.1e} / {entry[1]:.1e} | {steady[0]:.1e} / {steady[1]:.1e} '
-              f"| {tool['after_last_contact']:.1e} |")
+              f"| {tool['after_contact_0.3s']:.1e} | {tool['after_contact']:.1e} |")
     if not args.no_fsw:
         started = time.monotonic()
         correction, damping, actuator = CONFIGS['corrected, damped, delay 1 + 2 kHz, 10 V']
