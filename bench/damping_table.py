@@ -23,8 +23,8 @@ import numpy as np
 from flexjoint_ros.core import linearization as lin
 from flexjoint_ros.core.metrics import tool_errors
 from flexjoint_ros.core.robot import RobotModel
-from flexjoint_ros.core.scenario import config_dir, load_scenario
 from flexjoint_ros.core.simulation import _to_history, ClosedLoop
+from flexjoint_ros.param_files import config_dir, load_scenario
 from flexjoint_ros.tools.analysis import windows_of
 
 # first contact at 0.5307 s, full engagement 0.675 s, exit from 8.197 s, last contact 8.342 s

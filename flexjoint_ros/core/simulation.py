@@ -16,6 +16,9 @@ torque limit, and a computation delay (the torque published at t_k is the one
 computed at t_k-1); in step 5 the amplifier's current loop between the published
 torque and the plant (plant.current_loop_step), whose delivered torque (the
 drive's measured current) is what the observer of step k+1 integrates with.
+
+The plant and the process use the true robot (``Scenario.plant_robot``); the
+controller's gains, the correction and the observer use the model(s).
 """
 
 from dataclasses import dataclass
@@ -119,7 +122,11 @@ class ClosedLoop:
     def __init__(self, scenario: Scenario, observer_params: ObserverParams = None):
         scenario.validate()
         self.scenario = scenario
+        # the model (controller, correction) and the true robot (plant, process): one
+        # object when they are equal, so that a run without a true robot is today's
         self.model = model = RobotModel(scenario.robot)
+        self.plant_model = plant_model = model if scenario.plant_robot == scenario.robot \
+            else RobotModel(scenario.plant_robot)
         self.dt_ns = period_ns(scenario.control_period_s)
         self.dt_s = ns_to_s(self.dt_ns)
         self.encoder = make_encoder(scenario)
@@ -138,7 +145,8 @@ class ClosedLoop:
                                       RobotModel(scenario.observer_robot))
         # the tool-path correction uses the controller's model (robot.yaml, as the node does)
         self.correction = PathCorrection(scenario.correction, model, scenario.path)
-        self.x = initial_state_of_path(model, scenario.path)
+        # the plant node starts from its own (true) robot's inverse kinematics
+        self.x = initial_state_of_path(plant_model, scenario.path)
         self.gamma_prev = (0.0, 0.0)
         # the amplifier's torque at t_k (its current loop's state), N m at the rotor
         self.torque_state = (0.0, 0.0)
@@ -146,7 +154,7 @@ class ClosedLoop:
 
     def step(self) -> tuple:
         """Run step k; return its row (stamp_ns, x, q_meas, qd_meas, gamma, F, q_ref, ...)."""
-        model, dt_s, x, k = self.model, self.dt_s, self.x, self.k
+        model, plant_model, dt_s, x, k = self.model, self.plant_model, self.dt_s, self.x, self.k
         stamp_ns = k * self.dt_ns
         t_s = ns_to_s(stamp_ns)
         q_meas, qd_meas = self.encoder.step((x[4], x[5]), (x[6], x[7]), dt_s)
@@ -156,7 +164,9 @@ class ClosedLoop:
         else:
             observer.step(q_meas, qd_meas, self.gamma_prev, dt_s)
         q_hat, qd_hat, f_hat = observer.estimate()
-        fx, fy, fz = self.process_wrench(t_s, *tool_point(model, (x[0], x[1]), (x[2], x[3])))
+        # the process force acts on the true tool (the process node reads the true robot)
+        fx, fy, fz = self.process_wrench(t_s, *tool_point(plant_model, (x[0], x[1]),
+                                                          (x[2], x[3])))
         force = (fx, fy)
         correction = self.correction
         if correction.active:
@@ -173,7 +183,7 @@ class ClosedLoop:
         gamma = self.delay.push(self.controller.step(q_mref, qd_mref, q_meas, qd_meas, dt_s))
         self.torque_state, applied = current_loop_step(
             self.scenario.current_loop_bandwidth_rad_s, self.torque_state, gamma, dt_s)
-        self.x = plant_step(model, x, applied, force, dt_s, self.scenario.plant_substeps)
+        self.x = plant_step(plant_model, x, applied, force, dt_s, self.scenario.plant_substeps)
         # the observer is given the torque the amplifier delivered over the period (its
         # measured current): the command itself with the ideal current loop
         self.gamma_prev = applied

@@ -29,9 +29,9 @@ from flexjoint_ros.core.controller import (
 from flexjoint_ros.core.damping import DampingParams
 from flexjoint_ros.core.plant import current_loop_step
 from flexjoint_ros.core.robot import RobotModel
-from flexjoint_ros.core.scenario import load_scenario
 from flexjoint_ros.core.simulation import ClosedLoop, simulate
 from flexjoint_ros.core.trajectory import joint_reference
+from flexjoint_ros.param_files import load_scenario
 
 SCENARIO = load_scenario()
 EXACT = replace(SCENARIO, encoder_case='exact')

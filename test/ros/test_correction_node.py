@@ -23,10 +23,10 @@ import yaml
 from flexjoint_ros.core.controller import CascadeController, gains_from_bandwidths
 from flexjoint_ros.core.correction import PathCorrection
 from flexjoint_ros.core.metrics import tool_errors
-from flexjoint_ros.core.scenario import config_dir
 from flexjoint_ros.core.simulation import simulate
 from flexjoint_ros.core.timebase import ns_to_s
 from flexjoint_ros.core.trajectory import joint_reference
+from flexjoint_ros.param_files import config_dir
 from flexjoint_ros.ros import qos, topics
 from flexjoint_ros.ros.convert import joint_state, stamp_to_ns, wrench
 from flexjoint_ros.tools.analysis import windows_of
