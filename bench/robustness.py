@@ -13,7 +13,9 @@ bit, test_estimator_graph.py) for two estimators on their sensors:
 - ``kalman``: the Kalman filter on the encoder alone (``quantized_fd_speed``: the
   controller's speed by differences too), config/observer.yaml's position-only tuning;
 
-each with no correction and with ``--correction estimated``. Metrics: the tool error
+each with no correction, with ``--correction estimated`` and, ``damped``, with the
+correction and the joint-mode damping from the same estimates (``damping.mode
+estimated``, core/damping.py) on the same wrong model. Metrics: the tool error
 along / across the path, max over the entry and over the steady cut.
 
 Prints the progress on stderr, two markdown tables (steady cut, entry) and the goal
@@ -46,7 +48,9 @@ ERRORS = (-0.2, -0.1, 0.1, 0.2)
 # estimator: (observer.method, the closed loop's measurement case)
 ESTIMATORS = {'hgo': ('hgo', 'quantized_exact_speed'),
               'kalman': ('kalman', 'quantized_fd_speed')}
-MODES = ('none', 'estimated')
+# correction mode: (correction.mode, damping.mode)
+MODES = {'none': ('none', 'none'), 'estimated': ('estimated', 'none'),
+         'damped': ('estimated', 'estimated')}
 WINDOWS = ('steady_cut', 'entry')      # the table's order; correction_table measures both
 STEADY_GOAL_M = 1e-4           # issue 20: at +-10 % in any group, steady cut <= 1e-4 m
 
@@ -59,7 +63,8 @@ def scenario_of(estimator: str, mode: str, group: str, error: float, duration_s=
     assumed = model_error.assumed_robot(base.robot, {group: error} if group else {})
     return replace(base, robot=assumed, observer_robot=assumed, plant_robot=base.robot,
                    observer=replace(base.observer, method=method),
-                   correction=replace(base.correction, mode=mode)).validate()
+                   correction=replace(base.correction, mode=MODES[mode][0]),
+                   damping=replace(base.damping, mode=MODES[mode][1])).validate()
 
 
 def run(key: tuple) -> tuple:
@@ -90,7 +95,7 @@ def cell(row: dict, window: str) -> str:
     return f"{row[window]['along_max_m']:.1e} / {row[window]['across_max_m']:.1e}"
 
 
-def tables(results: dict, groups) -> list:
+def tables(results: dict, groups, modes=tuple(MODES)) -> list:
     """Markdown lines: per window, a row per estimator, correction and group."""
     lines = []
     for window in WINDOWS:
@@ -100,7 +105,7 @@ def tables(results: dict, groups) -> list:
                   '| estimator | correction | group | e = -20 % | -10 % | exact model | +10 % '
                   '| +20 % |', '|---|---|---|---|---|---|---|---|']
         for estimator in ESTIMATORS:
-            for mode in MODES:
+            for mode in modes:
                 exact = results[(estimator, mode, None, 0.0)]
                 for group in groups:
                     cells = [cell(results[(estimator, mode, group, e)], window)
@@ -111,15 +116,15 @@ def tables(results: dict, groups) -> list:
     return lines
 
 
-def goal_lines(results: dict, groups) -> tuple:
+def goal_lines(results: dict, groups, corrected_mode: str = 'estimated') -> tuple:
     """Return (lines, worst corrected steady at +-10 %) of issue 20's robustness goals."""
-    lines = ['', 'Goals (issue 20, for the corrected loop; here without damping):']
+    lines = ['', f'Goals (issue 20, for the corrected loop, {corrected_mode}):']
     worst_10 = 0.0
     for estimator in ESTIMATORS:
         worse, over = [], []
         for group in groups:
             for e in ERRORS:
-                corrected = worst(results[(estimator, 'estimated', group, e)], 'steady_cut')
+                corrected = worst(results[(estimator, corrected_mode, group, e)], 'steady_cut')
                 plain = worst(results[(estimator, 'none', group, e)], 'steady_cut')
                 if abs(e) == 0.2 and corrected > plain:
                     worse.append(f'{group} {100 * e:+.0f} % ({corrected:.1e} > {plain:.1e} m)')
@@ -141,12 +146,18 @@ def main(argv=None) -> int:
     parser.add_argument('--workers', type=int, default=2, help='processes, at most 2')
     parser.add_argument('--groups', default=','.join(model_error.GROUPS),
                         help='model-error groups, comma separated')
+    parser.add_argument('--modes', default=','.join(MODES),
+                        help=f'correction modes, comma separated: {", ".join(MODES)}')
     parser.add_argument('--json', default=None, help='also write the results as JSON')
     args = parser.parse_args(argv)
+    modes = [m for m in args.modes.split(',') if m]
+    for mode in modes:
+        if mode not in MODES:
+            parser.error(f'--modes: {mode!r} is none of {", ".join(MODES)}')
     groups = [g for g in args.groups.split(',') if g]
     model_error.validate({g: 0.0 for g in groups})
-    keys = [(est, mode, None, 0.0, args.duration) for est in ESTIMATORS for mode in MODES]
-    keys += [(est, mode, group, e, args.duration) for est in ESTIMATORS for mode in MODES
+    keys = [(est, mode, None, 0.0, args.duration) for est in ESTIMATORS for mode in modes]
+    keys += [(est, mode, group, e, args.duration) for est in ESTIMATORS for mode in modes
              for group in groups for e in ERRORS]
     results = {}
     started = time.monotonic()
@@ -160,9 +171,14 @@ def main(argv=None) -> int:
                 f"steady {worst(row, 'steady_cut'):.2e} m, entry {worst(row, 'entry'):.2e} m"
             print(f'  [{done:3d}/{len(keys)}] {label:40s} {verdict}  ({seconds:5.1f} s; '
                   f'{time.monotonic() - started:6.0f} s in all)', file=sys.stderr, flush=True)
-    print('\n'.join(tables(results, groups)))
-    lines, worst_10 = goal_lines(results, groups)
-    print('\n'.join(lines))
+    print('\n'.join(tables(results, groups, modes)))
+    worst_10 = float('nan')
+    if 'none' in modes:
+        # the goals compare with the uncorrected loop; the last line is the first corrected
+        # mode's (estimated, else damped)
+        for corrected_mode in [m for m in modes if m != 'none'][::-1]:
+            lines, worst_10 = goal_lines(results, groups, corrected_mode)
+            print('\n'.join(lines))
     if args.json:
         with open(args.json, 'w', encoding='utf-8') as stream:
             json.dump([{'estimator': k[0], 'correction': k[1], 'group': k[2], 'error': k[3],
