@@ -6,7 +6,7 @@ come from (parameter files, a bag's run_info) is the caller's business: the file
 are read one layer up, in ``flexjoint_ros.param_files``.
 """
 
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, field, fields, replace
 import re
 
 from . import validation as check
@@ -138,10 +138,23 @@ class Scenario:
                      self.damping, self.observer, self.observer_robot,
                      self.path, self.workpiece, self.milling, self.fsw):
             part.validate()
+        self.loop_correction.validate()     # a combination that cannot help is refused here
         if self.process_model == 'fsw':
             # a weld the robot cannot hold is refused here, naming the motor limit
             check_holdable(FswModel(self.fsw, self.path), self.plant_robot)
         return self
+
+    @property
+    def loop_correction(self) -> CorrectionParams:
+        """
+        The correction as the loop runs it: with this scenario's estimator and speed source.
+
+        The axis controller cannot see the observer's or the encoder's parameters; the
+        commands pass them (``correction.estimator``, ``correction.speed_source``), and the
+        in-process loop takes them from here. ValueError if the combination is refused.
+        """
+        return replace(self.correction, estimator=self.observer.method,
+                       speed_source=ENCODER_CASES[self.encoder_case][1]).validate()
 
     @property
     def run_duration_s(self) -> float:

@@ -109,15 +109,27 @@ def actuator_scenario(tmp_path, damping: str) -> Path:
     return path
 
 
-@pytest.mark.parametrize('mode, damping', [('estimated', None), ('truth', None),
-                                           ('estimated', 'estimated'), ('truth', 'truth')])
-def test_the_corrected_graph_records_the_core_loop_bit_for_bit(tmp_path, mode, damping):
-    """
-    With the correction on, the observer (or the force model) is on the critical path.
+def test_the_hgo_estimate_on_the_encoder_alone_stops_the_controller_saying_why():
+    """Issue 19, finding 3: refused at start in one line, as the commands refuse it."""
+    result = run_node('axis_controller', node_cli_args(
+        'axis_controller', 'correction.mode:=estimated',
+        'correction.speed_source:=finite_difference'))
+    assert_fatal_line(result, 'hgo on the encoder alone', 'worse than none')
 
-    And with the damping (issue 20) and the real actuator: delay, limit, current loop.
-    """
-    extra = (str(actuator_scenario(tmp_path, damping)),) if damping else ()
+
+@pytest.mark.parametrize('mode, extra, damping, entry_bound_m', [
+    ('estimated', (), None, 1e-4), ('truth', (), None, 1e-4),
+    # issue 19: the Kalman filter's estimate through its own bandwidth (eq. C2, 35 rad/s),
+    # which the runner tells the controller; its entry lags the force (docs/results.md)
+    ('estimated', ('-p', 'method:=kalman'), None, 3e-4),
+    # issue 20: the damping and the real actuator (delay, limit, current loop)
+    ('estimated', (), 'estimated', 1e-4), ('truth', (), 'truth', 1e-4)],
+    ids=['estimated', 'truth', 'kalman', 'damped-estimated', 'damped-truth'])
+def test_the_corrected_graph_records_the_core_loop_bit_for_bit(tmp_path, mode, extra, damping,
+                                                              entry_bound_m):
+    """With the correction on, the observer (or the force model) is on the critical path."""
+    if damping:
+        extra = (str(actuator_scenario(tmp_path, damping)),) + extra
     bag, result = record(tmp_path / 'bag', 0.62, '--correction', mode, *extra)
     history = history_of(bag)
     scenario = scenario_of(bag)
@@ -126,6 +138,10 @@ def test_the_corrected_graph_records_the_core_loop_bit_for_bit(tmp_path, mode, d
         assert scenario.damping.mode == damping and scenario.computation_delay_steps == 1
         assert scenario.current_loop_bandwidth_rad_s > 0.0
         assert scenario.controller.voltage_limit_v == (10.0, 10.0)
+    if '-p' in extra:
+        assert scenario.observer.method == 'kalman'
+        assert run_info(bag)['node_parameters']['axis_controller'][
+            'correction.estimator'] == 'kalman'
     core = simulate(scenario)
     for field in FIELDS:
         assert np.array_equal(getattr(history, field), getattr(core, field)), field
@@ -137,5 +153,5 @@ def test_the_corrected_graph_records_the_core_loop_bit_for_bit(tmp_path, mode, d
     along, across = tool_errors(MODEL, history.state[:, :2], scenario.path, history.t_s)
     entry = windows_of(scenario, history.t_s)['entry']
     m = (history.t_s >= entry[0]) & (history.t_s <= entry[1])
-    assert np.abs(along[m]).max() < 1e-4 and np.abs(across[m]).max() < 1e-4
+    assert np.abs(along[m]).max() < entry_bound_m and np.abs(across[m]).max() < entry_bound_m
     assert f'correction {mode}' in result.stdout
