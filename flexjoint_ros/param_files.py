@@ -17,6 +17,7 @@ import yaml
 
 from .core.controller import ControllerParams
 from .core.correction import CorrectionParams
+from .core.damping import DampingParams
 from .core.excitation import ExcitationParams
 from .core.fsw import FswParams
 from .core.milling import MillingParams, Workpiece
@@ -67,7 +68,7 @@ def read_parameter_file(path) -> dict:
 # The parameter groups that are fields of one core dataclass, in every node that declares
 # them (``declare_dataclass``): a name under such a prefix that is no field is a typo.
 GROUPS = {'robot': RobotParams, 'controller': ControllerParams, 'observer': ObserverParams,
-          'correction': CorrectionParams,
+          'correction': CorrectionParams, 'damping': DampingParams,
           'path': LinePath, 'workpiece': Workpiece, 'milling': MillingParams,
           'fsw': FswParams, 'excitation': ExcitationParams}
 

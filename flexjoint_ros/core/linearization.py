@@ -8,16 +8,20 @@ Two independent ways to the one-step map of small deviations, so each checks the
   the motor line), discretised with the inputs held (zero-order hold, the matrix
   exponential); the cascade of eqs. 37-38 as the controller computes it (backward
   Euler integrators); the correction (C1)-(C2) of core/correction.py, whose force
-  is the true one (mode ``truth``) or none; the process force's sensitivity to the
-  tool position and speed (the cut deepens as the tool moves into the stock), the
-  one part taken from the milling model by central differences. Exact measurements.
+  is the true one (mode ``truth``) or none; the joint-mode damping (D1) of
+  core/damping.py with the true link speed (``truth``) or none; the process
+  force's sensitivity to the tool position and speed (the cut deepens as the tool
+  moves into the stock), the one part taken from the milling model by central
+  differences. Exact measurements.
 - :func:`numerical_loop_matrix`: finite differences of one step of the production
   code itself (the plant's RK4, the controller, the correction filter, the process
   force and, in mode ``estimated``, the observer), state by state.
 
 A deviation state: plant x (8), the controller's integrators (position 2, velocity
 2), the correction's filtered force (2), then the observer's z (8), the previous
-measurement it interpolates from (4) and the torque of the previous step (2).
+measurement it interpolates from (4) and the torque of the previous step (2);
+with the real actuator of issue 20 also the torque pending in the computation delay
+(2) and the current loop's torque (2).
 """
 
 import copy
@@ -226,13 +230,28 @@ def observer_parts(observer) -> tuple:
                  _put_hgo_previous))
 
 
+def _put_delay(loop, v):
+    loop.delay.pending = (v[0], v[1])
+
+
+def _put_current_loop(loop, v):
+    loop.torque_state = (v[0], v[1])
+
+
+ACTUATOR_PARTS = (
+    Part('delay', 2, lambda loop: list(loop.delay.pending), _put_delay),
+    Part('current_loop', 2, lambda loop: list(loop.torque_state), _put_current_loop),
+)
+
+
 def loop_parts(loop: ClosedLoop) -> tuple:
     """
     Return the parts of ``loop``'s deviation state.
 
     In order: plant, integrators, correction
     filter, the estimator's (:func:`observer_parts`), the previous torque, and, with a
-    speed by differences, the encoder's previous position.
+    speed by differences, the encoder's previous position; with a computation delay
+    the torque it holds, with a current loop the amplifier's torque (issue 20).
 
     Other modules extend the loop by adding parts here: the matrix and the checks work on
     whatever the list holds.
@@ -241,6 +260,10 @@ def loop_parts(loop: ClosedLoop) -> tuple:
     if loop.encoder.speed_source == 'finite_difference':
         parts += (Part('encoder', 2, lambda loop: list(loop.encoder._previous),
                        _put_encoder),)
+    if loop.delay.steps:
+        parts += (ACTUATOR_PARTS[0],)
+    if loop.scenario.current_loop_bandwidth_rad_s:
+        parts += (ACTUATOR_PARTS[1],)
     return parts
 
 
@@ -348,7 +371,8 @@ def analytic_loop_matrix(loop: ClosedLoop) -> np.ndarray:
     filter's own Jacobians of its prediction and L its gain; F_hat = J(q_hat)^-T tau_hat).
     Measurements without quantization (its linearisation is the identity: the quantum is
     noise, not dynamics), the speed measured or by backward differences as the encoder
-    has it; linearised about ``loop``'s state at its step k.
+    has it; the damping (D1) none or truth, the ideal actuator (no delay, no current
+    loop, no torque limit reached); linearised about ``loop``'s state at its step k.
     """
     scenario = loop.scenario
     mode = loop.correction.params.mode
@@ -359,6 +383,12 @@ def analytic_loop_matrix(loop: ClosedLoop) -> np.ndarray:
                          'estimated is taken numerically (numerical_loop_matrix)')
     if loop.encoder.quantize_position:
         raise ValueError('the analytic loop has no quantizer: use linearisable(loop)')
+    if scenario.damping.mode == 'estimated':
+        raise ValueError('the analytic loop has no hgo: damping none or truth, got '
+                         f'{scenario.damping.mode!r}')
+    if loop.delay.steps or scenario.current_loop_bandwidth_rad_s:
+        raise ValueError('the analytic loop assumes the ideal actuator (no delay, no '
+                         'current loop): use numerical_loop_matrix')
     # the plant and the process on the true robot, the cascade and the correction on the model
     model, plant_model = loop.model, loop.plant_model
     dt = loop.dt_s
@@ -431,6 +461,10 @@ def analytic_loop_matrix(loop: ClosedLoop) -> np.ndarray:
         # d/dt of K^-1 J(q_ref)^T F_f: the reference moves, and the filter's increment
         rate = (k_inv @ (jt_at(t_s + h) - jt_at(t_s - h)) / (2 * h) @ filt
                 + k_inv @ jt_at(t_s) @ (filt - unit('filter')) / dt)
+    # the damping (D1) in mode truth: the motor reference moves by -K^-1 C (qd - qd_ref)
+    if scenario.damping.mode == 'truth':
+        c = np.array(scenario.damping.link_damping_nms_per_rad) / np.array([model.k1, model.k2])
+        offset = offset - c[:, None] * unit('plant', 2)
     # the cascade, as CascadeController.step computes it (eqs. 37-38)
     e = offset - meas_q                             # q_m,ref - q_m
     e_rate = rate - meas_qd                         # qd_m,ref - qd_m

@@ -11,6 +11,11 @@ k-1 (applied over [t_k-1, t_k)); it is published on observer/joint_states
 on estimated_wrench (force of the robot on the workpiece, tool0 axes). Off the
 lockstep's critical path, it reads with a deep queue and may lag; it never drops
 a sample of the graph, and takes each topic's stamps once, in order, from 0.
+
+With ``current_loop_bandwidth_rad_s`` > 0 (issue 20; set under ``/**`` so that the
+plant reads the same) it integrates with the torque the amplifier delivered over
+[t_k-1, t_k), the drive's measured current, through the plant's own current-loop
+model (core.plant.current_loop_step), not the command.
 """
 
 from collections import deque
@@ -23,10 +28,18 @@ import yaml
 from ..core.bounds import check_integrable
 from ..core.kalman import make_observer
 from ..core.observer import estimate_is_finite, NonFiniteEstimateError, ObserverParams
+from ..core.plant import current_loop_step
 from ..core.robot import joint_torque, RobotModel
+from ..core.timebase import ns_to_s
 from ..ros import qos, topics
 from ..ros.param_log import ParameterChangeLog
-from ..ros.parameters import build, declare_dataclass, ParameterError, RuntimeUpdates
+from ..ros.parameters import (
+    build,
+    declare_dataclass,
+    declare_scenario_field,
+    ParameterError,
+    RuntimeUpdates,
+)
 from ..ros.spin import exit_with
 from .base import GraphNode
 
@@ -46,6 +59,12 @@ class ObserverNode(GraphNode):
                        declare_dataclass(self, 'observer', ObserverParams()))
         self.check_integrable(params)
         self.core = make_observer(params, self.model)
+        self.current_loop_rad_s = float(declare_scenario_field(
+            self, 'current_loop_bandwidth_rad_s', 'current_loop_bandwidth_rad_s'))
+        if not self.current_loop_rad_s >= 0.0:
+            raise ParameterError("parameter 'current_loop_bandwidth_rad_s': must be >= 0, "
+                                 f'got {self.current_loop_rad_s}')
+        self.torque_state = (0.0, 0.0)   # the amplifier's torque at the last stamp, N m
         # a new tuning takes effect at the next estimate (apply_tuning): next_stamp_ns
         self.param_log = ParameterChangeLog(self, lambda: self.next_stamp_ns)
         # a method change (or one adding the ekf/kalman force-rate states) is refused at
@@ -121,8 +140,11 @@ class ObserverNode(GraphNode):
                     # first sample: the robot at rest, joints unloaded (docs/interfaces.md)
                     self.core.reset(q_m, qd_m)
                 elif self.torques:
-                    # the torque stamped t_k-1, applied over [t_k-1, t_k)
-                    self.core.step(q_m, qd_m, self.torques.popleft(), self.dt_s)
+                    # the torque stamped t_k-1, applied over [t_k-1, t_k) (as delivered)
+                    self.torque_state, torque = current_loop_step(
+                        self.current_loop_rad_s, self.torque_state, self.torques.popleft(),
+                        self.dt_s)
+                    self.core.step(q_m, qd_m, torque, self.dt_s)
                 else:
                     return
                 estimate = self.core.estimate()
@@ -138,7 +160,7 @@ class ObserverNode(GraphNode):
     def _diverged(self, stamp_ns: int) -> None:
         """End the run: a non-finite estimate, named with its estimator and step."""
         error = NonFiniteEstimateError(self.core.params.method, stamp_ns // self.dt_ns,
-                                  stamp_ns * 1e-9)
+                                  ns_to_s(stamp_ns))
         reason = f'{self.NODE_NAME}: {error}'
         self.get_logger().error(reason)
         self.state_pub.publish(String(data=yaml.safe_dump({'state': 'failed',

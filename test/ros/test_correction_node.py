@@ -7,6 +7,8 @@ equal to the core loop bit for bit, and run_info marking the truth bound.
 """
 
 from dataclasses import replace
+import math
+from pathlib import Path
 
 from conftest import node_cli_args, spin_for, spin_until
 from geometry_msgs.msg import WrenchStamped
@@ -16,6 +18,7 @@ from rclpy.parameter import Parameter
 from run_helpers import record
 from test_node_parameter_errors import assert_fatal_line, run_node
 from test_nodes import _controller_io, DT_NS, DT_S, MODEL, NAMES, SCENARIO
+import yaml
 
 from flexjoint_ros.core.controller import CascadeController, gains_from_bandwidths
 from flexjoint_ros.core.correction import PathCorrection
@@ -23,6 +26,7 @@ from flexjoint_ros.core.metrics import tool_errors
 from flexjoint_ros.core.simulation import simulate
 from flexjoint_ros.core.timebase import ns_to_s
 from flexjoint_ros.core.trajectory import joint_reference
+from flexjoint_ros.param_files import config_dir
 from flexjoint_ros.ros import qos, topics
 from flexjoint_ros.ros.convert import joint_state, stamp_to_ns, wrench
 from flexjoint_ros.tools.analysis import windows_of
@@ -79,10 +83,30 @@ def test_a_bad_correction_at_runtime_is_refused_and_a_good_one_taken(
 @pytest.mark.parametrize('override, words', [
     ('correction.mode:=estimate', ("'correction'", 'mode')),
     ('correction.blend_s:=0.0', ("'correction'", 'blend_s')),
+    ('damping.mode:=observer', ("'damping'", 'mode')),
+    ('damping.link_damping_nms_per_rad:=[150.0]', ("'damping'", 'link_damping_nms_per_rad')),
+    ('computation_delay_steps:=2', ('computation_delay_steps', 'Max: 1')),
 ])
 def test_a_bad_correction_stops_the_controller_naming_it(override, words):
     result = run_node('axis_controller', node_cli_args('axis_controller', override))
     assert_fatal_line(result, *words)
+
+
+def actuator_scenario(tmp_path, damping: str) -> Path:
+    """
+    Write the paper's scenario with the damping ``damping`` and the real actuator (issue 20).
+
+    Delay 1, a 10 V amplifier and a 2 kHz current loop (under ``/**``: the plant and
+    the observer both read it).
+    """
+    doc = yaml.safe_load((config_dir() / 'scenario_paper.yaml').read_text(encoding='utf-8'))
+    doc['/**']['ros__parameters']['current_loop_bandwidth_rad_s'] = 2.0 * math.pi * 2000.0
+    doc['/**/axis_controller'] = {'ros__parameters': {
+        'damping': {'mode': damping}, 'computation_delay_steps': 1,
+        'controller': {'voltage_limit_v': [10.0, 10.0]}}}
+    path = tmp_path / 'scenario_actuator.yaml'
+    path.write_text(yaml.safe_dump(doc), encoding='utf-8')
+    return path
 
 
 def test_the_hgo_estimate_on_the_encoder_alone_stops_the_controller_saying_why():
@@ -94,19 +118,28 @@ def test_the_hgo_estimate_on_the_encoder_alone_stops_the_controller_saying_why()
 
 
 @pytest.mark.graph
-@pytest.mark.parametrize('mode, extra, entry_bound_m', [
-    ('estimated', (), 1e-4), ('truth', (), 1e-4),
+@pytest.mark.parametrize('mode, extra, damping, entry_bound_m', [
+    ('estimated', (), None, 1e-4), ('truth', (), None, 1e-4),
     # issue 19: the Kalman filter's estimate through its own bandwidth (eq. C2, 35 rad/s),
     # which the runner tells the controller; its entry lags the force (docs/results.md)
-    ('estimated', ('-p', 'method:=kalman'), 3e-4)], ids=['estimated', 'truth', 'kalman'])
-def test_the_corrected_graph_records_the_core_loop_bit_for_bit(tmp_path, mode, extra,
+    ('estimated', ('-p', 'method:=kalman'), None, 3e-4),
+    # issue 20: the damping and the real actuator (delay, limit, current loop)
+    ('estimated', (), 'estimated', 1e-4), ('truth', (), 'truth', 1e-4)],
+    ids=['estimated', 'truth', 'kalman', 'damped-estimated', 'damped-truth'])
+def test_the_corrected_graph_records_the_core_loop_bit_for_bit(tmp_path, mode, extra, damping,
                                                               entry_bound_m):
     """With the correction on, the observer (or the force model) is on the critical path."""
+    if damping:
+        extra = (str(actuator_scenario(tmp_path, damping)),) + extra
     bag, result = record(tmp_path / 'bag', 0.62, '--correction', mode, *extra)
     history = history_of(bag)
     scenario = scenario_of(bag)
     assert scenario.correction.mode == mode
-    if extra:
+    if damping:
+        assert scenario.damping.mode == damping and scenario.computation_delay_steps == 1
+        assert scenario.current_loop_bandwidth_rad_s > 0.0
+        assert scenario.controller.voltage_limit_v == (10.0, 10.0)
+    if '-p' in extra:
         assert scenario.observer.method == 'kalman'
         assert run_info(bag)['node_parameters']['axis_controller'][
             'correction.estimator'] == 'kalman'
