@@ -149,9 +149,13 @@ def _broken_copies(recorded_bag, tmp_path):
     shutil.copytree(recorded_bag, corrupt)
     mcap = next(corrupt.glob('*.mcap'))
     data = bytearray(mcap.read_bytes())
-    # A quarter of the first (zstd) chunk, which holds every topic: every command meets the
-    # damage (its CRC or its decompression fails).
-    chunk = sorted(IndexedMcap(mcap).summary.chunk_indexes,
+    # A quarter of the first (zstd) chunk of the run's steps, which holds every per-step
+    # topic: every command meets the damage (its CRC or its decompression fails). Not the
+    # file's first chunk: the recorder's periodic flush may close one before step 0, with
+    # the run description only (its size depends on the machine's load).
+    summary = IndexedMcap(mcap).summary
+    steps = next(c.id for c in summary.channels.values() if c.topic == '/plant/joint_states')
+    chunk = sorted((c for c in summary.chunk_indexes if steps in c.message_index_offsets),
                    key=lambda c: c.chunk_start_offset)[0]
     assert chunk.chunk_length > 4096
     middle = chunk.chunk_start_offset + chunk.chunk_length // 2
