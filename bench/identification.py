@@ -41,8 +41,8 @@ import numpy as np  # noqa: E402
 from flexjoint_ros.core import identification as ident  # noqa: E402
 from flexjoint_ros.core.metrics import tool_errors  # noqa: E402
 from flexjoint_ros.core.robot import RobotModel, RobotParams  # noqa: E402
-from flexjoint_ros.core.scenario import config_dir, load_scenario  # noqa: E402
 from flexjoint_ros.core.simulation import simulate  # noqa: E402
+from flexjoint_ros.param_files import config_dir, load_scenario  # noqa: E402
 from flexjoint_ros.tools.analysis import windows_of  # noqa: E402
 
 # factors on (K1, K2, Jm1, Jm2, fm1, fm2, fq1, fq2) of Table 1, default_rng(21).uniform(0.7, 1.3)

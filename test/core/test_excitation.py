@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from flexjoint_ros.core.excitation import Excitation, ExcitationParams, line_harmonics
-from flexjoint_ros.core.scenario import load_scenario
+from flexjoint_ros.param_files import load_scenario
 
 PARAMS = ExcitationParams(enabled=True)
 

@@ -17,8 +17,8 @@ from run_helpers import record
 
 from flexjoint_ros.core.identification import PARAMETERS
 from flexjoint_ros.core.robot import RobotParams
-from flexjoint_ros.core.robot_file import robot_over
 from flexjoint_ros.core.simulation import simulate
+from flexjoint_ros.robot_file import robot_over
 from flexjoint_ros.tools.bagdata import history_of, scenario_of
 
 DURATION_S = 0.42
