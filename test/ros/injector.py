@@ -196,6 +196,10 @@ def join_run_domain(domain_id: int) -> dict:
 
 
 def restore_environment(saved: dict) -> None:
+    """Undo :func:`join_run_domain`; remove its profile file (read once, at rclpy.init)."""
+    profile = os.environ.get('FASTRTPS_DEFAULT_PROFILES_FILE', '')
+    if Path(profile).name.startswith('flexjoint_injector_'):
+        Path(profile).unlink(missing_ok=True)
     os.environ.clear()
     os.environ.update(saved)
 
