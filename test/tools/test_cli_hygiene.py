@@ -121,9 +121,13 @@ def test_an_existing_out_is_refused_before_any_work(command, module, function, s
     assert (out / 'keep.txt').read_text() == 'mine'
 
 
-def test_the_default_report_directory_is_refreshed(short_run, tmp_path, capsys):
+def test_the_default_report_directory_is_refreshed(short_run, tmp_path, capsys, monkeypatch):
     bag = tmp_path / 'bag'          # the default --out is inside the bag: not the shared one
     shutil.copytree(short_run[0], bag)
+    # the question is the directory, not the figures (test_report_and_replay checks those):
+    # two reports' figures were most of this test's time
+    from flexjoint_ros.tools import report
+    monkeypatch.setattr(report, 'write_figures', lambda *args, **kwargs: [])
     assert flexjoint_cli.main(['report', str(bag)]) == 0
     summary = bag / 'report' / 'summary.md'
     summary.write_text('stale')

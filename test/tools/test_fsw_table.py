@@ -103,6 +103,7 @@ def test_the_weld_tool_path_zooms_on_the_seam_and_names_the_poses_apart():
     assert any(lab.startswith('sheets') for lab in labels)
 
 
+@pytest.mark.slow       # a weld loop simulated and every figure drawn: the slowest of test-fast
 def test_the_weld_figures_name_their_shading_and_compare_cases_on_one_symlog_scale(
         tmp_path, kept_figures):
     from flexjoint_ros.core.scenario import load_scenario

@@ -14,7 +14,6 @@ from flexjoint_ros.bag._mcap import IndexedMcap
 from flexjoint_ros.tools.bagdata import history_of
 from flexjoint_ros.tools.plots import FIGURES
 from flexjoint_ros.tools.replay import parse_assignments, replay, ReplayError
-from flexjoint_ros.tools.report import write_report
 
 
 def cli(*args, timeout=120):
@@ -23,13 +22,27 @@ def cli(*args, timeout=120):
                           env=dict(os.environ, MPLBACKEND='Agg'))
 
 
-def test_report_writes_every_listed_figure(recorded_bag, tmp_path):
-    result = write_report(recorded_bag, tmp_path / 'report')
+@pytest.fixture(scope='module')
+def cli_report(recorded_bag, tmp_path_factory):
+    """
+    Run ``flexjoint report BAG --out DIR --json`` once; return (DIR, its JSON, its stderr).
+
+    A report of the 0.7 s bag is three observer passes and every figure: the two tests
+    that read its files and its progress lines share one.
+    """
+    out = tmp_path_factory.mktemp('cli_report') / 'report'
+    result = cli('report', recorded_bag, '--out', out, '--json')
+    assert result.returncode == 0, result.stderr[-3000:]
+    return out, json.loads(result.stdout), result.stderr
+
+
+def test_report_writes_every_listed_figure(cli_report):
+    out, result, _ = cli_report
     for name in FIGURES:
-        path = tmp_path / 'report' / name
+        path = out / name
         assert path.stat().st_size > 10_000, name
         assert path.read_bytes()[:8] == b'\x89PNG\r\n\x1a\n'
-    summary = (tmp_path / 'report' / 'summary.md').read_text()
+    summary = (out / 'summary.md').read_text()
     assert 'paper' in summary and '| exact |' in summary
     assert set(result['table']['cases']) == {'exact', 'quantized_exact_speed',
                                              'quantized_fd_speed'}
@@ -226,10 +239,9 @@ def test_the_report_of_a_replayed_bag_names_the_tuning_of_every_row(recorded_bag
                if line.startswith('| exact |'))
 
 
-def test_the_report_says_what_it_is_doing_on_stderr(recorded_bag, tmp_path):
-    result = cli('report', recorded_bag, '--out', tmp_path / 'report')
-    assert result.returncode == 0, result.stderr[-3000:]
-    lines = [line for line in result.stderr.splitlines() if line.startswith('report: ')]
+def test_the_report_says_what_it_is_doing_on_stderr(recorded_bag, cli_report):
+    stderr = cli_report[2]
+    lines = [line for line in stderr.splitlines() if line.startswith('report: ')]
     text = '\n'.join(lines)
     assert lines[0].startswith(f'report: reading {recorded_bag}')
     assert 'recorded estimates of quantized_exact_speed' in text
