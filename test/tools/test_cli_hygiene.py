@@ -127,7 +127,11 @@ def test_the_default_report_directory_is_refreshed(short_run, tmp_path, capsys, 
     # the question is the directory, not the figures (test_report_and_replay checks those):
     # two reports' figures were most of this test's time
     from flexjoint_ros.tools import report
-    monkeypatch.setattr(report, 'write_figures', lambda *args, **kwargs: [])
+
+    def no_figures(history, scenario, estimates, windows, out_dir, **kwargs):
+        Path(out_dir).mkdir(parents=True, exist_ok=True)     # what write_figures does first
+        return []
+    monkeypatch.setattr(report, 'write_figures', no_figures)
     assert flexjoint_cli.main(['report', str(bag)]) == 0
     summary = bag / 'report' / 'summary.md'
     summary.write_text('stale')
