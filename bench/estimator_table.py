@@ -1,5 +1,5 @@
 """
-Issue 10's goal table: the paper's observer and the Kalman filters on the paper's scenario.
+The estimator goal table: the paper's observer and the Kalman filters on the paper's scenario.
 
 The core loop (bit for bit the node graph's bag, test/ros/test_graph.py) runs the
 whole paper pass once with the paper's measurements (12-bit position, measured

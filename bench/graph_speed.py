@@ -14,8 +14,8 @@ In one run (the machine is shared and noisy: only ratios measured together mean 
 4. with ``--full``: the whole default scenario (``flexjoint run --no-report``), wall time
    of the command.
 
-A ring whose plant resends one step STALL_RESENDS times has stalled for good (seen with
-Fast DDS shared memory under load): the stall is counted and reported, and the ring's rate
+A ring whose plant resends one step STALL_RESENDS times has stalled for good (Fast DDS
+shared memory under load could do that): the stall is counted and reported, and the ring's rate
 up to it (the plant reports every 1000th step) is used if it got a quarter of the steps,
 else the ring is run again (at most RING_TRIES times). A graph run that fails is reported
 and run again once.
@@ -280,7 +280,7 @@ def run_graph(steps, work: Path, single: bool = False, tag: str = 'graph',
            '--no-report']
     if steps:
         cmd += ['--duration', f'{(steps - 1) * PERIOD_S:.6f}']
-    # a run whose recorder never hears 'finished' would wait for ever (seen once)
+    # a run whose recorder never hears 'finished' would wait for ever: bounded
     cmd += ['--timeout', f'{120 + (steps or FULL_STEPS) / 100:.0f}']
     if single:
         cmd.append('--single-process')

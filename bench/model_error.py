@@ -1,5 +1,5 @@
 """
-Robustness to model error (issue 10): observer errors when its robot model is wrong.
+Robustness to model error: observer errors when its robot model is wrong.
 
 The paper's full milling pass through the in-process core loop (equal to the
 graph's bag bit for bit), or a recorded bag (``--bag``); then observer passes
@@ -52,8 +52,8 @@ MEASURED_SPEED = ('exact', 'quantized_exact_speed')
 # the encoder-only hgo diverges (2.6e4 N nominal, docs/results.md): above this, "diverged"
 DIVERGED_N = 1e3
 WINDOW = 'steady_cut'
-# The observer's methods: the core's registry once there is one (issue 10's second
-# estimator adds ``observer.method``), else the paper's observer alone.
+# The observer's methods: the core's registry (``observer.method``), else the paper's
+# observer alone.
 REGISTRY = tuple(getattr(observer, 'METHODS', ('hgo',)))
 
 

@@ -1,5 +1,5 @@
 """
-Benchmark: minutes of lockstep running with the injector publishing into it (issue 8, soak).
+Benchmark: minutes of lockstep running with the injector publishing into it.
 
 Usage: ``bench/soak.py [--minutes M] [--rate-hz R] [--steps-per-s S] [--keep]``.
 

@@ -1,5 +1,5 @@
 """
-Benchmark: how often the far part of a split graph fails to see the run end (issue 11).
+Benchmark: how often the far part of a split graph fails to see the run end.
 
 Usage: ``bench/split_discovery.py [RUNS] [FAR_WAIT_S] [--peers]`` (default 10 runs,
 20 s), as root (network namespaces); ``--peers``: each side gets ``--peer`` with the

@@ -1,5 +1,5 @@
 """
-The README's live-replay recipe, run from the README's own text (issue 11).
+The README's live-replay recipe, run from the README's own text.
 
 The fenced ``sh`` block after the ``live-replay recipe`` marker is run by bash
 in a scratch directory holding ``.venv`` (this interpreter's environment) and

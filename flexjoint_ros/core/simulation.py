@@ -1,7 +1,7 @@
 """
 The in-process closed loop: the reference the node graph must match sample for sample.
 
-Per control step k, exactly as the graph does it (DESIGN, Time):
+Per control step k, exactly as the graph does it (docs/interfaces.md, Time and lockstep):
 1. the plant's state x_k at t_k = k dt is the truth of step k;
 2. the encoder measures x_k;
 3. the observer integrates from t_k-1 to t_k with the torque of step k-1 and

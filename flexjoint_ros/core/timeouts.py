@@ -10,11 +10,11 @@ from dataclasses import dataclass, fields
 from . import validation as check
 
 # name: (minimum, maximum), s. Every one must be finite and positive. The minima keep
-# the watchdog (every 20 ms) meaningful: a resend replaces two writers, which need tens
-# of ms to match again, so resending faster only re-creates writers before they are used;
-# a reply or start timeout below 0.1 s fails a healthy graph on a busy machine. The
-# maxima: an hour of steady-clock wait is beyond any run; resending more seldom than once
-# a minute is no protection against a lost message.
+# the watchdog (every 20 ms) meaningful: a resend publishes the step again through the
+# same writers, so resending faster than a loaded graph replies only queues repeats
+# behind the step it waits for; a reply or start timeout below 0.1 s fails a healthy
+# graph on a busy machine. The maxima: an hour of steady-clock wait is beyond any run;
+# resending more seldom than once a minute is no protection against a lost message.
 BOUNDS = {
     'reply_timeout_s': (0.1, 3600.0),
     'start_timeout_s': (0.1, 3600.0),

@@ -1,5 +1,5 @@
 """
-The observer-based tool-path correction (issue 9): stability, what it leaves, bumpless switching.
+The observer-based tool-path correction: stability, what it leaves, bumpless switching.
 
 Independent checks: the derived linearisation against finite differences of the
 production loop; the frozen-time eigenvalues along the path (entry, cut, exit);

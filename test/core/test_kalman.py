@@ -10,7 +10,7 @@ Kalman filters of core/kalman.py against things computed without them.
   the steady-state gain;
 - a constant tool force held against the motors is estimated;
 - the encoder-only goal on the paper's path shortened to entry and 0.1 s of steady cut,
-  with the thresholds of docs/results.md (issue 10's goals, met there).
+  with the thresholds of docs/results.md (the goals, met there).
 """
 
 from dataclasses import replace
@@ -182,7 +182,7 @@ def short_run():
 
 
 def test_encoder_only_goal_on_the_shortened_paper_scenario(short_run):
-    """Quantized position, speed by differences: issue 10's goals, measured in results.md."""
+    """Quantized position, speed by differences: the goals, measured in results.md."""
     scenario, history = short_run
     q_meas, qd_meas = measure(history, scenario, 'quantized_fd_speed')
     params = ObserverParams(method='kalman')

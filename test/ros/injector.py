@@ -1,5 +1,5 @@
 """
-A hostile publisher in a live graph run: the injector of issue 8's property test and soak.
+A hostile publisher in a live graph run: the injector of the lockstep property test and soak.
 
 The injector is one rclpy node in the caller's process, in the run's DDS domain with the
 graph's transport (:func:`join_run_domain`). It publishes foreign messages on every

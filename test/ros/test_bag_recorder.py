@@ -323,7 +323,7 @@ def _summary(bag: Path) -> dict:
 
 
 def test_foreign_messages_neither_enter_the_bag_nor_erase_real_samples(graph):
-    """Garbage and wrong stamps on a recorded topic are counted, not recorded (issue 8)."""
+    """Garbage and wrong stamps on a recorded topic are counted, not recorded."""
     recorder, plant = graph()
     plant.publish_steps(100)
     bad = {

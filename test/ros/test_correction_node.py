@@ -1,5 +1,5 @@
 """
-The tool-path correction in the axis controller node and through the graph (issue 9).
+The tool-path correction in the axis controller node and through the graph.
 
 The node against the core's correction and cascade, fed by a probe; a bad mode
 refused by name at start and at runtime; the graph's bag with the correction on

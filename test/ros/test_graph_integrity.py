@@ -1,5 +1,5 @@
 """
-The recorded run under bad input and resends equals the core loop (issue 8, findings 1-3).
+The recorded run under bad input and resends equals the core loop, bit for bit.
 
 Each test runs ``flexjoint run`` as a user would and compares every per-step
 topic of the bag with the in-process core loop, bit for bit.
@@ -58,7 +58,7 @@ def assert_equals_core(bag: Path) -> dict:
 
 
 def test_forced_resends_leave_the_bag_complete_and_equal_to_the_core(tmp_path):
-    """Every 7th step published twice, as a resend does (finding 3: a resend cost samples)."""
+    """Every 7th step published twice, as a resend does: no sample lost, none changed."""
     scenario = tmp_path / 'scenario.yaml'
     text = (REPO / 'config' / 'scenario_paper.yaml').read_text()
     scenario.write_text(text + '\nplant_simulator:\n  ros__parameters:\n'

@@ -1,5 +1,5 @@
 """
-The test that guards the lockstep (issue 8): foreign traffic changes nothing but counters.
+The test that guards the lockstep: foreign traffic changes nothing but counters.
 
 A property-based injector (``injector.py``, hypothesis) publishes into a live
 ``flexjoint run`` on every input topic of the graph (the seven per-step topics and
@@ -18,8 +18,8 @@ stamp of a step at least 2000 steps behind the latest one it has seen (``past``,
 ``repeat``: the clean run's bytes of that step and topic, a byte-identical stale
 repeat). Not "a step seen 0.2 s ago": a
 reliable reader repairing a lost sample of a graph writer delivers nothing newer from
-that writer meanwhile, so the recorder can be that far behind on one topic (seen: a
-stale stamp counted as ``future``), and a stale stamp could then be the one it expects.
+that writer meanwhile, so the recorder can be that far behind on one topic, and a
+stale stamp could then be the one it expects.
 Malformed messages take the stamp the plant is at or the next one: the
 stamps the lockstep readers are waiting for.
 

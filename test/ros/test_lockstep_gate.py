@@ -1,5 +1,5 @@
 """
-Only the step a reader expects reaches the physics (issue 8, finding 1).
+Only the step a reader expects reaches the physics.
 
 The gate alone (a property: whatever else arrives, the accepted stream is the
 graph's), then each lockstep reader fed well-formed messages with wrong stamps
@@ -109,7 +109,7 @@ def wrong_stamps(k: int) -> list:
 
 
 def test_process_force_answers_only_the_expected_step(make_node, probe, executor):
-    """It used to answer any stamp: a foreign state stamped t_k+7 got a wrench t_k+7."""
+    """A foreign state stamped t_k+7 gets no wrench: only the expected step is answered."""
     node = make_node(ProcessForceNode, 'expected_subscribers:=[process_force/wrench=1]')
     states = probe.publisher(JointState, topics.PLANT_JOINT_STATES)
     wrenches = probe.inbox(WrenchStamped, topics.PROCESS_WRENCH)
@@ -135,7 +135,7 @@ def test_process_force_answers_only_the_expected_step(make_node, probe, executor
 
 def test_encoder_is_not_locked_by_a_future_stamp_before_the_first_step(
         make_node, probe, executor):
-    """A first message stamped 100 s used to become the encoder's start: all else dropped."""
+    """A first message stamped 100 s is not the encoder's start: step 0 still is."""
     make_node(EncoderQuantizerNode, 'expected_subscribers:=[motor_encoder/joint_states=1]',
               'speed_source:=finite_difference')
     states = probe.publisher(JointState, topics.PLANT_MOTOR_STATES)
@@ -183,7 +183,7 @@ def test_controller_integrators_advance_only_on_the_expected_step(make_node, pro
 
 
 def test_observer_starts_at_stamp_0_whatever_arrives_first(make_node, probe, executor):
-    """A future-stamped measurement first used to lock the observer onto that stamp."""
+    """A future-stamped measurement that arrives first does not lock the observer onto it."""
     node = make_node(ObserverNode, 'expected_subscribers:=[observer/joint_states=1, '
                      'estimated_wrench=1]')
     measurements = probe.publisher(JointState, topics.ENCODER_JOINT_STATES)
@@ -211,7 +211,7 @@ def test_observer_starts_at_stamp_0_whatever_arrives_first(make_node, probe, exe
 
 @pytest.mark.parametrize('flood', [300])
 def test_diagnostics_stay_bounded_under_a_flood(make_node, probe, executor, flood):
-    """Keys by topic and category: a flood of distinct bad stamps adds no key (finding 5)."""
+    """Keys by topic and category: a flood of distinct bad stamps adds no key."""
     node = make_node(ProcessForceNode, 'expected_subscribers:=[process_force/wrench=1]')
     states = probe.publisher(JointState, topics.PLANT_JOINT_STATES)
     diagnostics = probe.inbox(DiagnosticArray, topics.DIAGNOSTICS, 10)

@@ -1,5 +1,5 @@
 """
-Two robots on one DDS domain (issue 11): ``flexjoint run --namespace`` keeps them apart.
+Two robots on one DDS domain: ``flexjoint run --namespace`` keeps them apart.
 
 ``/robot1`` runs the paper's path, ``/robot2`` the same path started 30 mm further in
 -x, so that every one of its messages differs from robot 1's from step 0 on, and a

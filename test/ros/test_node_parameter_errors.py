@@ -47,7 +47,7 @@ def assert_fatal_line(result, *words):
         assert word in lines[0], lines[0]
 
 
-# -- unreadable parameter files (finding 9) ------------------------------------------------
+# -- unreadable parameter files ------------------------------------------------------------
 
 BROKEN_FILES = {
     'missing': None,
@@ -67,7 +67,7 @@ def test_an_unreadable_params_file_is_one_fatal_line(tmp_path, node_name, case):
     assert_fatal_line(run_node(node_name, args), str(path))
 
 
-# -- unknown parameter names (finding 6) -----------------------------------------------------
+# -- unknown parameter names ---------------------------------------------------------------
 
 def params_file(tmp_path, name: str, text: str):
     path = tmp_path / name
@@ -119,7 +119,7 @@ def test_the_recorder_refuses_an_unknown_name_before_it_creates_the_bag(tmp_path
     assert not bag.exists()
 
 
-# -- friction stir welding (issue 12) ------------------------------------------------------
+# -- friction stir welding -----------------------------------------------------------------
 
 def fsw_args(*overrides: str) -> list:
     """process_force with robot.yaml and config/scenario_fsw.yaml, then ``-p`` overrides."""

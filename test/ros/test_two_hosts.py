@@ -1,5 +1,5 @@
 """
-A cell controller on another host (issue 11): two network namespaces, one veth pair.
+A cell controller on another host: two network namespaces, one veth pair.
 
 The graph runs in namespace A (127.0.100.1); a plain rclpy subscriber of
 ``/estimated_wrench`` with a ROS install's default middleware settings runs in

@@ -1,10 +1,10 @@
 """
 ``flexjoint run`` refuses a bad parameter set before any process starts (exit 2, one line).
 
-Values that only a node rejects used to start all six processes, end with
-exit status 1, and leave an empty bag directory that blocked re-running the
-same command. The run now builds every node in-process first (a dry run);
-a node that still refuses at start ends the run with 2 and its empty bag removed.
+Values that only a node rejects must not start six processes, end with exit
+status 1 and leave an empty bag directory that blocks re-running the same
+command: the run builds every node in-process first (a dry run), and a node
+that still refuses at start ends the run with 2 and its empty bag removed.
 """
 
 import os

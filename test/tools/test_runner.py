@@ -61,7 +61,7 @@ def test_a_run_ends_when_the_recorder_has_finished():
 
 
 def test_a_failed_run_names_what_its_bag_lacks(tmp_path):
-    """The recorder's run summary is read back into the run's error (issue 8, finding 4)."""
+    """The recorder's run summary is read back into the run's error."""
     from flexjoint_ros.bag import BagWriter
     summary = {'ended': 'finished', 'steps': 8001, 'complete': False,
                'missing': {'/plant/motor_states': {'recorded': 3752, 'expected': 8001}},

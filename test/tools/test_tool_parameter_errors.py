@@ -39,7 +39,7 @@ def scenario_copy(tmp_path: Path, old: str, new: str) -> Path:
     return path
 
 
-# -- YAML syntax errors (finding 9) -------------------------------------------------------
+# -- YAML syntax errors -------------------------------------------------------------------
 
 @pytest.mark.parametrize('command', [['paper-table', '--duration', '0.01'],
                                      ['run', '--duration', '0.01', '--no-report']])
@@ -65,7 +65,7 @@ def test_a_stray_word_taken_as_the_scenario_is_named_as_one(tmp_path):
     assert not (tmp_path / 'bag').exists()
 
 
-# -- unknown parameter names (finding 6) -----------------------------------------------------
+# -- unknown parameter names ---------------------------------------------------------------
 
 def test_paper_table_refuses_an_unknown_name_in_the_scenario(tmp_path):
     scenario = scenario_copy(tmp_path, 'teeth: 4', 'tooth: 4')
@@ -82,7 +82,7 @@ def test_replay_refuses_an_unknown_name_in_its_params_file(tmp_path):
     assert_one_line(result, "'observer.aa'", str(tuning))
 
 
-# -- the observer's method and its parameters (issue 10) ------------------------------------
+# -- the observer's method and its parameters -----------------------------------------------
 
 @pytest.mark.parametrize('command', ['paper-table', 'run'])
 @pytest.mark.parametrize('assignment, words', [
