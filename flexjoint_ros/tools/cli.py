@@ -280,6 +280,10 @@ def cmd_play(args) -> int:
 
 def cmd_identify(args) -> int:
     """Identify K, J_m, f_m, f_q per axis from an identification bag; write a robot file."""
+    if 'scipy.linalg' not in sys.modules:
+        # before scipy's BLAS loads: the fit's 10x10 expm calls take 24 us on one thread and
+        # 6-30 ms when its thread pool fights other processes for 2 cores (decisions.md)
+        os.environ.setdefault('OPENBLAS_NUM_THREADS', '1')
     from .identify import format_result, identify_bag, robot_file_text
 
     started = time.monotonic()
