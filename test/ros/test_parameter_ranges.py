@@ -25,6 +25,7 @@ from rclpy.context import Context
 
 from flexjoint_ros.core.controller import ControllerParams
 from flexjoint_ros.core.correction import CorrectionParams
+from flexjoint_ros.core.excitation import ExcitationParams
 from flexjoint_ros.core.fsw import FswParams
 from flexjoint_ros.core.milling import MillingParams, Workpiece
 from flexjoint_ros.core.node_settings import check_setting, NodeSettings
@@ -37,7 +38,8 @@ from flexjoint_ros.ros.parameters import ParameterError
 
 GROUPS = {'robot': RobotParams, 'observer': ObserverParams, 'controller': ControllerParams,
           'correction': CorrectionParams, 'path': LinePath, 'milling': MillingParams,
-          'workpiece': Workpiece, 'fsw': FswParams, '': PlantTimeouts}
+          'workpiece': Workpiece, 'fsw': FswParams, 'excitation': ExcitationParams,
+          '': PlantTimeouts}
 NUMERIC = {ParameterType.PARAMETER_DOUBLE, ParameterType.PARAMETER_INTEGER,
            ParameterType.PARAMETER_DOUBLE_ARRAY, ParameterType.PARAMETER_INTEGER_ARRAY}
 INT64 = (-2 ** 63, 2 ** 63 - 1)
