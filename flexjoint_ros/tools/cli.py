@@ -31,16 +31,25 @@ def robot_files(args) -> tuple:
     A file with an unknown key or a bad value raises ValueError in one line naming the
     key and the file (exit status 2), before any work.
     """
-    from ..core.robot_file import check_robot_files
+    from ..robot_file import check_robot_files
     robots = (getattr(args, 'model', None), getattr(args, 'true_robot', None))
     check_robot_files(*robots)
     return robots
 
 
+def _model_changes(args) -> dict:
+    """Return ``--model``'s robot.* values (checked): replay's and sweep's one model user."""
+    if not args.model:
+        return {}
+    from ..robot_file import robot_file_values
+    robot_files(args)
+    return robot_file_values(args.model)
+
+
 def cmd_paper_table(args) -> int:
     """Simulate in process and print the paper table (and plots with --plots)."""
-    from ..core.scenario import load_scenario
     from ..core.simulation import simulate
+    from ..param_files import load_scenario
     from .analysis import format_table, paper_table
 
     overrides = {'duration_s': args.duration} if args.duration else {}
@@ -128,7 +137,7 @@ def cmd_report(args) -> int:
 
 def cmd_run(args) -> int:
     """Run the node graph, record the bag, print the table from the bag."""
-    from ..core.scenario import load_scenario
+    from ..param_files import load_scenario
     from .analysis import format_table, paper_table
     from .bagdata import history_of, scenario_of
     from .runner import run_graph, RunError
@@ -214,11 +223,7 @@ def cmd_replay(args) -> int:
     if _out_in_use('replay', args.out):
         return 2
     changes = tuning_from_file(args.params) if args.params else {}
-    if args.model:
-        # the observer, replay's one model user, assumes the file's robot.* values
-        from ..core.robot_file import robot_file_values
-        robot_files(args)
-        changes.update(robot_file_values(args.model))
+    changes.update(_model_changes(args))
     changes.update(parse_assignments(args.p))
     changes.update(parse_model_errors(args.model_error))
     result = replay(args.bag, changes, args.case)
@@ -248,7 +253,8 @@ def cmd_sweep(args) -> int:
         return 2
     grid = [parse_grid(spec) for spec in args.grid]
     try:
-        print(format_summary(sweep(args.bag, grid, args.case, args.out)))
+        print(format_summary(sweep(args.bag, grid, args.case, args.out,
+                                   model=_model_changes(args))))
     except NoCutError as error:
         print(f'{error}; sweep wrote nothing', file=sys.stderr)
     return 0
@@ -284,11 +290,11 @@ def cmd_identify(args) -> int:
         # before scipy's BLAS loads: the fit's 10x10 expm calls take 24 us on one thread and
         # 6-30 ms when its thread pool fights other processes for 2 cores (decisions.md)
         os.environ.setdefault('OPENBLAS_NUM_THREADS', '1')
-    from .identify import format_result, identify_bag, robot_file_text
+    from .identify import format_result, identified_robot_file, identify_bag
 
     started = time.monotonic()
     _, result = identify_bag(args.bag)
-    args.out.write_text(robot_file_text(result, args.bag), encoding='utf-8')
+    args.out.write_text(identified_robot_file(result, args.bag), encoding='utf-8')
     if args.json:
         print(json.dumps(result.as_json(), indent=1))
     else:
@@ -420,6 +426,7 @@ def build_parser() -> argparse.ArgumentParser:
                    + _case_names())
     p.add_argument('--out', type=Path, default=None,
                    help='directory for sweep.csv, sweep.json, sweep.png (default BAG/sweep)')
+    _robot_options(p, true_robot=False)
     p.set_defaults(func=cmd_sweep)
 
     p = sub.add_parser('play', help='publish a bag to a live observer (lockstep or --rate)')

@@ -10,11 +10,11 @@ FILE`` takes (docs/identification.md).
 """
 
 import numpy as np
-import yaml
 
 from ..bag import reader
 from ..core.identification import IdentificationError, identify, PARAMETERS
 from ..core.timebase import ns_to_s, period_ns
+from ..robot_file import robot_file_text
 from ..ros import topics
 from .bagdata import common_steps, namespace_of, scenario_of, topic_of
 
@@ -47,13 +47,11 @@ def identify_bag(bag_path):
         raise IdentificationError(f'{bag_path}: {error}') from None
 
 
-def robot_file_text(result, bag_path) -> str:
-    """robot.yaml's layout: the fitted robot, every field but an unset one."""
-    robot = {k: v for k, v in result.robot.to_dict().items() if v is not None}
-    header = (f'# Identified from {bag_path} (flexjoint identify): '
-              f'{", ".join(PARAMETERS)}; the other keys are the model the fit started from.\n')
-    return header + yaml.safe_dump({'/**': {'ros__parameters': {'robot': robot}}},
-                                   sort_keys=False)
+def identified_robot_file(result, bag_path) -> str:
+    """robot.yaml's layout (robot_file.robot_file_text): the fitted robot, every set field."""
+    return robot_file_text(result.robot, comment=(
+        f'Identified from {bag_path} (flexjoint identify): {", ".join(PARAMETERS)};\n'
+        'the other keys are the model the fit started from.'))
 
 
 def format_result(result) -> str:

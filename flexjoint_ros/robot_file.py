@@ -1,6 +1,8 @@
 """
 Robot files: a model (``--model FILE``) or a true robot (``--true-robot FILE``).
 
+Beside param_files (the file layout and node names, no rclpy), not in the core.
+
 A robot file has the layout and keys of config/robot.yaml (``/**: ros__parameters:
 robot: ...``); a key it leaves out keeps the value of the robot it is laid over
 (robot.yaml for a model, the model for a true robot). For the nodes it is one more
@@ -8,8 +10,9 @@ parameter file after robot.yaml: every node gets the model, the plant and the
 process (the world: :data:`WORLD_NODES`) get the true robot after it.
 """
 
-from .robot import RobotParams
-from .scenario import build_group, flatten, GroupError, read_parameter_file
+from .core.robot import RobotParams
+from .core.scenario import build_group, GroupError
+from .param_files import flatten, read_parameter_file
 
 # The nodes that stand for the world, not for the controller: the plant integrates the
 # true robot and the process acts on the true tool; every other node keeps the model.
@@ -48,6 +51,27 @@ def robot_file_values(path, shared: dict = None) -> dict:
         raise ValueError(f'{path}: unknown key {name!r} (a robot file holds robot.<field>: '
                          f'{", ".join(sorted(known))})')
     return {k: v for k, v in values.items() if k.startswith('robot.')}
+
+
+def robot_file_text(robot: RobotParams, names=None, comment: str = '') -> str:
+    """
+    Return a robot file (robot.yaml's layout) holding the fields ``names`` of ``robot``.
+
+    ``names`` None: every field that has a value. A field left out keeps the value
+    below it where the file is read (:func:`robot_over`); ``comment`` (lines) heads the
+    file. Read back with :func:`robot_over` it gives ``robot``.
+    """
+    import yaml
+    values = robot.to_dict()
+    names = list(names) if names is not None else [k for k, v in values.items()
+                                                   if v is not None]
+    unknown = [n for n in names if n not in values]
+    if unknown:
+        raise ValueError(f'names: {unknown[0]!r} is no robot field')
+    body = yaml.safe_dump({'/**': {'ros__parameters': {'robot': {n: values[n] for n in names}}}},
+                          sort_keys=False)
+    head = ''.join(f'# {line}\n' for line in comment.splitlines())
+    return head + body
 
 
 def robot_over(base: RobotParams, path, shared: dict = None) -> RobotParams:
@@ -93,7 +117,7 @@ def check_robot_files(model=None, true_robot=None) -> tuple:
     the true robot's file over it (either file None: nothing laid). ValueError in one
     line naming the key and the file if one is refused.
     """
-    from .scenario import config_dir, load_parameter_files
+    from .param_files import config_dir, load_parameter_files
     base_file = config_dir() / 'robot.yaml'
     values = load_parameter_files([base_file], 'robot file')
     shared = {k: values[k] for k in SHARED_KEYS if k in values}
