@@ -324,11 +324,15 @@ def cmd_play(args) -> int:
 
 def cmd_identify(args) -> int:
     """Identify K, J_m, f_m, f_q per axis from an identification bag; write a robot file."""
-    from .identify import format_result, identify_bag, robot_file_text
+    if 'scipy.linalg' not in sys.modules:
+        # before scipy's BLAS loads: the fit's 10x10 expm calls take 24 us on one thread and
+        # 6-30 ms when its thread pool fights other processes for 2 cores (decisions.md)
+        os.environ.setdefault('OPENBLAS_NUM_THREADS', '1')
+    from .identify import format_result, identified_robot_file, identify_bag
 
     started = time.monotonic()
     _, result = identify_bag(args.bag)
-    args.out.write_text(robot_file_text(result, args.bag), encoding='utf-8')
+    args.out.write_text(identified_robot_file(result, args.bag), encoding='utf-8')
     if args.json:
         print(json.dumps(result.as_json(), indent=1))
     else:

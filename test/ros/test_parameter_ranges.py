@@ -26,6 +26,7 @@ from rclpy.context import Context
 from flexjoint_ros.core.controller import ControllerParams
 from flexjoint_ros.core.correction import CorrectionParams
 from flexjoint_ros.core.damping import DampingParams
+from flexjoint_ros.core.excitation import ExcitationParams
 from flexjoint_ros.core.fsw import FswParams
 from flexjoint_ros.core.milling import MillingParams, Workpiece
 from flexjoint_ros.core.node_settings import check_setting, NodeSettings
@@ -41,7 +42,7 @@ from flexjoint_ros.ros.parameters import ParameterError
 GROUPS = {'robot': RobotParams, 'observer': ObserverParams, 'controller': ControllerParams,
           'correction': CorrectionParams, 'damping': DampingParams, 'path': LinePath,
           'milling': MillingParams, 'workpiece': Workpiece, 'fsw': FswParams,
-          'visualizer': SceneParams, '': PlantTimeouts}
+          'excitation': ExcitationParams, 'visualizer': SceneParams, '': PlantTimeouts}
 NUMERIC = {ParameterType.PARAMETER_DOUBLE, ParameterType.PARAMETER_INTEGER,
            ParameterType.PARAMETER_DOUBLE_ARRAY, ParameterType.PARAMETER_INTEGER_ARRAY}
 INT64 = (-2 ** 63, 2 ** 63 - 1)
