@@ -47,7 +47,7 @@ def test_report_writes_every_listed_figure(cli_report):
     assert set(result['table']['cases']) == {'exact', 'quantized_exact_speed',
                                              'quantized_fd_speed'}
     # the visualizer ran: its recorded markers are drawn too, and listed
-    markers = tmp_path / 'report' / 'markers.png'
+    markers = out / 'markers.png'
     assert str(markers) in result['figures'] and markers.stat().st_size > 10_000
     assert '(markers.png)' in summary
 
