@@ -22,6 +22,10 @@ export AMENT_PREFIX_PATH := $(abspath $(VENV))$(if $(AMENT_PREFIX_PATH),:$(AMENT
 # Keep DDS discovery on this machine and ROS logs inside the work tree (log/ is ignored).
 export ROS_AUTOMATIC_DISCOVERY_RANGE ?= LOCALHOST
 export ROS_LOG_DIR ?= $(CURDIR)/log
+# One BLAS thread: scipy's OpenBLAS threads fight over the 2 cores with the graph's
+# processes (a 10x10 expm took 6-30 ms threaded against 24 us on one thread; identify
+# went from 146 s to 5 s, docs/decisions.md).
+export OPENBLAS_NUM_THREADS ?= 1
 
 .PHONY: all bootstrap run test test-fast soak lint bench clean foxglove-decode
 
