@@ -22,7 +22,7 @@ observer's link-speed estimate (``estimated``) or, as a bound, the true link spe
 (``truth``); the reasons and the measured zeta: docs/observer_control.md.
 """
 
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 
 from . import validation as check
 
@@ -30,7 +30,7 @@ DAMPING_MODES = ('none', 'estimated', 'truth')
 
 
 @dataclass(frozen=True)
-class DampingParams:
+class DampingParams(check.ParameterGroup):
     """The joint-mode damping of the axis controller; each field is a ROS parameter."""
 
     mode: str = check.param('none', 'joint-mode damping (eq. D1): none (the paper loop) | '
@@ -46,14 +46,6 @@ class DampingParams:
         check.pair('link_damping_nms_per_rad', self.link_damping_nms_per_rad, nonnegative=True)
         return self
 
-    @classmethod
-    def from_dict(cls, values: dict) -> 'DampingParams':
-        names = {f.name for f in fields(cls)}
-        kwargs = {k: v for k, v in values.items() if k in names}
-        if 'link_damping_nms_per_rad' in kwargs:
-            kwargs['link_damping_nms_per_rad'] = tuple(
-                float(x) for x in kwargs['link_damping_nms_per_rad'])
-        return cls(**kwargs).validate()
 
     @property
     def needs_link_speed(self) -> bool:

@@ -22,7 +22,7 @@ amplitudes ``amplitude_rad / (1 + (f / corner_hz)^2)``: the loop's torque grows 
 f^2 above the rigid mode, the roll-off keeps it inside the amplifier limit.
 """
 
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 import math
 
 import numpy as np
@@ -32,7 +32,7 @@ from .plant import rest_state
 
 
 @dataclass(frozen=True)
-class ExcitationParams:
+class ExcitationParams(check.ParameterGroup):
     """The identification run's poses and multisine; each field is a ROS parameter."""
 
     enabled: bool = check.param(False, 'hold the poses and excite the motor references '
@@ -84,17 +84,6 @@ class ExcitationParams:
                              f'band_hz, which holds {available}')
         return self
 
-    @classmethod
-    def from_dict(cls, values: dict) -> 'ExcitationParams':
-        names = {f.name for f in fields(cls)}
-        kwargs = {}
-        for key, value in values.items():
-            if key not in names:
-                continue
-            if isinstance(value, (list, tuple)):
-                value = tuple(float(v) for v in value)
-            kwargs[key] = value
-        return cls(**kwargs).validate()
 
     @property
     def segment_s(self) -> float:

@@ -12,7 +12,7 @@ cannot disagree. Every point is (x, y) in metres in base_link (z = 0, the work p
 - a force arrow: from the tool centre point along F, ``scale_m_per_n`` metres per newton.
 """
 
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 import math
 
 from . import validation as check
@@ -24,7 +24,7 @@ SHEET_MARGIN_M = 0.02
 
 
 @dataclass(frozen=True)
-class SceneParams:
+class SceneParams(check.ParameterGroup):
     """The visualizer's parameters (group ``visualizer``): rate, arrow scale, trace length."""
 
     rate_hz: float = check.param(
@@ -47,10 +47,6 @@ class SceneParams:
                              f'got {self.trace_points!r}')
         return self
 
-    @classmethod
-    def from_dict(cls, values: dict) -> 'SceneParams':
-        names = {f.name for f in fields(cls)}
-        return cls(**{k: v for k, v in values.items() if k in names}).validate()
 
 
 def frame_period_ns(params: SceneParams, dt_ns: int) -> int:

@@ -27,10 +27,11 @@ def _groups() -> list:
 GROUPS = _groups()
 
 
-def test_the_nine_groups_share_one_from_dict():
+def test_every_group_shares_one_from_dict():
     names = [cls.__name__ for cls in GROUPS]
-    assert names == ['ControllerParams', 'CorrectionParams', 'FswParams', 'LinePath',
-                     'MillingParams', 'ObserverParams', 'PlantTimeouts', 'RobotParams',
+    assert names == ['ControllerParams', 'CorrectionParams', 'DampingParams',
+                     'ExcitationParams', 'FswParams', 'LinePath', 'MillingParams',
+                     'ObserverParams', 'PlantTimeouts', 'RobotParams', 'SceneParams',
                      'Workpiece']
     assert all(cls.from_dict.__func__ is ParameterGroup.from_dict.__func__ for cls in GROUPS)
     assert Scenario not in GROUPS             # built from the groups, not from one dict
