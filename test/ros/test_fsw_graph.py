@@ -32,8 +32,14 @@ def short_seam(tmp_path) -> Path:
 
 
 def test_fsw_graph_equals_core_loop_with_its_axial_force(tmp_path):
-    bag, _ = record(tmp_path / 'bag', 0.0, str(short_seam(tmp_path)),
-                    '--domain-id', str(leased_domain_id()))
+    # The seam compressed into 65 ms is no weld a robot could follow: its tool lags the
+    # path by about 1.1 mm, which the verdicts call diverged (exit 1, issue 19). What is
+    # tested here is the graph against the core loop, so only that verdict may end it.
+    bag, result = record(tmp_path / 'bag', 0.0, str(short_seam(tmp_path)),
+                         '--domain-id', str(leased_domain_id()), check=False)
+    assert result.returncode == 0 or (
+        result.returncode == 1 and 'diverged (tool along' in result.stderr), \
+        result.stderr[-3000:]
     scenario = scenario_of(bag)
     assert scenario.process_model == 'fsw'
     history = history_of(bag)
