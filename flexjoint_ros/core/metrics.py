@@ -83,10 +83,18 @@ def _mask(t_s, window):
     return (t_s >= window[0]) & (t_s <= window[1])
 
 
-def tool_errors(model: RobotModel, q: np.ndarray, path, t_s: np.ndarray) -> tuple:
-    """Tool error of link angles q against the reference, (along, across) the path, m."""
+def tool_errors(model: RobotModel, q: np.ndarray, path, t_s: np.ndarray,
+                reference_xy: np.ndarray = None) -> tuple:
+    """
+    Tool error of link angles q against the reference, (along, across) the path, m.
+
+    The reference is the path's tool point at ``t_s``, or ``reference_xy`` (n, 2) where
+    the loop follows no tool path (an identification run: where its link reference puts
+    the tool).
+    """
     tool = forward_kinematics_array(model, q)
-    ref = np.array([path.tool_reference(float(t))[0] for t in t_s])
+    ref = reference_xy if reference_xy is not None else np.array(
+        [path.tool_reference(float(t))[0] for t in t_s])
     err = tool - ref
     ex, ey = path.line_direction
     along = err[:, 0] * ex + err[:, 1] * ey

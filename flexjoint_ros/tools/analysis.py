@@ -13,7 +13,7 @@ import numpy as np
 from ..core import bounds, metrics, model_error
 from ..core.fsw import FswModel
 from ..core.milling import MillingModel
-from ..core.robot import RobotModel
+from ..core.robot import forward_kinematics_array, RobotModel
 from ..core.scenario import ENCODER_CASES, Scenario
 from ..core.simulation import History, observe
 from ..robot_file import describe_differences, differences
@@ -183,12 +183,19 @@ def verdicts(history: History, scenario: Scenario, table: dict, estimates: dict,
     # a replay --out bag's estimates are the replay's, not those the loop was corrected by
     loop_estimate = None if replayed else (estimates or {}).get(loop_case, (None,) * 3)[2]
     prediction = None
-    if len(history) > 1 and (scenario.correction.mode != 'estimated'
-                             or loop_estimate is not None):
+    if len(history) > 1 and not scenario.excitation.enabled and (
+            scenario.correction.mode != 'estimated' or loop_estimate is not None):
         prediction = bounds.tool_error_prediction(model, scenario, history,
                                                   _link_quantum(scenario, loop_case),
                                                   loop_estimate)
     first = next(iter(table['cases'].values()), {})
+    if scenario.excitation.enabled:
+        # the excitation moves the tool on purpose: no figure of the paper or bound to hold
+        for name in first:
+            out['tracking_verdicts'][name] = {
+                'status': 'unjudged', 'paper': None, 'bound': None,
+                'verdict': 'unjudged: an identification run (the excitation moves the tool)'}
+        first = {}
     for name, row in first.items():
         bound = None if prediction is None else {
             key: bounds.window_max(t_s, values, table['windows'][name])
@@ -341,7 +348,11 @@ def paper_table(history: History, scenario: Scenario, cases=CASES, changes=(),
     # the true tool's error: the plant's robot (the model's unless a true robot is given)
     model = RobotModel(scenario.plant_robot)
     x = history.state
-    along, across = metrics.tool_errors(model, x[:, :2], scenario.path, t_s)
+    # an identification run holds poses, not the tool line: its tool's reference is where
+    # its link reference puts the tool (in the model's kinematics, as the controller has it)
+    reference_xy = (forward_kinematics_array(RobotModel(scenario.robot), history.q_ref)
+                    if scenario.excitation.enabled else None)
+    along, across = metrics.tool_errors(model, x[:, :2], scenario.path, t_s, reference_xy)
     out = {'scenario': scenario.name, 'process_model': scenario.process_model,
            'closed_loop_case': scenario.encoder_case,
            'correction': scenario.correction.mode, 'observer_methods': observer_methods(),

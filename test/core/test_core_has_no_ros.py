@@ -43,11 +43,13 @@ def allowed(name):
     if name == 'flexjoint_ros' or name.startswith('flexjoint_ros.core'):
         return True
     # a top-level helper module of the interpreter or of numpy/scipy's compiled code
-    # (_sysconfigdata_*, cython_runtime, _cyutility): no file, a stdlib file, or scipy's
+    # (_sysconfigdata_*, cython_runtime, _cyutility; scipy's Cython extensions such as
+    # sparse's _csparsetools or ndimage's _ni_label also register a top-level name): no
+    # file, a stdlib file, or a file inside scipy's package
     path = getattr(sys.modules[name], '__file__', None)
     if path is None or path.startswith(STDLIB) and 'site-packages' not in path:
         return True
-    return name.startswith('_cy') and os.path.basename(os.path.dirname(path)) == 'scipy'
+    return name.startswith('_') and (os.sep + 'scipy' + os.sep) in path
 added = sorted(set(sys.modules) - before)
 print(json.dumps({{'imported': names, 'added': added,
                   'refused': [n for n in added if not allowed(n)]}}))
