@@ -21,6 +21,7 @@ model (core.plant.current_loop_step), not the command.
 from collections import deque
 
 from geometry_msgs.msg import WrenchStamped
+from rclpy.duration import Duration
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 import yaml
@@ -42,6 +43,9 @@ from ..ros.parameters import (
 )
 from ..ros.spin import exit_with
 from .base import GraphNode
+
+# the longest wait for the failed run_state's acknowledgement before the node exits
+STATE_ACK_TIMEOUT_S = 5.0
 
 
 class ObserverNode(GraphNode):
@@ -165,6 +169,9 @@ class ObserverNode(GraphNode):
         self.get_logger().error(reason)
         self.state_pub.publish(String(data=yaml.safe_dump({'state': 'failed',
                                                            'reason': reason})))
+        # the runner names the cause from this message: let every reader hold it before
+        # the exit that the runner sees first (bounded: a reader gone must not hang us)
+        self.state_pub.wait_for_all_acked(Duration(seconds=STATE_ACK_TIMEOUT_S))
         self.finish(1)
 
     def _publish(self, stamp_ns: int, q_m, estimate) -> None:

@@ -101,7 +101,8 @@ def judge(row: dict, figures: tuple, paper: dict = None, bound: dict = None,
                 if level is not None:
                     over_paper.append(value / level)
                 if limits is not None:
-                    over_bound.append(value / limits[i])
+                    # a bound of zero (the derivation predicts no error) exceeded: x inf
+                    over_bound.append(value / limits[i] if limits[i] > 0.0 else math.inf)
     if 'worse' in statuses:
         parts = ([f'the paper (x {max(over_paper):.2g})'] if over_paper else []) + \
             ([f'the derived bound (x {max(over_bound):.2g})'] if over_bound else [])

@@ -528,6 +528,9 @@ def _watch(executor, progress, timeout_s, exit_codes, waits=None, rate=None,
         codes = exit_codes()
         dead = [n for n, c in codes.items() if c not in (None, 0)]
         if dead:
+            # take what is already delivered (a node acknowledges its failed run_state
+            # before it exits) before naming the cause
+            spin_for(executor)
             failure = f'node {dead[0]} {exit_status_text(codes[dead[0]])}' + _reason(progress)
             break
         if RECORDER not in codes:
