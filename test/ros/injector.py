@@ -93,14 +93,19 @@ TOPICS = JOINT_STATE_TOPICS + WRENCH_TOPICS + (CLOCK_TOPIC,)
 MSG_TYPE = {**{t: JointState for t in JOINT_STATE_TOPICS},
             **{t: WrenchStamped for t in WRENCH_TOPICS}, CLOCK_TOPIC: Clock}
 # Subscribers of each topic in the standard graph (the recorder among them); /clock: the
-# recorder and the runner's progress.
+# recorder and the runner's progress. The visualizer reads four of them (best effort): were
+# it not counted, an injection could go out once it had matched but not yet the recorder,
+# and the recorder, volatile, would never get it.
 GRAPH_SUBSCRIBERS = {
-    '/' + topics.PLANT_JOINT_STATES: 2, '/' + topics.PLANT_MOTOR_STATES: 2,
+    # process_force, the recorder, the visualizer
+    '/' + topics.PLANT_JOINT_STATES: 3, '/' + topics.PLANT_MOTOR_STATES: 2,
     '/' + topics.ENCODER_JOINT_STATES: 3, '/' + topics.MOTOR_TORQUE: 3,
-    # the plant, the recorder and the axis controller (its tool-path correction)
-    '/' + topics.PROCESS_WRENCH: 3, '/' + topics.OBSERVER_JOINT_STATES: 1,
-    # the recorder and the axis controller
-    '/' + topics.ESTIMATED_WRENCH: 2,
+    # the plant, the recorder, the axis controller (its tool-path correction), the visualizer
+    '/' + topics.PROCESS_WRENCH: 4,
+    # the recorder, the visualizer
+    '/' + topics.OBSERVER_JOINT_STATES: 2,
+    # the recorder, the axis controller, the visualizer
+    '/' + topics.ESTIMATED_WRENCH: 3,
     # the recorder, the runner's progress, and this injector's own /clock listener
     CLOCK_TOPIC: 3,
 }
