@@ -39,6 +39,8 @@ RECORDER = 'bag_recorder'
 PLANT = 'plant_simulator'
 # the recorder's drain timeout (10 s) and a margin for closing a large bag
 RECORDER_AFTER_PLANT_S = 30.0
+# the runner's reader of run_state: depth (transient-local and reliable, as its writers)
+RUN_STATE_DEPTH = 100
 # the visualizer's niceness: on 2 cores it takes the CPU the lockstep leaves
 VISUALIZER_NICENESS = 10
 # --rate R is held while the sim time reaches this fraction of R x the wall time
@@ -276,11 +278,10 @@ class Progress:
 
     def __init__(self, context, namespace: str = topics.ROOT):
         import rclpy
-        from rclpy.qos import QoSProfile
+        from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
         from rosgraph_msgs.msg import Clock
         from std_msgs.msg import String
 
-        from ..ros import qos
         from ..ros.convert import stamp_to_ns
         self._stamp_to_ns = stamp_to_ns
         # in the run's namespace: its relative topics are this robot's, not another's
@@ -290,7 +291,14 @@ class Progress:
         self.sim_ns = 0
         self.state = {}
         self.node.create_subscription(Clock, topics.CLOCK, self._on_clock, QoSProfile(depth=10))
-        self.node.create_subscription(String, topics.RUN_STATE, self._on_state, qos.LATCHED)
+        # deep, not the writers' depth 1: run_state has several writers (the plant, a node
+        # that fails) and one instance, so a reader of depth 1 lets a later sample replace
+        # a failed one before its callback ran, and the cause of the failure was lost
+        self.node.create_subscription(
+            String, topics.RUN_STATE, self._on_state,
+            QoSProfile(depth=RUN_STATE_DEPTH, reliability=ReliabilityPolicy.RELIABLE,
+                       durability=DurabilityPolicy.TRANSIENT_LOCAL,
+                       history=HistoryPolicy.KEEP_LAST))
         self.started = time.monotonic()
         self.last_print = 0.0
         self.last_sim_ns = 0
@@ -306,7 +314,10 @@ class Progress:
             self.sim_ns = value
 
     def _on_state(self, msg) -> None:
-        self.state = yaml.safe_load(msg.data) or {}
+        state = yaml.safe_load(msg.data) or {}
+        if self.state.get('state') == 'failed':
+            return      # the first failure names the cause; what follows is its echo
+        self.state = state
 
     def report(self, force: bool = False, dt_ns: int = 100_000) -> None:
         now = time.monotonic()
@@ -444,8 +455,12 @@ def run_graph(scenario_file=None, bag_path: Path = None, duration_s=None,
             shutil.rmtree(bag_path, ignore_errors=True)
             raise RunError(f'{error}; {waits.describe()}; no bag written') from None
         missing = _incomplete_bag(bag_path)
-        if missing and not isinstance(error, RunInterruptedError):
-            raise RunError(f'{error}{missing}') from None
+        if not isinstance(error, RunInterruptedError):
+            # the cause a failing node put on run_state, as the recorder kept it, where
+            # this process's own reader had not taken it before the node's exit
+            cause = '' if str(error).endswith(')') else _recorded_cause(bag_path)
+            if missing or cause:
+                raise RunError(f'{error}{cause}{missing}') from None
         raise
     finally:
         lease.release()
@@ -463,6 +478,20 @@ def live_view_arguments(port: int, discovery: str, namespace: str) -> list:
     if topics.namespace(namespace) != topics.ROOT:
         args += ['-r', f'__ns:={topics.namespace(namespace)}']
     return args
+
+
+def _recorded_cause(bag_path: Path) -> str:
+    """Return ' (reason)' of the bag's first failed run_state ('' if none or no bag)."""
+    try:
+        from ..bag.reader import read_strings
+        from .bagdata import topic_of
+        for _, text in read_strings(bag_path, topic_of(bag_path, topics.RUN_STATE)):
+            state = yaml.safe_load(text) or {}
+            if state.get('state') == 'failed' and state.get('reason'):
+                return f' ({state["reason"]})'
+    except Exception:  # noqa: BLE001 - no bag, or none closed: nothing to add
+        pass
+    return ''
 
 
 def _incomplete_bag(bag_path: Path) -> str:
