@@ -15,6 +15,7 @@ import pytest
 import rclpy
 from rclpy.context import Context
 from rclpy.serialization import deserialize_message, serialize_message
+from run_helpers import leased_domain_id
 from visualization_msgs.msg import MarkerArray
 from websockets.sync.client import connect
 
@@ -49,7 +50,8 @@ def _until(condition, executor, what: str, limit_s: float = 60.0):
 
 def test_a_foxglove_client_receives_the_markers_as_published():
     context = Context()
-    rclpy.init(context=context)
+    # a domain of its own: another test's node on the default domain must not reach it
+    rclpy.init(context=context, domain_id=leased_domain_id())
     try:
         view = FoxgloveViewNode(context=context, cli_args=['--ros-args', '-p', 'port:=0'])
         source = rclpy.create_node('marker_source', context=context)
@@ -89,9 +91,11 @@ def test_a_foxglove_client_receives_the_markers_as_published():
                     received = data
             sub_id, log_time = struct.unpack_from('<IQ', received, 1)
             assert sub_id == 7 and log_time == 40_000_000
-            # byte for byte what rclpy serializes, and it reads back as markers
-            assert received[13:] == serialize_message(sent)
+            # what was published, as rclpy reads it back: the CDR padding between fields
+            # is whatever the sender's buffer held (a 0x7f was seen), so the values are
+            # compared through one serializer, not the wire bytes themselves
             decoded = deserialize_message(received[13:], MarkerArray)
+            assert serialize_message(decoded) == serialize_message(sent)
             assert [m.ns for m in decoded.markers] == [m.ns for m in sent.markers]
         view.close()
     finally:
