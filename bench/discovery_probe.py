@@ -22,7 +22,7 @@ sys.path.insert(0, str(REPO / 'test'))
 from netns_helpers import ADDRESSES, in_namespace, two_hosts  # noqa: E402
 
 from flexjoint_ros.ros import transport  # noqa: E402
-from flexjoint_ros.tools.runner import free_domain_id  # noqa: E402
+from flexjoint_ros.tools.domains import free_domain_id  # noqa: E402
 
 PROBE = """
 import sys, time, rclpy

@@ -66,7 +66,7 @@ except ImportError:  # run from the work tree without PYTHONPATH
 
 from flexjoint_ros.ros import transport  # noqa: E402
 from flexjoint_ros.tools import runner  # noqa: E402
-from flexjoint_ros.tools.runner import free_domain_id  # noqa: E402
+from flexjoint_ros.tools.domains import free_domain_id  # noqa: E402
 
 RING_ORDER = ('recorder', 'plant', 'encoder', 'controller', 'force', 'observer')
 STALL_RESENDS = 10   # 5 s on one step (a resend every 0.5 s): stalled for good

@@ -29,7 +29,7 @@ from netns_helpers import ADDRESSES, in_namespace, two_hosts  # noqa: E402
 
 from flexjoint_ros.bag import reader  # noqa: E402
 from flexjoint_ros.ros import topics, transport  # noqa: E402
-from flexjoint_ros.tools.runner import free_domain_id  # noqa: E402
+from flexjoint_ros.tools.domains import free_domain_id  # noqa: E402
 
 DURATION_S = 0.05
 N_STEPS = int(round(DURATION_S / 1e-4)) + 1

@@ -33,7 +33,7 @@ def interrupted_run(bag, signum, stop_at_s, timeout_s=200):
 
 
 class IdleExecutor:
-    """Stands for an executor with nothing to run: what runner._watch spins."""
+    """Stands for an executor with nothing to run: what run_watch.watch spins."""
 
     class context:   # noqa: N801 - stands for rclpy's Context
         @staticmethod

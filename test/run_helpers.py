@@ -65,7 +65,7 @@ def leased_domain_id() -> int:
     Ids computed from the pid collided with concurrent runs (another suite's runner
     or test): a recorder then heard another graph's plant.
     """
-    from flexjoint_ros.tools.runner import free_domain_id
+    from flexjoint_ros.tools.domains import free_domain_id
     lease = free_domain_id()
     _LEASES.append(lease)
     return lease.domain

@@ -155,7 +155,8 @@ def cmd_run(args) -> int:
     from ..param_files import load_scenario
     from .analysis import format_table, paper_table
     from .bagdata import history_of, scenario_of
-    from .runner import run_graph, RunError
+    from .run_errors import RunError
+    from .runner import run_graph
 
     robots = robot_files(args)
     scenario = load_scenario(args.scenario, robots=robots)

@@ -11,7 +11,6 @@ discovery confined to this machine, so two runs never see each other.
 
 import os
 from pathlib import Path
-import random
 import shutil
 import signal
 import subprocess
@@ -22,7 +21,6 @@ import time
 import yaml
 
 from .. import __version__
-from ..core.timebase import ns_to_s
 from ..param_files import (
     NODE_NAMES,
     node_parameters,
@@ -31,113 +29,14 @@ from ..param_files import (
     VISUALIZER,
 )
 from ..ros import topics, transport
+from .domains import DomainLease, free_domain_id
 from .preflight import check_run, NodeRefusedError, RefusedRunError
+from .run_errors import RunError, RunInterruptedError
+from .run_watch import PLANT, Progress, RECORDER, WaitReport, watch
 
 GRACE_S = 5.0
-PROGRESS_PERIOD_S = 2.0
-RECORDER = 'bag_recorder'
-PLANT = 'plant_simulator'
-# the recorder's drain timeout (10 s) and a margin for closing a large bag
-RECORDER_AFTER_PLANT_S = 30.0
-# the runner's reader of run_state: depth (transient-local and reliable, as its writers)
-RUN_STATE_DEPTH = 100
 # the visualizer's niceness: on 2 cores it takes the CPU the lockstep leaves
 VISUALIZER_NICENESS = 10
-# --rate R is held while the sim time reaches this fraction of R x the wall time
-HELD_FRACTION = 0.95
-
-
-class RunError(RuntimeError):
-    """A run that failed; the message names the node or topic at fault."""
-
-    exit_status = 1
-
-
-class RunInterruptedError(RunError):
-    """A run stopped by SIGINT or SIGTERM: exit status 128 + the signal (130 for Ctrl-C)."""
-
-    def __init__(self, signum: int):
-        self.signum = signum
-        self.exit_status = 128 + signum
-        super().__init__(f'interrupted by {signal.Signals(signum).name}')
-
-
-def exit_status_text(code: int) -> str:
-    """Describe a Popen exit status: 'exited with status 3', 'was killed by SIGKILL' (-9)."""
-    if code < 0:
-        try:
-            return f'was killed by {signal.Signals(-code).name}'
-        except ValueError:
-            return f'was killed by signal {-code}'
-    return f'exited with status {code}'
-
-
-def busy_udp_ports() -> set:
-    """Local UDP ports bound on this machine (from /proc/net/udp and udp6)."""
-    ports = set()
-    for name in ('/proc/net/udp', '/proc/net/udp6'):
-        try:
-            with open(name, encoding='ascii') as stream:
-                next(stream)
-                for line in stream:
-                    ports.add(int(line.split()[1].rsplit(':', 1)[1], 16))
-        except OSError:
-            continue
-    return ports
-
-
-LOCK_DIR = Path(tempfile.gettempdir()) / 'flexjoint_ros_domains'
-
-
-class DomainLease:
-    """
-    A DDS domain id held for one run through an advisory lock file.
-
-    Free ports alone do not make a choice safe: two runners starting together
-    see the same free ports. Each runner therefore holds an exclusive
-    ``flock`` on ``<tmp>/flexjoint_ros_domains/<id>.lock`` for its whole run;
-    the kernel drops it when the process ends, however it ends.
-    """
-
-    def __init__(self, domain: int, stream):
-        self.domain = domain
-        self._stream = stream
-
-    @classmethod
-    def try_acquire(cls, domain: int):
-        import fcntl
-        LOCK_DIR.mkdir(parents=True, exist_ok=True)
-        stream = open(LOCK_DIR / f'{domain}.lock', 'a+')
-        try:
-            fcntl.flock(stream, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except OSError:
-            stream.close()
-            return None
-        return cls(domain, stream)
-
-    def release(self) -> None:
-        if self._stream is not None:
-            self._stream.close()
-            self._stream = None
-
-
-def free_domain_id(rng=random) -> DomainLease:
-    """
-    Lease a DDS domain id that no runner holds and whose RTPS ports are unbound here.
-
-    The ports of domain d are 7400 + 250 d to 7400 + 250 d + 249 (RTPS defaults).
-    """
-    busy = busy_udp_ports()
-    candidates = list(range(1, 200))
-    rng.shuffle(candidates)
-    for domain in candidates:
-        base = 7400 + 250 * domain
-        if any(base <= p < base + 250 for p in busy):
-            continue
-        lease = DomainLease.try_acquire(domain)
-        if lease is not None:
-            return lease
-    raise RunError('no free DDS domain id between 1 and 199')
 
 
 def recorded_topics(process_model: str = 'milling', visualizer: bool = False) -> list:
@@ -273,65 +172,6 @@ def node_arguments(node: str, scenario_file, overrides_file: Path,
     return args
 
 
-class Progress:
-    """A small rclpy node of the runner: /clock and run_state, for progress and faults."""
-
-    def __init__(self, context, namespace: str = topics.ROOT):
-        import rclpy
-        from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
-        from rosgraph_msgs.msg import Clock
-        from std_msgs.msg import String
-
-        from ..ros.convert import stamp_to_ns
-        self._stamp_to_ns = stamp_to_ns
-        # in the run's namespace: its relative topics are this robot's, not another's
-        self.node = rclpy.create_node('flexjoint_runner', context=context,
-                                      namespace=topics.namespace(namespace))
-        self.namespace = topics.namespace(namespace)
-        self.sim_ns = 0
-        self.state = {}
-        self.node.create_subscription(Clock, topics.CLOCK, self._on_clock, QoSProfile(depth=10))
-        # deep, not the writers' depth 1: run_state has several writers (the plant, a node
-        # that fails) and one instance, so a reader of depth 1 lets a later sample replace
-        # a failed one before its callback ran, and the cause of the failure was lost
-        self.node.create_subscription(
-            String, topics.RUN_STATE, self._on_state,
-            QoSProfile(depth=RUN_STATE_DEPTH, reliability=ReliabilityPolicy.RELIABLE,
-                       durability=DurabilityPolicy.TRANSIENT_LOCAL,
-                       history=HistoryPolicy.KEEP_LAST))
-        self.started = time.monotonic()
-        self.last_print = 0.0
-        self.last_sim_ns = 0
-        self.last_time = self.started
-
-    def _on_clock(self, msg) -> None:
-        # Progress only, but /clock is open to anyone in the domain: take a value that is
-        # a step, not behind, and at most 1 s of sim time ahead (a foreign 2e9 s is not)
-        value = self._stamp_to_ns(msg.clock)
-        steps = self.state.get('steps')
-        if value % 100_000 == 0 and self.sim_ns <= value <= self.sim_ns + 1_000_000_000 \
-                and (not steps or value <= steps * 100_000):
-            self.sim_ns = value
-
-    def _on_state(self, msg) -> None:
-        state = yaml.safe_load(msg.data) or {}
-        if self.state.get('state') == 'failed':
-            return      # the first failure names the cause; what follows is its echo
-        self.state = state
-
-    def report(self, force: bool = False, dt_ns: int = 100_000) -> None:
-        now = time.monotonic()
-        if not force and now - self.last_print < PROGRESS_PERIOD_S:
-            return
-        rate = (self.sim_ns - self.last_sim_ns) / dt_ns / max(now - self.last_time, 1e-9)
-        total = self.state.get('steps')
-        done = self.sim_ns // dt_ns
-        pct = f' ({100.0 * done / total:5.1f} %)' if total else ''
-        print(f'  sim t {ns_to_s(self.sim_ns):7.3f} s  step {done}{pct}  {rate:7.0f} steps/s  '
-              f'wall {now - self.started:6.1f} s', file=sys.stderr, flush=True)
-        self.last_print, self.last_sim_ns, self.last_time = now, self.sim_ns, now
-
-
 def _visualizer_start() -> None:
     """Start the visualizer below the lockstep's priority: it may lag, they must not."""
     _die_with_parent()
@@ -345,11 +185,6 @@ def _die_with_parent() -> None:
         ctypes.CDLL('libc.so.6', use_errno=True).prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG
     except (OSError, AttributeError):
         pass
-
-
-def _reason(progress) -> str:
-    reason = progress.state.get('reason', '')
-    return f' ({reason})' if reason else ''
 
 
 def terminate_children(procs: dict) -> list:
@@ -529,69 +364,6 @@ def discard_unstarted_bag(bag_path: Path, error: NodeRefusedError) -> None:
         print(f'flexjoint run: removed the empty bag {bag_path}', file=sys.stderr)
 
 
-def _watch(executor, progress, timeout_s, exit_codes, waits=None, rate=None,
-           stop=None) -> str:
-    """
-    Spin the runner's node until the run ends; return the failure, or None.
-
-    ``exit_codes()`` maps each node to its exit status (None while it runs).
-    RunInterruptedError once ``stop`` (a ros.spin.StopSignals) has a signal.
-    The recorder ends by itself with status 0 only once run_state said
-    finished and every topic drained (after failed: status 1), so its exit is
-    the verdict; the runner's own view of run_state serves progress and reasons.
-    """
-    from ..ros.spin import spin_for
-
-    started = time.monotonic()
-    failure = None
-    plant_left = None
-    pace = RateWatch(rate)
-    while executor.context.ok():
-        spin_for(executor)
-        if stop is not None and stop.signum is not None:
-            raise RunInterruptedError(stop.signum)
-        progress.report()
-        if waits is not None:
-            waits.report(progress)
-        pace.check(progress)
-        codes = exit_codes()
-        dead = [n for n, c in codes.items() if c not in (None, 0)]
-        if dead:
-            # take what is already delivered (a node acknowledges its failed run_state
-            # before it exits) before naming the cause
-            spin_for(executor)
-            failure = f'node {dead[0]} {exit_status_text(codes[dead[0]])}' + _reason(progress)
-            break
-        if RECORDER not in codes:
-            # part of a graph: done when the run ended and its recorder, elsewhere, left
-            done, failure = _remote_end(progress, codes)
-            if done:
-                break
-            if timeout_s and time.monotonic() - started > timeout_s:
-                failure = f'run did not finish within {timeout_s:g} s'
-                break
-            continue
-        if codes[RECORDER] == 0:
-            break
-        if PLANT not in codes:
-            continue
-        # The plant leaves once its readers hold every sample; a recorder that then
-        # still waits would wait for ever (it never heard the end of the run).
-        if codes[PLANT] == 0 and plant_left is None:
-            plant_left = time.monotonic()
-        if plant_left is not None and time.monotonic() - plant_left > RECORDER_AFTER_PLANT_S:
-            failure = (f'{RECORDER} did not finish within {RECORDER_AFTER_PLANT_S:g} s of '
-                       f'{PLANT} exiting' + _reason(progress))
-            break
-        if timeout_s and time.monotonic() - started > timeout_s:
-            failure = f'run did not finish within {timeout_s:g} s'
-            break
-    if waits is not None and failure is None:
-        waits.ran()
-    progress.report(force=True)
-    return failure
-
-
 def _run_processes(arguments, env, timeout_s, nodes=NODE_NAMES, waits=None, rate=None,
                    namespace: str = topics.ROOT, live_args=None) -> None:
     """
@@ -626,7 +398,7 @@ def _run_processes(arguments, env, timeout_s, nodes=NODE_NAMES, waits=None, rate
             procs[LIVE_VIEW] = subprocess.Popen(
                 [sys.executable, '-m', 'flexjoint_ros.tools.live_view', *live_args], env=env,
                 start_new_session=True, preexec_fn=_visualizer_start)
-        failure = _watch(executor, progress, timeout_s,
+        failure = watch(executor, progress, timeout_s,
                          lambda: {n: p.poll() for n, p in procs.items()}, waits, rate, stop)
     except KeyboardInterrupt:
         failure = RunInterruptedError(signal.SIGINT)
@@ -681,7 +453,7 @@ def _run_single_process(arguments, env, timeout_s, namespace: str = topics.ROOT,
             nodes[name] = FoxgloveViewNode(context=context, use_global_arguments=False,
                                            cli_args=live_args)
             executor.add_node(nodes[name])
-        failure = _watch(executor, progress, timeout_s,
+        failure = watch(executor, progress, timeout_s,
                          lambda: {n: getattr(node, 'exit_code', None)
                                   for n, node in nodes.items()}, stop=stop)
     except ParameterError as error:
@@ -715,123 +487,7 @@ def check_nodes(nodes) -> list:
     return [n for n in NODE_NAMES if n in nodes]
 
 
-def _remote_end(progress, codes) -> tuple:
-    """
-    Return (done, failure) of a run whose plant and recorder run elsewhere.
-
-    Done once the plant's and the recorder's endpoints, seen before, have both left
-    the graph (until then the recorder may still be repairing samples of our
-    writers), judged from discovery rather than from run_state, which this
-    process's reader may not get across hosts; a failed run_state ends it at once.
-    Once run_state said finished, the wait for them to leave is bounded by
-    RECORDER_AFTER_PLANT_S: by then the recorder has drained (drain_timeout_s, 10 s)
-    or failed, so our writers' samples no longer matter; a lost goodbye of theirs
-    cannot hold this part for ever. While it waits it says what it still sees.
-    """
-    node = progress.node
-    # by the plant's own writer and the two nodes' names: the axis controller here reads
-    # process_force/wrench too, so its readers do not tell whether the plant is there.
-    # Names with their namespace: another robot's plant on the domain is not ours.
-    ns = progress.namespace if hasattr(progress, 'namespace') else topics.ROOT
-    names = {name for name, node_ns in node.get_node_names_and_namespaces() if node_ns == ns}
-    writer = node.count_publishers(topics.resolve(ns, topics.PLANT_MOTOR_STATES)) > 0
-    seen = ([f'the writer of {topics.resolve(ns, topics.PLANT_MOTOR_STATES)}'] if writer
-            else []) + [f'node {n}' for n in (PLANT, RECORDER) if n in names]
-    progress.remote_seen = getattr(progress, 'remote_seen', False) or bool(seen)
-    state = progress.state.get('state')
-    if state == 'failed':
-        return True, f'{PLANT} failed' + _reason(progress)
-    now = time.monotonic()
-    if state == 'finished' and getattr(progress, 'finished_at', None) is None:
-        progress.finished_at = now
-    finished_at = getattr(progress, 'finished_at', None)
-    if seen and finished_at is not None:
-        if now - finished_at > RECORDER_AFTER_PLANT_S:
-            print(f'flexjoint run: the run finished {RECORDER_AFTER_PLANT_S:g} s ago and '
-                  f'discovery still shows {", ".join(seen)}: stopping the nodes here',
-                  file=sys.stderr)
-            return True, None
-        if now - getattr(progress, 'said_waiting', 0.0) > 5.0:
-            progress.said_waiting = now
-            print(f'flexjoint run: run finished; waiting for {PLANT} and {RECORDER} to leave '
-                  f'the graph (still seen: {", ".join(seen)})', file=sys.stderr, flush=True)
-    if seen or not progress.remote_seen:
-        return False, None
-    print(f'flexjoint run: {PLANT} and {RECORDER} left the graph (run {state or "ended"}): '
-          'stopping the nodes here', file=sys.stderr)
-    return True, None
 
 
-class WaitReport:
-    """What ``--wait-subscribers`` waits for: the topic and how many have matched."""
-
-    def __init__(self, wanted: int, internal: int, namespace: str = topics.ROOT):
-        self.wanted = int(wanted or 0)
-        self.topic = topics.resolve(namespace, topics.ESTIMATED_WRENCH)
-        # the graph's own subscribers started here: the recorder, the axis controller
-        self.internal = int(internal)
-        self.matched = 0
-        self.started = False
-        self.last_print = time.monotonic()
-
-    def report(self, progress) -> None:
-        if self.started or not self.wanted:
-            return
-        if progress.state.get('state') in ('running', 'finished'):
-            # the plant starts only once the observer has them all: this process's own
-            # view of the graph may lag behind
-            self.matched = max(self.matched, self.wanted)
-            self.started = True
-            print(f'flexjoint run: {self.describe()}; starting', file=sys.stderr, flush=True)
-            return
-        count = progress.node.count_subscribers(self.topic)
-        self.matched = max(0, count - self.internal)
-        now = time.monotonic()
-        if now - self.last_print >= PROGRESS_PERIOD_S:
-            self.last_print = now
-            print(f'flexjoint run: waiting: {self.describe()}', file=sys.stderr, flush=True)
-
-    def ran(self) -> None:
-        """Say once that the run went through: step 0 was held until they had matched."""
-        if self.wanted and not self.started:
-            self.matched, self.started = self.wanted, True
-            print(f'flexjoint run: {self.describe()}; ran', file=sys.stderr, flush=True)
-
-    def describe(self) -> str:
-        return (f'--wait-subscribers {self.wanted}: {self.matched} of {self.wanted} external '
-                f'subscribers of {self.topic} matched')
-
-    def gave_up(self, error) -> bool:
-        """Return True if the run failed waiting for the subscribers, before step 0."""
-        return bool(self.wanted) and not self.started and 'start timeout' in str(error)
 
 
-class RateWatch:
-    """``--rate R``: warn on stderr when the graph runs slower than R x real time."""
-
-    PERIOD_S = 2.0
-
-    def __init__(self, rate, dt_ns: int = 100_000):
-        self.rate = rate
-        self.dt_ns = dt_ns
-        self.started = None
-        self.last_print = 0.0
-
-    def check(self, progress) -> None:
-        if not self.rate or progress.state.get('state') != 'running':
-            return
-        now = time.monotonic()
-        if self.started is None:
-            self.started = now
-            return
-        wall = now - self.started
-        if wall < self.PERIOD_S or now - self.last_print < self.PERIOD_S:
-            return
-        # /clock comes every clock_every steps: allow one period of it
-        sim_s = ns_to_s(progress.sim_ns + progress.state.get('clock_every', 10) * self.dt_ns)
-        if sim_s < HELD_FRACTION * self.rate * wall:
-            self.last_print = now
-            print(f'flexjoint run: warning: falling behind --rate {self.rate:g}: the graph runs '
-                  f'at {ns_to_s(progress.sim_ns) / wall:.3g} x real time '
-                  '(bench/rate_hold.py measures the rate it holds)', file=sys.stderr,
-                  flush=True)

@@ -25,8 +25,9 @@ from flexjoint_ros.ros import qos, topics, transport
 from flexjoint_ros.ros.convert import stamp_to_ns
 from flexjoint_ros.ros.spin import make_executor
 from flexjoint_ros.tools.bagdata import history_of
+from flexjoint_ros.tools.domains import free_domain_id
 from flexjoint_ros.tools.replay import replay
-from flexjoint_ros.tools.runner import free_domain_id, terminate_children
+from flexjoint_ros.tools.runner import terminate_children
 
 REPO = Path(__file__).resolve().parents[2]
 CONFIG = REPO / 'config'

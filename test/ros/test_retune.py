@@ -38,10 +38,10 @@ from flexjoint_ros.ros import qos, topics
 from flexjoint_ros.ros.convert import joint_state, stamp_to_ns
 from flexjoint_ros.tools.analysis import format_table, paper_table
 from flexjoint_ros.tools.bagdata import history_of, scenario_of
+from flexjoint_ros.tools.domains import free_domain_id
 from flexjoint_ros.tools.param_changes import parameter_changes
 from flexjoint_ros.tools.replay import replay
 from flexjoint_ros.tools.report import summary_markdown
-from flexjoint_ros.tools.runner import free_domain_id
 
 REPO = Path(__file__).resolve().parents[2]
 DT_NS = 100_000

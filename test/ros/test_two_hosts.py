@@ -28,7 +28,7 @@ from flexjoint_ros.bag import reader
 from flexjoint_ros.core.simulation import simulate
 from flexjoint_ros.ros import topics
 from flexjoint_ros.tools.bagdata import history_of, scenario_of
-from flexjoint_ros.tools.runner import free_domain_id
+from flexjoint_ros.tools.domains import free_domain_id
 
 pytestmark = pytest.mark.graph
 

@@ -18,7 +18,7 @@ from cli_helpers import cli, IdleExecutor, IdleProgress, interrupted_run
 import pytest
 from run_helpers import env, REPO
 
-from flexjoint_ros.tools import cli as flexjoint_cli, runner
+from flexjoint_ros.tools import cli as flexjoint_cli, run_errors, run_watch, runner
 
 NOISE = ('Traceback', 'FATAL', 'context is invalid', 'Error occurred at')
 NO_CUT = ': no cut: the path does not reach the stock in the 0.3000 s recorded; ' \
@@ -76,9 +76,9 @@ def test_sigterm_is_128_plus_its_number():
 def test_a_killed_node_is_named_with_its_signal():
     codes = {name: None for name in runner.NODE_NAMES}
     codes['observer'] = -signal.SIGKILL
-    failure = runner._watch(IdleExecutor(), IdleProgress(), 5.0, lambda: codes)
+    failure = run_watch.watch(IdleExecutor(), IdleProgress(), 5.0, lambda: codes)
     assert failure == 'node observer was killed by SIGKILL'
-    assert runner.exit_status_text(3) == 'exited with status 3'
+    assert run_errors.exit_status_text(3) == 'exited with status 3'
 
 
 def test_no_cut_is_said_in_the_same_line_by_every_command(short_run, tmp_path):

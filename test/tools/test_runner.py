@@ -3,7 +3,7 @@
 from cli_helpers import IdleExecutor, IdleProgress
 import yaml
 
-from flexjoint_ros.tools import runner
+from flexjoint_ros.tools import domains, run_watch, runner
 
 
 def test_two_leases_never_share_a_domain():
@@ -22,7 +22,7 @@ def test_two_leases_never_share_a_domain():
 
 def test_busy_ports_exclude_their_domain(monkeypatch):
     domain = 17
-    monkeypatch.setattr(runner, 'busy_udp_ports', lambda: {7400 + 250 * domain + 11})
+    monkeypatch.setattr(domains, 'busy_udp_ports', lambda: {7400 + 250 * domain + 11})
     leases = [runner.free_domain_id() for _ in range(20)]
     try:
         assert domain not in {lease.domain for lease in leases}
@@ -48,16 +48,16 @@ def test_overrides_carry_the_run_description(tmp_path):
 
 
 def test_a_recorder_left_waiting_after_the_plant_exits_fails_the_run(monkeypatch):
-    monkeypatch.setattr(runner, 'RECORDER_AFTER_PLANT_S', 0.2)
+    monkeypatch.setattr(run_watch, 'RECORDER_AFTER_PLANT_S', 0.2)
     codes = {name: None for name in runner.NODE_NAMES}
     codes[runner.PLANT] = 0
-    failure = runner._watch(IdleExecutor(), IdleProgress(), 5.0, lambda: codes)
+    failure = run_watch.watch(IdleExecutor(), IdleProgress(), 5.0, lambda: codes)
     assert failure == 'bag_recorder did not finish within 0.2 s of plant_simulator exiting'
 
 
 def test_a_run_ends_when_the_recorder_has_finished():
     codes = {name: 0 for name in runner.NODE_NAMES}
-    assert runner._watch(IdleExecutor(), IdleProgress(), 5.0, lambda: codes) is None
+    assert run_watch.watch(IdleExecutor(), IdleProgress(), 5.0, lambda: codes) is None
 
 
 def test_a_failed_run_names_what_its_bag_lacks(tmp_path):
@@ -97,20 +97,20 @@ class _FarProgress:
 def test_the_far_part_ends_when_the_plant_and_recorder_leave(capsys):
     progress = _FarProgress([('plant_simulator', '/robot1'), ('bag_recorder', '/robot1')],
                             {'state': 'running'})
-    assert runner._remote_end(progress, {}) == (False, None)
+    assert run_watch.remote_end(progress, {}) == (False, None)
     progress.node.names = [('plant_simulator', '/robot2')]    # another robot's: not ours
-    assert runner._remote_end(progress, {}) == (True, None)
+    assert run_watch.remote_end(progress, {}) == (True, None)
     assert 'left the graph' in capsys.readouterr().err
 
 
 def test_the_far_part_does_not_wait_for_ever_for_a_lost_goodbye(monkeypatch, capsys):
     """After run_state finished, the recorder has drained or failed within the bound."""
-    monkeypatch.setattr(runner, 'RECORDER_AFTER_PLANT_S', 0.2)
+    monkeypatch.setattr(run_watch, 'RECORDER_AFTER_PLANT_S', 0.2)
     progress = _FarProgress([('bag_recorder', '/robot1')], {'state': 'finished'})
-    assert runner._remote_end(progress, {}) == (False, None)
+    assert run_watch.remote_end(progress, {}) == (False, None)
     assert 'still seen: node bag_recorder' in capsys.readouterr().err
     progress.finished_at -= 0.3
-    assert runner._remote_end(progress, {}) == (True, None)
+    assert run_watch.remote_end(progress, {}) == (True, None)
     assert 'discovery still shows node bag_recorder' in capsys.readouterr().err
 
 
