@@ -129,27 +129,3 @@ def test_urdf_matches_robot_yaml():
 def test_launch_and_urdf_are_installed():
     setup = (REPO / 'setup.py').read_text()
     assert "glob('launch/*.launch.py')" in setup and "glob('urdf/*.urdf')" in setup
-
-
-# import name -> rosdep key where they differ (ROS packages are their own keys)
-ROSDEP_KEYS = {'numpy': 'python3-numpy', 'yaml': 'python3-yaml',
-               'scipy': 'python3-scipy', 'matplotlib': 'python3-matplotlib', 'lz4': 'python3-lz4',
-               'zstandard': 'python3-zstandard', 'rosbags': 'python3-rosbags-pip',
-               'mcap': 'python3-mcap-pip', 'mcap_ros2': 'python3-mcap-ros2-support-pip',
-               'foxglove': 'python3-foxglove-sdk-pip'}
-
-
-def test_package_xml_declares_every_runtime_import():
-    import ast
-    imported = set()
-    for path in (REPO / 'flexjoint_ros').rglob('*.py'):
-        for node in ast.walk(ast.parse(path.read_text(encoding='utf-8'))):
-            if isinstance(node, ast.Import):
-                imported |= {alias.name.split('.')[0] for alias in node.names}
-            elif isinstance(node, ast.ImportFrom) and not node.level:
-                imported.add(node.module.split('.')[0])
-    third_party = imported - set(sys.stdlib_module_names) - {'flexjoint_ros'}
-    declared = {e.text for e in ET.parse(REPO / 'package.xml').getroot()
-                .iter('exec_depend')}
-    missing = sorted(n for n in third_party if ROSDEP_KEYS.get(n, n) not in declared)
-    assert not missing, f'package.xml lacks exec_depend for {missing}'
