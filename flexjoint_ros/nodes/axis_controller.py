@@ -94,8 +94,7 @@ class AxisControllerNode(GraphNode):
             self.model, self.path)
         RuntimeUpdates(self, {'controller': (ControllerParams, self.apply_gains),
                               'correction': (CorrectionParams, self.correction.set_params,
-                                             self.correction.check_runtime)},
-                       self.param_log.on_applied)
+                                             self.correction.check_runtime)})
         self.pending_measurement = None
         self.estimate_stamp_ns = None
         self.last_output = None

@@ -36,6 +36,7 @@ import time
 
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.clock import Clock, ClockType
+from rclpy.duration import Duration
 from rclpy.exceptions import InvalidParameterTypeException, ParameterException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -54,9 +55,20 @@ from ..bag import BagError, BagWriter
 from ..bag.writer import log_time_source
 from ..codec import first_element_stamp_ns, MessageError, stamp_ns
 from ..core.timebase import ns_to_s, period_ns
-from ..ros import qos, topics
+from ..ros import qos, run_key, topics
 from ..ros.diagnostics import DropCounter
-from ..ros.lockstep import FOREIGN, MALFORMED, NEXT, OFF_PERIOD, PAST, Readiness, REPEAT, StepGate
+from ..ros.lockstep import (
+    conflict_reason,
+    CONFLICTING_REPEAT,
+    FOREIGN,
+    MALFORMED,
+    NEXT,
+    OFF_PERIOD,
+    PAST,
+    Readiness,
+    REPEAT,
+    StepGate,
+)
 from ..ros.parameter_check import arguments_of, refuse_unknown_parameters
 from ..ros.parameters import declare_scenario_field, declare_setting, ParameterError
 from ..ros.spin import exit_with
@@ -71,6 +83,8 @@ RUN_SUMMARY_KEY = 'flexjoint_ros.run_summary'
 # The open chunk is written out at least this often (steady clock), so a crash while the
 # plant waits loses little.
 FLUSH_PERIOD_S = 1.0
+# the longest wait for its failed run_state's acknowledgement before the recorder exits
+STATE_ACK_TIMEOUT_S = 5.0
 SPIN_TIMEOUT_S = 0.1
 # run_info and run_state: reliable, and late joiners get what was published before; 100
 # deep, far beyond the one message their writers keep (ros.qos.LATCHED).
@@ -207,10 +221,17 @@ class BagRecorderNode(Node):
         self._clock_every = clock_every
         self._state_topic = self.resolve_topic_name(topics.RUN_STATE)
         self._info_topic = self.resolve_topic_name(topics.RUN_INFO)
+        self._changes_topic = self.resolve_topic_name(topics.PARAMETER_CHANGES)
+        try:
+            # run_state and parameter_changes count only signed with it (ros/run_key.py)
+            self._run_key = run_key.key_from_environment()
+        except ValueError as error:
+            raise ParameterError(str(error)) from None
+        self._changes_seen = set()
         # transient-local readers: what was published before the recorder matched is
         # recorded; parameter changes as deep as their writers keep them, so none is lost
         latched = {self._info_topic: LATCHED_DEEP, self._state_topic: LATCHED_DEEP,
-                   self.resolve_topic_name(topics.PARAMETER_CHANGES): qos.PARAMETER_CHANGES}
+                   self._changes_topic: qos.PARAMETER_CHANGES}
         self._topics = self._parse_topics(entries)
         try:
             custom = parse_custom_data(custom_yaml)
@@ -222,6 +243,7 @@ class BagRecorderNode(Node):
         self._run_info = custom.get(RUN_INFO_KEY)
         self._steps = None        # from run_state finished
         self._ended = None        # how recording ended: finished | failed | signal
+        self._reason = None       # why the run failed (run summary)
 
         try:
             self._writer = BagWriter(bag_path, custom, chunk_size_bytes=chunk_size_bytes)
@@ -242,6 +264,8 @@ class BagRecorderNode(Node):
             if self._state_topic not in self._topics:
                 self.create_subscription(String, self._state_topic, self._on_state_only,
                                          LATCHED_DEEP, raw=True)
+            # a forged step seen here ends the run (conflicting_repeat): said on run_state
+            self._state_pub = self.create_publisher(String, self._state_topic, qos.LATCHED)
             # ready (flexjoint/ready) once every recorded topic has a publisher
             self.readiness = Readiness(self, {}, {
                 name: sub for name, sub in subscriptions.items()
@@ -355,6 +379,8 @@ class BagRecorderNode(Node):
         counted, not written; anything else is dropped and counted by category,
         so foreign traffic can neither enter the bag nor push a real sample out.
         """
+        if topic.name in (self._state_topic, self._changes_topic):
+            return self._admit_signed(topic, data)
         if topic.kind == 'info' and self._run_info is not None:
             if decode_string(data) != self._run_info:
                 self.drops.drop(topic.name, FOREIGN, 'not the run_info of this run')
@@ -383,9 +409,50 @@ class BagRecorderNode(Node):
         else:
             self.drops.drop(topic.name, verdict,
                             f'stamp {log_time_ns} ns, expected {topic.gate.next_ns} ns')
+            if verdict == CONFLICTING_REPEAT:
+                self._fail(conflict_reason(NODE_NAME, topic.name, log_time_ns,
+                                           topic.gate.period_ns))
         return False
 
+    def _admit_signed(self, topic: RecordedTopic, data: bytes) -> bool:
+        """
+        Admit a run_state or parameter_changes message only from the run's own writers.
+
+        Signed with the run key (ros/run_key.py), else ``foreign``. A byte-identical
+        parameter change again (a replay of a genuine one) is a repeat, recorded once.
+        """
+        if not run_key.is_signed(decode_string(data), self._run_key):
+            self.drops.drop(topic.name, FOREIGN, 'not signed with the key of this run')
+            return False
+        if topic.name == self._changes_topic:
+            if data in self._changes_seen:
+                self.drops.repeat(topic.name)
+                return False
+            self._changes_seen.add(bytes(data))
+        return True
+
+    def _fail(self, reason: str) -> None:
+        """End the run as failed: ``reason`` on run_state and in the summary, exit 1."""
+        if self.exit_code is not None:
+            return
+        self.get_logger().error(f'run failed ({reason}): closing the bag')
+        self._ended, self._reason = 'failed', reason
+        self._state_pub.publish(String(data=run_key.sign(
+            yaml.safe_dump({'state': 'failed', 'reason': reason}), self._run_key)))
+        self.close_bag()
+        self.exit_code = 1
+        # the runner names the cause from this message (bounded: a reader gone)
+        self._state_pub.wait_for_all_acked(Duration(seconds=STATE_ACK_TIMEOUT_S))
+
     def _on_state_only(self, data: bytes) -> None:
+        try:
+            signed = run_key.is_signed(decode_string(data), self._run_key)
+        except ValueError as error:
+            self.drops.drop(self._state_topic, MALFORMED, f'bad run_state: {error}')
+            return
+        if not signed:
+            self.drops.drop(self._state_topic, FOREIGN, 'not signed with the key of this run')
+            return
         self._on_run_state(data)
 
     def _on_run_state(self, data: bytes) -> None:
@@ -403,7 +470,7 @@ class BagRecorderNode(Node):
         if state == 'failed' and self.exit_code is None:
             reason = body.get('reason', '')
             self.get_logger().error(f'run failed ({reason}): closing the bag')
-            self._ended = 'failed'
+            self._ended, self._reason = 'failed', str(reason)
             self.close_bag()
             self.exit_code = 1
         elif state == 'finished' and self._finish is None and self.exit_code is None:
@@ -465,7 +532,7 @@ class BagRecorderNode(Node):
     def run_summary(self) -> dict:
         """Return what the bag holds against what the run published (custom data, at close)."""
         short = self.short_topics()
-        return {
+        summary = {
             'ended': self._ended or 'interrupted',
             'steps': self._steps,
             'complete': self._ended == 'finished' and not short,
@@ -474,6 +541,9 @@ class BagRecorderNode(Node):
             'dropped': self.drops.by_topic(),
             'duplicates': dict(sorted(self.drops.repeats.items())),
         }
+        if self._reason is not None:
+            summary['reason'] = self._reason   # a failed run only: its one line
+        return summary
 
     def tick(self) -> None:
         """Between spins: end a drain that timed out; write out an old open chunk."""

@@ -5,12 +5,15 @@ No physics here or in any node: a node converts messages, calls the core and
 publishes (STYLE.md).
 """
 
+from rclpy.duration import Duration
 from rclpy.node import Node
+from std_msgs.msg import String
+import yaml
 
 from ..codec import MessageError
 from ..core.robot import RobotParams
 from ..core.timebase import ns_to_s, period_ns
-from ..ros import lockstep, qos, topics
+from ..ros import lockstep, qos, run_key, topics
 from ..ros.diagnostics import DropCounter
 from ..ros.lockstep import StepGate
 from ..ros.parameters import (
@@ -22,6 +25,9 @@ from ..ros.parameters import (
     ParameterError,
 )
 from ..ros.wire import JointStateCodec, WrenchCodec
+
+# the longest wait for a failed run_state's acknowledgement before the node exits
+STATE_ACK_TIMEOUT_S = 5.0
 
 
 class GraphNode(Node):
@@ -39,7 +45,13 @@ class GraphNode(Node):
     def __init__(self, **kwargs):
         super().__init__(self.NODE_NAME, **kwargs)
         self.exit_code = None
+        try:
+            self.run_key = run_key.key_from_environment()
+        except ValueError as error:
+            raise ParameterError(str(error)) from None
         self.drops = DropCounter(self)
+        # every node can end the run on run_state (a forged step, a diverged estimate)
+        self.state_pub = self.create_publisher(String, topics.RUN_STATE, qos.LATCHED)
         self.joint_names = declare_setting(self, 'joint_names')
         # per-step messages travel as CDR bytes (ros/wire.py says why)
         self.joint_codec = JointStateCodec(self.joint_names)
@@ -136,7 +148,33 @@ class GraphNode(Node):
             return False, read
         expected = 'nothing' if gate.next_ns is None else f'{gate.next_ns} ns'
         self.drops.drop(topic, verdict, f'stamp {read[0]} ns, expected {expected}')
+        if verdict == lockstep.CONFLICTING_REPEAT:
+            self.fail_run(lockstep.conflict_reason(self.get_name(), topic, read[0],
+                                                   self.dt_ns))
         return None
+
+    def publish_state(self, body: dict) -> None:
+        """Publish ``body`` on run_state, signed with the run key (ros/run_key.py)."""
+        self.state_pub.publish(String(data=run_key.sign(yaml.safe_dump(body), self.run_key)))
+
+    def fail_run(self, reason: str) -> None:
+        """
+        End the run as failed: ``reason`` on run_state, then exit 1.
+
+        The runner names the cause from this message: every reader holds it before
+        the exit that the runner sees first (bounded: a reader gone must not hang us).
+        """
+        if self.exit_code is not None:
+            return
+        self.get_logger().error(reason)
+        self.publish_state({'state': 'failed', 'reason': reason})
+        self.state_pub.wait_for_all_acked(Duration(seconds=STATE_ACK_TIMEOUT_S))
+        self.finish(1)
+
+    def change_stamp_ns(self):
+        """Return the stamp a runtime change applies from: the next step read (None: none)."""
+        stamps = [g.next_ns for g in getattr(self, 'gates', {}).values() if g.running]
+        return min(stamps) if stamps else None
 
     def finish(self, code: int) -> None:
         """End the node's spin with ``code`` (the runner reads the process status)."""

@@ -21,10 +21,7 @@ model (core.plant.current_loop_step), not the command.
 from collections import deque
 
 from geometry_msgs.msg import WrenchStamped
-from rclpy.duration import Duration
 from sensor_msgs.msg import JointState
-from std_msgs.msg import String
-import yaml
 
 from ..core.bounds import check_integrable
 from ..core.kalman import make_observer
@@ -43,9 +40,6 @@ from ..ros.parameters import (
 )
 from ..ros.spin import exit_with
 from .base import GraphNode
-
-# the longest wait for the failed run_state's acknowledgement before the node exits
-STATE_ACK_TIMEOUT_S = 5.0
 
 
 class ObserverNode(GraphNode):
@@ -75,11 +69,7 @@ class ObserverNode(GraphNode):
         # runtime with the core's reason: the estimators' states differ
         RuntimeUpdates(self, {'observer': (ObserverParams, self.apply_tuning,
                                            lambda p: (check_integrable(p, self.model, self.dt_s),
-                                                      self.core.retuned(p)))},
-                       self.param_log.on_applied)
-        # a diverged estimate ends the run: said on run_state, so that the runner's one
-        # failure line names the estimator and the step (not a later reply timeout)
-        self.state_pub = self.create_publisher(String, topics.RUN_STATE, qos.LATCHED)
+                                                      self.core.retuned(p)))})
         # The gates pass each topic's steps once, in order, from stamp 0: the queues
         # below hold contiguous stamps (measurements k, k+1, ...; torques k-1, k, ...).
         self.measurements = deque()
@@ -165,14 +155,9 @@ class ObserverNode(GraphNode):
         """End the run: a non-finite estimate, named with its estimator and step."""
         error = NonFiniteEstimateError(self.core.params.method, stamp_ns // self.dt_ns,
                                   ns_to_s(stamp_ns))
-        reason = f'{self.NODE_NAME}: {error}'
-        self.get_logger().error(reason)
-        self.state_pub.publish(String(data=yaml.safe_dump({'state': 'failed',
-                                                           'reason': reason})))
-        # the runner names the cause from this message: let every reader hold it before
-        # the exit that the runner sees first (bounded: a reader gone must not hang us)
-        self.state_pub.wait_for_all_acked(Duration(seconds=STATE_ACK_TIMEOUT_S))
-        self.finish(1)
+        # said on run_state, so that the runner's one failure line names the estimator
+        # and the step (not a later reply timeout)
+        self.fail_run(f'{self.NODE_NAME}: {error}')
 
     def _publish(self, stamp_ns: int, q_m, estimate) -> None:
         q_hat, qd_hat, f_hat = estimate

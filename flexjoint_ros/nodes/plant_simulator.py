@@ -177,7 +177,6 @@ class PlantSimulatorNode(GraphNode):
         self.step_gate(topics.PROCESS_WRENCH, running=False)
         self.clock_pub = self.create_publisher(ClockMsg, topics.CLOCK, qos.DEEP)
         self.info_pub = self.create_publisher(String, topics.RUN_INFO, qos.LATCHED)
-        self.state_pub = self.create_publisher(String, topics.RUN_STATE, qos.LATCHED)
         self.torque_sub = self.step_subscription(JointState, topics.MOTOR_TORQUE,
                                                  self.on_torque, qos.STEP)
         self.wrench_sub = self.step_subscription(WrenchStamped, topics.PROCESS_WRENCH,
@@ -228,7 +227,7 @@ class PlantSimulatorNode(GraphNode):
                 'completed_steps': self.step_index + (1 if state == 'finished' else 0)}
         if reason:
             body['reason'] = reason
-        self.state_pub.publish(String(data=yaml.safe_dump(body)))
+        self.publish_state(body)
 
     # -- lockstep ------------------------------------------------------------------------
     def publish_step(self) -> None:
@@ -375,7 +374,17 @@ class PlantSimulatorNode(GraphNode):
         self.joint_pub.publish(self._step_messages[0])
         self.motor_pub.publish(self._step_messages[1])
 
+    def change_stamp_ns(self):
+        """Return the step a change applies from: the timeouts at once, at the current step."""
+        return self.step_index * self.dt_ns if self.started else None
+
+    def fail_run(self, reason: str) -> None:
+        """End the run as failed (GraphNode.fail_run), with the plant's step counts."""
+        self.fail(reason)
+
     def fail(self, reason: str) -> None:
+        if self.exit_code is not None:
+            return
         self.get_logger().error(reason)
         self.publish_run_state('failed', reason)
         self.finished = True

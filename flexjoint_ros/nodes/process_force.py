@@ -65,8 +65,7 @@ class ProcessForceNode(GraphNode):
         # answered from cache): the stamp its gate expects next
         self.param_log = ParameterChangeLog(
             self, lambda: self.gates[topics.PLANT_JOINT_STATES].next_ns)
-        RuntimeUpdates(self, {'milling': (MillingParams, self.set_milling)},
-                       self.param_log.on_applied)
+        RuntimeUpdates(self, {'milling': (MillingParams, self.set_milling)})
         self.pub = self.step_publisher(WrenchStamped, topics.PROCESS_WRENCH)
         publishers = {topics.PROCESS_WRENCH: self.pub}
         self.axial_pub = None

@@ -25,9 +25,10 @@ MALFORMED = 'malformed'                    # undecodable, wrong lengths/names/fr
 OFF_PERIOD = 'off_period'                  # stamp not a multiple of the control period
 PAST = 'past'                              # before the expected stamp, not the last one
 FUTURE = 'future'                          # after the expected stamp
-CONFLICTING_REPEAT = 'conflicting_repeat'  # the last stamp again, with other content
+CONFLICTING_REPEAT = 'conflicting_repeat'  # the last stamp again, with other content: fails
 NOT_RUNNING = 'not_running'                # the reader expects nothing (before start, after end)
-FOREIGN = 'foreign'                        # a run description that is not this run's
+FOREIGN = 'foreign'                        # not this run's: run_info, or an unsigned run_state
+#                                            or parameter_changes (ros/run_key.py)
 CATEGORIES = (MALFORMED, OFF_PERIOD, PAST, FUTURE, CONFLICTING_REPEAT, NOT_RUNNING, FOREIGN)
 
 NEXT = 'next'        # the expected stamp: use it
@@ -78,6 +79,19 @@ class StepGate:
         if self.next_ns is None:
             return NOT_RUNNING
         return PAST if stamp_ns < self.next_ns else FUTURE
+
+
+def conflict_reason(reader: str, topic: str, stamp_ns: int, period_ns: int) -> str:
+    """
+    Return the one line of a run failed on a ``conflicting_repeat``: reader, topic, step.
+
+    Two different messages with the stamp a reader takes are two writers of one
+    step: one of them is not the graph's, and whichever came first may have been
+    used (issue 22). The graph never sends that (a resent step is byte for byte
+    the first), so the run is failed, not counted on.
+    """
+    return (f'{reader}: two different messages on {topic} for step {stamp_ns // period_ns} '
+            f'(stamp {stamp_ns} ns): a second publisher on a lockstep topic (conflicting_repeat)')
 
 
 def parse_expected(entries) -> dict:

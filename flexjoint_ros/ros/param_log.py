@@ -18,7 +18,7 @@ import array
 from std_msgs.msg import String
 import yaml
 
-from . import qos, topics
+from . import qos, run_key, topics
 
 
 def plain(value):
@@ -42,20 +42,22 @@ class ParameterChangeLog:
     The node's publisher of its accepted runtime changes.
 
     ``next_stamp_ns()`` returns the stamp of the node's next computed step (None
-    before its first): a change applied now takes effect there.
+    before its first): a change applied now takes effect there. Each message is
+    signed with the run key (ros/run_key.py): the recorder takes no other.
     """
 
     def __init__(self, node, next_stamp_ns):
         self.node = node
         self.next_stamp_ns = next_stamp_ns
+        self.key = run_key.key_from_environment()
         self.publisher = node.create_publisher(String, topics.PARAMETER_CHANGES,
                                                qos.PARAMETER_CHANGES)
 
     def on_applied(self, parameters: dict) -> None:
-        """``RuntimeUpdates``'s hook: publish the change with the step it applies from."""
+        """Publish an accepted change with the step it applies from (ros/runtime_changes.py)."""
         stamp_ns = self.next_stamp_ns()
-        self.publisher.publish(String(data=change_yaml(self.node.get_name(), stamp_ns,
-                                                       parameters)))
+        self.publisher.publish(String(data=run_key.sign(
+            change_yaml(self.node.get_name(), stamp_ns, parameters), self.key)))
         self.node.get_logger().info(
             f'recorded on {topics.PARAMETER_CHANGES}: {sorted(parameters)} from stamp '
             f'{stamp_ns} ns')

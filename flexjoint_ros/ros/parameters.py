@@ -194,14 +194,13 @@ class RuntimeUpdates:
     raises ValueError for a change valid at start but not at runtime);
     ``apply_fn(new_instance)`` then takes effect from the next step (callbacks
     run between steps on a single-threaded executor). Read-only parameters are
-    refused by rclpy itself. ``on_applied({full.name: value})``, if given, is
-    called after an accepted change has been applied (ros/param_log.py records it).
+    refused by rclpy itself. Every accepted change of a node, these and any other,
+    is recorded by ros/runtime_changes.py.
     """
 
-    def __init__(self, node, groups: dict, on_applied=None):
+    def __init__(self, node, groups: dict):
         self.node = node
         self.groups = groups
-        self.on_applied = on_applied
         node.add_on_set_parameters_callback(self._on_set)
 
     def _on_set(self, params) -> SetParametersResult:
@@ -227,7 +226,4 @@ class RuntimeUpdates:
         for prefix, instance in built.items():
             self.groups[prefix][1](instance)
             self.node.get_logger().info(f'{prefix}.* updated; applies from the next step')
-        if built and self.on_applied is not None:
-            self.on_applied({p.name: p.value for p in params
-                             if p.name.rpartition('.')[0] in built})
         return SetParametersResult(successful=True)

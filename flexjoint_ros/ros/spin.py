@@ -19,6 +19,7 @@ from rclpy.signals import SignalHandlerOptions, uninstall_signal_handlers
 
 from .parameter_check import init_process, refuse_unknown_parameters
 from .parameters import ParameterError
+from .runtime_changes import guard
 
 
 def make_executor(context=None):
@@ -110,6 +111,8 @@ def main_for(node_class, args=None) -> int:
         node = node_class()
         if not getattr(node_class, 'CHECKS_OWN_PARAMETER_NAMES', False):
             refuse_unknown_parameters(node, args)
+        # after every declaration: refuse retunes for the run, or record each one
+        guard(node)
         executor = make_executor()
         code = spin_nodes([node], executor, stop=stop)
         ended_by = getattr(node, 'ended_by', None)

@@ -218,7 +218,8 @@ def _cell_options(args) -> dict:
                          'must join the same domain')
     return {'discovery': args.discovery, 'peers': tuple(args.peer), 'rate': args.rate,
             'nodes': args.nodes.split(',') if args.nodes else None,
-            'wait_timeout_s': args.wait_timeout, 'namespace': args.namespace}
+            'wait_timeout_s': args.wait_timeout, 'namespace': args.namespace,
+            'no_retune': args.no_retune, 'allow_retune': args.allow_retune}
 
 
 def _print_tuning_changes(bag, result, changes) -> None:
@@ -421,6 +422,13 @@ def build_parser() -> argparse.ArgumentParser:
                    help='localhost (default): loopback UDP, discovery on this machine only; '
                    "subnet: UDP on the host's interfaces, reachable from a cell PC on the "
                    'same --domain-id (no shared memory either way)')
+    retunes = p.add_mutually_exclusive_group()
+    retunes.add_argument('--no-retune', action='store_true',
+                         help='refuse every runtime parameter change of the run (with that '
+                         'reason); the default when --discovery is not localhost')
+    retunes.add_argument('--allow-retune', action='store_true',
+                         help='take runtime parameter changes on a run reachable from the '
+                         'network (--discovery subnet)')
     p.add_argument('--peer', action='append', default=[], metavar='HOST',
                    help='static unicast discovery peer (ROS_STATIC_PEERS), with --discovery '
                    'subnet; repeatable')

@@ -6,7 +6,7 @@ import time
 import yaml
 
 from ..core.timebase import ns_to_s
-from ..ros import topics
+from ..ros import run_key, topics
 from .run_errors import exit_status_text, RunInterruptedError
 
 PROGRESS_PERIOD_S = 2.0
@@ -20,10 +20,69 @@ RUN_STATE_DEPTH = 100
 HELD_FRACTION = 0.95
 
 
-class Progress:
-    """A small rclpy node of the runner: /clock and run_state, for progress and faults."""
+class DropRates:
+    """
+    The nodes' drop counters on /diagnostics, as drop rates per topic (issue 22).
 
-    def __init__(self, context, namespace: str = topics.ROOT):
+    A flood on one topic starves the node that reads it, and the run then fails on
+    a reply timeout that names a silent topic; the flooded topic and its rate are
+    the cause. Each node reports cumulative counts ``dropped[<topic>] <category>``;
+    a topic's count is the largest any one reader reports (each reader sees the
+    whole flood), its rate the growth of that between two reports.
+    """
+
+    def __init__(self, prefix: str = 'flexjoint_ros/'):
+        self.prefix = prefix
+        self.counts = {}       # (status name, topic, category) -> count
+        self.worst = None      # (rate per s, topic, category, reader) of the last window
+        self._last = None      # (steady time, {(topic, category): (count, reader)})
+
+    def update(self, status_name: str, values) -> None:
+        """Take one status of /diagnostics: its ``dropped[...]`` counts."""
+        if not status_name.startswith(self.prefix):
+            return
+        for key, value in values:
+            if not key.startswith('dropped[') or '] ' not in key:
+                continue
+            topic, _, category = key[len('dropped['):].partition('] ')
+            try:
+                self.counts[(status_name, topic, category)] = int(value)
+            except ValueError:
+                continue
+
+    def totals(self) -> dict:
+        """Return {(topic, category): (largest count of one reader, that reader)}."""
+        out = {}
+        for (name, topic, category), n in self.counts.items():
+            if n > out.get((topic, category), (-1, ''))[0]:
+                out[(topic, category)] = (n, name[len('flexjoint_ros'):])
+        return out
+
+    def measure(self, now_s: float) -> None:
+        """Close a window: the fastest-growing drop count since the last call."""
+        totals = self.totals()
+        if self._last is not None and now_s > self._last[0]:
+            dt_s, before = now_s - self._last[0], self._last[1]
+            rates = [((n - before.get(key, (0, ''))[0]) / dt_s, key[0], key[1], reader)
+                     for key, (n, reader) in totals.items()]
+            rates = [r for r in rates if r[0] > 0.0]
+            self.worst = max(rates) if rates else None
+        self._last = (now_s, totals)
+
+    def describe(self) -> str:
+        """'/process_force/wrench flooded: 6600 dropped/s (malformed, at /plant_simulator)'."""
+        if self.worst is None:
+            return ''
+        rate, topic, category, reader = self.worst
+        return f'{topic} flooded: {rate:.0f} dropped/s ({category}, at {reader})'
+
+
+class Progress:
+    """A small rclpy node of the runner: /clock, run_state and /diagnostics."""
+
+    def __init__(self, context, namespace: str = topics.ROOT, key=None):
+        """Watch the run in ``namespace``; run_state counts only signed with ``key``."""
+        from diagnostic_msgs.msg import DiagnosticArray
         import rclpy
         from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
         from rosgraph_msgs.msg import Clock
@@ -35,8 +94,14 @@ class Progress:
         self.node = rclpy.create_node('flexjoint_runner', context=context,
                                       namespace=topics.namespace(namespace))
         self.namespace = topics.namespace(namespace)
+        self.key = key
+        self.foreign = 0      # run_state messages not signed with the run key, ignored
         self.sim_ns = 0
         self.state = {}
+        ns = self.namespace.rstrip('/')
+        self.drop_rates = DropRates(f'flexjoint_ros{ns}/')
+        self.node.create_subscription(DiagnosticArray, topics.DIAGNOSTICS,
+                                      self._on_diagnostics, QoSProfile(depth=100))
         self.node.create_subscription(Clock, topics.CLOCK, self._on_clock, QoSProfile(depth=10))
         # deep, not the writers' depth 1: run_state has several writers (the plant, a node
         # that fails) and one instance, so a reader of depth 1 lets a later sample replace
@@ -60,8 +125,20 @@ class Progress:
                 and (not steps or value <= steps * 100_000):
             self.sim_ns = value
 
+    def _on_diagnostics(self, msg) -> None:
+        for status in msg.status:
+            self.drop_rates.update(status.name, [(v.key, v.value) for v in status.values])
+
     def _on_state(self, msg) -> None:
-        state = yaml.safe_load(msg.data) or {}
+        if not run_key.is_signed(msg.data, self.key):
+            self.foreign += 1     # not the graph's: a forged finished must not end the run
+            return
+        try:
+            state = yaml.safe_load(msg.data) or {}
+        except yaml.YAMLError:
+            return
+        if not isinstance(state, dict):
+            return
         if self.state.get('state') == 'failed':
             return      # the first failure names the cause; what follows is its echo
         self.state = state
@@ -74,14 +151,25 @@ class Progress:
         total = self.state.get('steps')
         done = self.sim_ns // dt_ns
         pct = f' ({100.0 * done / total:5.1f} %)' if total else ''
+        self.drop_rates.measure(now)
+        flood = self.drop_rates.describe()
         print(f'  sim t {ns_to_s(self.sim_ns):7.3f} s  step {done}{pct}  {rate:7.0f} steps/s  '
-              f'wall {now - self.started:6.1f} s', file=sys.stderr, flush=True)
+              f'wall {now - self.started:6.1f} s' + (f'  {flood}' if flood else ''),
+              file=sys.stderr, flush=True)
         self.last_print, self.last_sim_ns, self.last_time = now, self.sim_ns, now
 
 
+def _flood(progress) -> str:
+    """Return '; <the flooded topic and its drop rate>' ('' if nothing was dropped)."""
+    rates = getattr(progress, 'drop_rates', None)
+    flood = rates.describe() if rates is not None else ''
+    return f'; {flood}' if flood else ''
+
+
 def _reason(progress) -> str:
+    """Return ' (the failed run_state's reason)' and the flooded topic, if any."""
     reason = progress.state.get('reason', '')
-    return f' ({reason})' if reason else ''
+    return (f' ({reason})' if reason else '') + _flood(progress)
 
 
 def watch(executor, progress, timeout_s, exit_codes, waits=None, rate=None,
@@ -123,7 +211,7 @@ def watch(executor, progress, timeout_s, exit_codes, waits=None, rate=None,
             if done:
                 break
             if timeout_s and time.monotonic() - started > timeout_s:
-                failure = f'run did not finish within {timeout_s:g} s'
+                failure = f'run did not finish within {timeout_s:g} s' + _flood(progress)
                 break
             continue
         if codes[RECORDER] == 0:
@@ -139,7 +227,7 @@ def watch(executor, progress, timeout_s, exit_codes, waits=None, rate=None,
                        f'{PLANT} exiting' + _reason(progress))
             break
         if timeout_s and time.monotonic() - started > timeout_s:
-            failure = f'run did not finish within {timeout_s:g} s'
+            failure = f'run did not finish within {timeout_s:g} s' + _flood(progress)
             break
     if waits is not None and failure is None:
         waits.ran()

@@ -9,6 +9,7 @@ node leaves no /dev/shm file behind. Each run gets a free DDS domain with
 discovery confined to this machine, so two runs never see each other.
 """
 
+from contextlib import contextmanager
 import os
 from pathlib import Path
 import shutil
@@ -28,7 +29,7 @@ from ..param_files import (
     parameter_files,
     VISUALIZER,
 )
-from ..ros import topics, transport
+from ..ros import run_key, runtime_changes, topics, transport
 from .domains import DomainLease, free_domain_id
 from .preflight import check_run, NodeRefusedError, RefusedRunError
 from .run_errors import RunError, RunInterruptedError
@@ -217,7 +218,8 @@ def run_graph(scenario_file=None, bag_path: Path = None, duration_s=None,
               wait_timeout_s: float = None, correction: str = None,
               observer_params: dict = None, namespace: str = topics.ROOT,
               visualizer: bool = True, foxglove_port: int = None,
-              robots=(None, None)) -> Path:
+              robots=(None, None), no_retune: bool = False,
+              allow_retune: bool = False) -> Path:
     """
     Run the graph and return the bag directory; RunError names what failed.
 
@@ -235,9 +237,12 @@ def run_graph(scenario_file=None, bag_path: Path = None, duration_s=None,
     interface with ``discovery`` 'subnet'.
     ``robots`` (model file, true-robot file) give every node the model and the plant
     and process nodes the true robot after it (robot_file.py).
+    ``no_retune`` refuses runtime parameter changes for the run; ``allow_retune`` takes
+    them on a run reachable from the network (ros/runtime_changes.refusal, the rule).
     """
     namespace = topics.namespace(namespace)
     split = bool(nodes)
+    retune_refusal = runtime_changes.refusal(discovery, no_retune, allow_retune)
     nodes = [n for n in check_nodes(nodes) if visualizer or n != VISUALIZER]
     live_args = (None if foxglove_port is None
                  else live_view_arguments(foxglove_port, discovery, namespace))
@@ -254,6 +259,10 @@ def run_graph(scenario_file=None, bag_path: Path = None, duration_s=None,
     # loopback UDP only, discovery on this machine (ros/transport.py says why)
     env = transport.graph_environment(domain_id=lease.domain, discovery=discovery,
                                       peers=peers)
+    # the run's own writers of run_state and parameter_changes sign with this key (a
+    # split graph shares one: the user's FLEXJOINT_RUN_KEY, ros/run_key.py)
+    env[run_key.ENV] = env.get(run_key.ENV) or run_key.new_key()
+    env.update(runtime_changes.environment(retune_refusal))
     # this process's own rclpy node (progress) joins the same domain
     transport.apply_to_this_process(env)
     if discovery != 'localhost' or split:
@@ -383,7 +392,7 @@ def _run_processes(arguments, env, timeout_s, nodes=NODE_NAMES, waits=None, rate
     context = Context()
     # the CLI's own arguments (`-p method:=kalman`) are not ROS arguments of this process
     rclpy.init(context=context, args=[])
-    progress = Progress(context, namespace)
+    progress = Progress(context, namespace, run_key.key_from_environment(env))
     executor = make_executor(context)
     executor.add_node(progress.node)
     failure = None
@@ -436,16 +445,20 @@ def _run_single_process(arguments, env, timeout_s, namespace: str = topics.ROOT,
     nodes = {}
     failure = None
     executor = make_executor(context)
-    progress = Progress(context, namespace)
+    progress = Progress(context, namespace, run_key.key_from_environment(env))
     executor.add_node(progress.node)
     try:
         for name in names:
             module = importlib.import_module(f'flexjoint_ros.nodes.{name}')
             cls = next(c for c in vars(module).values()
                        if isinstance(c, type) and getattr(c, 'NODE_NAME', None) == name)
-            nodes[name] = cls(context=context, use_global_arguments=False,
-                              cli_args=arguments(name))
-            refuse_unknown_parameters(nodes[name], arguments(name))
+            # the nodes read the run key and the retune rule from the environment, as
+            # the processes of a graph do: this process's only while they are built
+            with _run_environment(env):
+                nodes[name] = cls(context=context, use_global_arguments=False,
+                                  cli_args=arguments(name))
+                refuse_unknown_parameters(nodes[name], arguments(name))
+                runtime_changes.guard(nodes[name])
             executor.add_node(nodes[name])
         if live_args is not None:
             from .live_view import FoxgloveViewNode, NODE_NAME as LIVE_VIEW
@@ -474,6 +487,20 @@ def _run_single_process(arguments, env, timeout_s, namespace: str = topics.ROOT,
         rclpy.try_shutdown(context=context)
     if failure:
         raise failure if isinstance(failure, RunError) else RunError(failure)
+
+
+@contextmanager
+def _run_environment(env: dict):
+    """Set the run's key and retune rule in ``os.environ`` for a block, then restore them."""
+    keys = (run_key.ENV, runtime_changes.ENV)
+    saved = {k: os.environ.pop(k, None) for k in keys}
+    os.environ.update({k: env[k] for k in keys if env.get(k)})
+    try:
+        yield
+    finally:
+        for key in keys:
+            os.environ.pop(key, None)
+        os.environ.update({k: v for k, v in saved.items() if v is not None})
 
 
 def check_nodes(nodes) -> list:

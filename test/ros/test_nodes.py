@@ -488,17 +488,16 @@ def test_plant_simulator_steps_in_lockstep_with_the_core(make_node, probe, execu
         check_step(k + 1)
         if k == 0:
             # A late identical answer to the last step (a resent one) is counted as a
-            # duplicate; the same stamp with other values, a reply stamped ahead of the
-            # current step and one off the period are dropped; the plant waits on.
+            # duplicate; a reply stamped ahead of the current step and one off the period
+            # are dropped; the plant waits on (the same stamp with other values fails the
+            # run: test_a_second_reply_to_a_step_fails_the_run).
             drops = node.drops.total
             io['torque'].publish(sent[0])
             assert spin_until(executor, lambda: node.duplicate_replies == 1)
-            io['torque'].publish(joint_state(0, NAMES, x[0:2], x[2:4], (1.0, 1.0)))
             io['torque'].publish(joint_state(5 * DT_NS, NAMES, x[0:2], x[2:4], (1.0, 1.0)))
             io['torque'].publish(joint_state(DT_NS + 1, NAMES, x[0:2], x[2:4], (1.0, 1.0)))
-            assert spin_until(executor, lambda: node.drops.total == drops + 3)
-            assert node.drops.counts == {(topics.MOTOR_TORQUE, 'conflicting_repeat'): 1,
-                                         (topics.MOTOR_TORQUE, 'future'): 1,
+            assert spin_until(executor, lambda: node.drops.total == drops + 2)
+            assert node.drops.counts == {(topics.MOTOR_TORQUE, 'future'): 1,
                                          (topics.MOTOR_TORQUE, 'off_period'): 1}
             spin_for(executor, 0.05)
             assert node.gamma is None
@@ -514,6 +513,35 @@ def test_plant_simulator_steps_in_lockstep_with_the_core(make_node, probe, execu
     # every step published (a step waiting over resend_after_s is published again)
     assert {stamp_to_ns(m.header.stamp) for m in io['motor_states']} == {
         k * DT_NS for k in range(4)}
+
+
+def test_a_second_reply_to_a_step_fails_the_run(make_node, probe, executor):
+    """
+    Two different replies stamped as the step the plant waits on: a forged one (issue 22).
+
+    Whichever came first was used, so the run cannot be trusted: run_state failed names
+    the topic and the step, exit 1. An identical repeat stays a counted duplicate.
+    """
+    io = plant_probe(probe)
+    node = make_node(PlantSimulatorNode, 'wait_for_nodes:=[]',
+                     'expected_subscribers:=[plant/joint_states=1, plant/motor_states=1]',
+                     'scenario.duration_s:=0.0003', 'linger_s:=0.1')
+    x = initial_state_of_path(MODEL, SCENARIO.path)
+    assert spin_until(executor, lambda: io['motor_states'])
+    reply = joint_state(0, NAMES, x[0:2], x[2:4], (0.01, 0.02))
+    io['wrench'].publish(wrench(0, (1.0, 2.0), 'tool0'))
+    io['torque'].publish(reply)
+    assert spin_until(executor, lambda: len(io['motor_states']) == 2)
+    io['torque'].publish(reply)
+    assert spin_until(executor, lambda: node.duplicate_replies == 1)
+    assert node.exit_code is None
+    io['torque'].publish(joint_state(0, NAMES, x[0:2], x[2:4], (0.01, 0.03)))
+    assert spin_until(executor, lambda: node.exit_code is not None)
+    assert node.exit_code == 1
+    assert spin_until(executor, lambda: run_states(io)[-1].get('state') == 'failed')
+    assert run_states(io)[-1]['reason'] == (
+        'plant_simulator: two different messages on axis_controller/motor_torque for step 0 '
+        '(stamp 0 ns): a second publisher on a lockstep topic (conflicting_repeat)')
 
 
 SLOW_READER = """
