@@ -53,11 +53,35 @@ def _rk4_real_limit() -> float:
 
 
 RK4_REAL_LIMIT = _rk4_real_limit()   # -2.7853
+# |h lambda| below which RK4's local error of a mode, |R(z) - e^z| ~ |z|^5 / 120, is under
+# double rounding (2^-52): more substeps than that for the fastest mode change the
+# estimate by rounding only, and cost their time (each is four model evaluations).
+RK4_ROUNDOFF_STEP = (120.0 * 2.0 ** -52) ** 0.2    # 1.93e-3
 
 
 def hgo_gain_limit(G: float, substeps: int, dt_s: float) -> float:
     """Largest observer.a whose error poles -G a RK4 integrates at ``dt_s`` / ``substeps``."""
     return -RK4_REAL_LIMIT * substeps / (G * dt_s)
+
+
+# What one observer substep costs (bench/observer_substeps.py, hgo, this machine, quiet):
+# the cap's time per control step is about cap x this.
+SUBSTEP_COST_US = 40
+
+
+def substeps_limit(params, model: RobotModel, dt_s: float) -> tuple:
+    """
+    Return (the most ``substeps`` that can change an estimate, the fastest mode in rad/s).
+
+    The fastest mode the estimator integrates: the hgo's error poles G a and the plant's
+    own modes (its linearisation), the Kalman filters' the plant's. Past
+    ``|h lambda| = RK4_ROUNDOFF_STEP`` a substep's error is rounding; the cap bounds
+    what ``observer.substeps`` may cost (100000 hung the observer, issue 22).
+    """
+    fastest = float(np.abs(_plant_eigenvalues(model)).max())
+    if params.method == 'hgo':
+        fastest = max(fastest, params.G * params.a)
+    return max(1, math.ceil(fastest * dt_s / RK4_ROUNDOFF_STEP)), fastest
 
 
 def _plant_eigenvalues(model: RobotModel) -> np.ndarray:
@@ -89,6 +113,13 @@ def check_integrable(params, model: RobotModel, dt_s: float) -> None:
     """
     n_sub = int(params.substeps)
     h_s = dt_s / n_sub
+    cap, fastest = substeps_limit(params, model, dt_s)
+    if n_sub > cap:
+        raise ValueError(
+            f'substeps = {n_sub}: beyond {cap} the RK4 error of the fastest mode '
+            f'({fastest:.4g} rad/s at {dt_s * 1e3:g} ms) is below double rounding '
+            f'(|h lambda| <= {RK4_ROUNDOFF_STEP:.3g}): more substeps only cost time '
+            f'(about {SUBSTEP_COST_US:g} us each, per step); substeps <= {cap}')
     if params.method == 'hgo':
         limit = hgo_gain_limit(params.G, n_sub, dt_s)
         if params.a > limit:
@@ -263,3 +294,45 @@ def window_max(t_s: np.ndarray, values: np.ndarray, window) -> float:
     """Max of ``values`` over ``window`` (0.0 if it holds no sample)."""
     m = _mask(t_s, window)
     return float(values[m].max()) if m.any() else 0.0
+
+
+# An eigenvalue of the one-step map above 1 by more than this is growth, not the rounding
+# of a mode that holds (integrators, a held filter: z = 1 exactly in exact arithmetic).
+LOOP_RADIUS_TOLERANCE = 1e-9
+
+
+def loop_radius(scenario) -> float:
+    """
+    Return the spectral radius of the one-step map of ``scenario``'s loop at step 1.
+
+    The frozen-time loop at rest on its path (core/linearization.operating_loop, k = 1):
+    the analytic map where it applies (0.1-0.2 s), else finite differences (about 1.5 s).
+    """
+    from . import linearization as lin  # it imports the simulation, which imports us
+    loop = lin.operating_loop(scenario, 1)
+    try:
+        matrix = lin.analytic_loop_matrix(loop)
+    except ValueError:
+        matrix = lin.numerical_loop_matrix(loop)
+    return lin.spectral_radius(matrix)
+
+
+def check_loop_stable(scenario) -> None:
+    """
+    Raise ValueError if ``scenario``'s closed loop is unstable at its first step (issue 22).
+
+    A tuning (controller damping ratios and bandwidths, correction, damping) whose
+    one-step map has an eigenvalue outside the unit circle diverges from any
+    disturbance: velocity_damping_ratio 0.05 gives a radius of 1.0111 (the plant went
+    to 6.8e22 rad, then NaN). Refused from the linearisation, not from a hand-set
+    bound on the ratio. ``scenario``: core.scenario.Scenario.
+    """
+    radius = loop_radius(scenario)
+    if not radius <= 1.0 + LOOP_RADIUS_TOLERANCE:
+        raise ValueError(
+            f'the closed loop is unstable: its one-step map at rest on the path has a '
+            f'spectral radius of {radius:.6g} > 1 (core/linearization), with controller '
+            f'velocity_damping_ratio {list(scenario.controller.velocity_damping_ratio)}, '
+            f'position_bandwidth_rad_s {list(scenario.controller.position_bandwidth_rad_s)}, '
+            f'velocity_bandwidth_rad_s {list(scenario.controller.velocity_bandwidth_rad_s)}'
+            f', correction {scenario.correction.mode}: raise the damping ratios')

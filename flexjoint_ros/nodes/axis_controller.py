@@ -18,9 +18,12 @@ limits the torque (anti-windup); ``computation_delay_steps`` 1 publishes at t_k 
 torque computed at t_k-1 (the one the amplifier applies over [t_k, t_k+1)).
 """
 
+from dataclasses import replace
+
 from geometry_msgs.msg import WrenchStamped
 from sensor_msgs.msg import JointState
 
+from ..core.bounds import check_loop_stable
 from ..core.controller import (
     CascadeController,
     ComputationDelay,
@@ -32,6 +35,7 @@ from ..core.correction import CorrectionParams, PathCorrection
 from ..core.damping import damped_reference, DampingParams
 from ..core.excitation import Excitation, ExcitationParams
 from ..core.robot import RobotModel
+from ..core.scenario import Scenario
 from ..core.timebase import ns_to_s
 from ..core.trajectory import joint_reference, LinePath
 from ..ros import qos, topics
@@ -92,9 +96,23 @@ class AxisControllerNode(GraphNode):
             build('correction', CorrectionParams,
                   declare_dataclass(self, 'correction', CorrectionParams())),
             self.model, self.path)
-        RuntimeUpdates(self, {'controller': (ControllerParams, self.apply_gains),
-                              'correction': (CorrectionParams, self.correction.set_params,
-                                             self.correction.check_runtime)})
+        self.controller_params = params
+        self.loop_settings = {'robot': self.robot, 'path': self.path, 'damping': self.damping,
+                              'control_period_s': self.dt_s,
+                              'computation_delay_steps': delay_steps}
+        if (params, self.correction.params) != (ControllerParams(), CorrectionParams()) \
+                or self.loop_settings != self._default_loop_settings():
+            # the shipped tuning is stable (test_loop_stability.py): the check costs 0.2 s
+            try:
+                self.check_stable(params, self.correction.params)
+            except ValueError as error:
+                raise ParameterError(f"parameter group 'controller': {error}") from None
+        RuntimeUpdates(self, {
+            'controller': (ControllerParams, self.apply_gains,
+                           lambda p: self.check_stable(p, self.correction.params)),
+            'correction': (CorrectionParams, self.correction.set_params,
+                           lambda p: (self.correction.check_runtime(p),
+                                      self.check_stable(self.controller_params, p)))})
         self.pending_measurement = None
         self.estimate_stamp_ns = None
         self.last_output = None
@@ -127,7 +145,23 @@ class AxisControllerNode(GraphNode):
                 JointState, topics.PLANT_JOINT_STATES, self.on_link_state, qos.DEEP)
         self.start_readiness({topics.MOTOR_TORQUE: self.pub}, subs)
 
+    def _default_loop_settings(self) -> dict:
+        default = Scenario()
+        return {name: (self.dt_s if name == 'control_period_s' else getattr(default, name))
+                for name in self.loop_settings}
+
+    def check_stable(self, controller: ControllerParams, correction: CorrectionParams) -> None:
+        """
+        Refuse a tuning whose closed loop is unstable (core/bounds.check_loop_stable).
+
+        The loop of this node's robot, path, damping and actuator with ``controller``
+        and ``correction``; the rest (observer, process) the shipped scenario's.
+        """
+        check_loop_stable(replace(Scenario(), controller=controller, correction=correction,
+                                  **self.loop_settings))
+
     def apply_gains(self, params: ControllerParams) -> None:
+        self.controller_params = params
         self.controller.set_gains(gains_from_bandwidths(params, self.robot))
         self.controller.set_torque_limits(torque_limits(params, self.robot))
 

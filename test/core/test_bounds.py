@@ -94,3 +94,35 @@ def test_the_error_gains_of_the_force_rate_are_the_derived_closed_forms(a, G):
     assert gains['d'] == pytest.approx((4.0 / p ** 3, 6.0 / p ** 2, 4.0 / p), rel=1e-4)
     # a constant position error n moves the q estimate by n (DC gain 1) and more at peaks
     assert gains['n'][0] >= 1.0
+
+
+def test_the_substeps_cap_is_where_rk4_error_reaches_rounding():
+    """At the cap's step RK4's error of the fastest mode is rounding; at twice it, not."""
+    def rk4_error(z):
+        # e^z - R(z): the Taylor terms RK4 leaves out, summed without cancellation
+        return abs(math.fsum(z ** n / math.factorial(n) for n in range(5, 25)))
+
+    z = -bounds.RK4_ROUNDOFF_STEP
+    assert rk4_error(z) <= 2.0 ** -52 < rk4_error(2 * z)
+    params = ObserverParams()
+    cap, fastest = bounds.substeps_limit(params, MODEL, DT_S)
+    assert fastest == params.G * params.a            # the hgo's poles are its fastest mode
+    assert cap == math.ceil(fastest * DT_S / bounds.RK4_ROUNDOFF_STEP)
+    bounds.check_integrable(replace(params, substeps=cap), MODEL, DT_S)
+    with pytest.raises(ValueError, match=f'substeps = {cap + 1}: .* substeps <= {cap}'):
+        bounds.check_integrable(replace(params, substeps=cap + 1), MODEL, DT_S)
+
+
+def test_an_unstable_loop_is_told_by_two_linearisations():
+    """Damping ratio 0.05: the analytic one-step map and finite differences agree, > 1."""
+    from flexjoint_ros.core import linearization as lin
+    from flexjoint_ros.core.scenario import Scenario
+
+    stable = Scenario()
+    bounds.check_loop_stable(stable)
+    weak = replace(stable, controller=replace(stable.controller,
+                                              velocity_damping_ratio=(0.05, 0.05)))
+    with pytest.raises(ValueError, match='spectral radius of 1.01106 > 1'):
+        bounds.check_loop_stable(weak)
+    numerical = lin.spectral_radius(lin.numerical_loop_matrix(lin.operating_loop(weak, 1)))
+    assert numerical == pytest.approx(bounds.loop_radius(weak), abs=1e-6)
