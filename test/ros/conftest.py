@@ -17,7 +17,7 @@ import rclpy
 from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 
-from flexjoint_ros.ros import qos
+from flexjoint_ros.ros import qos, runtime_changes
 
 REPO = Path(__file__).resolve().parents[2]
 CONFIG = REPO / 'config'
@@ -109,6 +109,8 @@ def make_node(context, executor):
     def make(node_class, *overrides: str):
         node = node_class(context=context, use_global_arguments=False,
                           cli_args=node_cli_args(node_class.NODE_NAME, *overrides))
+        # as ros.spin.main_for: retunes refused for the run, or each recorded
+        runtime_changes.guard(node)
         created.append(node)
         executor.add_node(node)
         return node

@@ -53,8 +53,7 @@ def plant(make_node):
 
 def test_a_run_without_retunes_refuses_every_change(make_node, monkeypatch):
     monkeypatch.setenv(runtime_changes.ENV, 'runtime parameter changes are off for this run')
-    node = plant(make_node)
-    runtime_changes.guard(node)
+    node = plant(make_node)     # make_node guards it, as ros.spin.main_for does
     for name, value in (('reply_timeout_s', 9.0), ('use_sim_time', True)):
         result = node.set_parameters([Parameter(name, value=value)])[0]
         assert not result.successful and result.reason.endswith('off for this run')
@@ -66,8 +65,7 @@ def test_every_accepted_change_is_recorded_with_its_node(make_node, probe, execu
     """The plant's timeouts and use_sim_time were never recorded (issue 22): now signed."""
     key = run_key.new_key()
     monkeypatch.setenv(run_key.ENV, key)
-    node = plant(make_node)
-    runtime_changes.guard(node)
+    node = plant(make_node)     # make_node guards it, as ros.spin.main_for does
     changes = probe.inbox(String, topics.PARAMETER_CHANGES, qos.PARAMETER_CHANGES)
     assert node.set_parameters([Parameter('reply_timeout_s', value=9.0)])[0].successful
     assert node.set_parameters([Parameter('use_sim_time', value=True)])[0].successful
