@@ -11,7 +11,9 @@ timeout names what is missing.
 Per-step messages pass a :class:`StepGate` per reader and topic: only the
 stamp the reader expects next reaches the physics, an identical repeat of the
 last one (a resent step) is answered from cache, and anything else is dropped
-under one of a fixed set of categories (docs/interfaces.md, Bad input).
+under one of a fixed set of categories (docs/interfaces.md, Bad input). The last
+stamp again with other content (``conflicting_repeat``) is a second publisher of
+a step: the reader fails the run (:func:`conflict_reason`, issue 22).
 """
 
 from rclpy.clock import Clock, ClockType

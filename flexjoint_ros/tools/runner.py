@@ -261,6 +261,10 @@ def run_graph(scenario_file=None, bag_path: Path = None, duration_s=None,
                                       peers=peers)
     # the run's own writers of run_state and parameter_changes sign with this key (a
     # split graph shares one: the user's FLEXJOINT_RUN_KEY, ros/run_key.py)
+    if split and not env.get(run_key.ENV):
+        print(f'flexjoint run: a split graph: give every part the same {run_key.ENV} (64 hex '
+              "digits), or each part drops the other's run_state and parameter_changes as "
+              'foreign', file=sys.stderr)
     env[run_key.ENV] = env.get(run_key.ENV) or run_key.new_key()
     env.update(runtime_changes.environment(retune_refusal))
     # this process's own rclpy node (progress) joins the same domain

@@ -408,6 +408,22 @@ def test_foreign_messages_neither_enter_the_bag_nor_erase_real_samples(graph):
     assert summary['duplicates'] == {'/plant/joint_states': 1}
 
 
+def test_two_different_messages_of_one_step_fail_the_run(graph):
+    """A second publisher on a step topic (issue 22): never a complete bag."""
+    recorder, plant = graph()
+    plant.publish_steps(10)
+    forged = plant.step_message(9)
+    forged.position = [42.0, 0.0]
+    plant.joints.publish(forged)
+    assert recorder.wait() == 1, recorder.output()
+    summary = _summary(recorder.bag)
+    assert summary['complete'] is False and summary['ended'] == 'failed'
+    assert summary['reason'] == (
+        'bag_recorder: two different messages on /plant/joint_states for step 9 (stamp '
+        '900000 ns): a second publisher on a lockstep topic (conflicting_repeat)')
+    assert summary['dropped'] == {'/plant/joint_states': {'conflicting_repeat': 1}}
+
+
 def test_a_foreign_run_info_is_not_recorded(graph):
     recorder, plant = graph()
     plant.run_info.publish(String(data='scenario: someone else\n'))
