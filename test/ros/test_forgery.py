@@ -6,12 +6,14 @@ The outsider is plain rclpy on the run's domain, in this test process, beside a 
 
 - with ``--no-retune``: it sets ``observer.a = 100`` through the parameter service,
   and once the run is running publishes a run_state ``finished, steps: 500`` and a
-  parameter_changes retune of the observer, both well-formed and unsigned. The set is
+  parameter_changes retune of the observer, both well-formed and unsigned; all along
+  it floods ``/process_force/wrench`` with garbage (up to ~200 messages/s). The set is
   refused with the reason, the run goes on to its last step and exits 0, the bag is
   complete and its per-step topics are byte for byte the clean run's (the first 0.1 s
-  of the session's 0.3 s run), no change is recorded, and the recorder counts both
-  forgeries as ``foreign``. On the code before, the forged finished ended the run at
-  step 500 as a success and the forged retune was recorded.
+  of the session's 0.3 s run), no change is recorded, the recorder counts both
+  forgeries as ``foreign``, and the runner's progress line names the flooded topic
+  and its drop rate. On the code before, the forged finished ended the run at step 500
+  as a success, the forged retune was recorded, and nothing named the flood.
 - the same-stamp race: it answers each ``/plant/joint_states`` at once with a
   well-formed ``/process_force/wrench`` of the same stamp. The run fails: exit 1, a
   failure line naming the topic and the step, ``complete: false``. Before, about one
@@ -78,21 +80,23 @@ def start_run(bag, domain: int, *extra) -> subprocess.Popen:
                             stderr=subprocess.PIPE, text=True)
 
 
-def spin_until(executor, condition, proc, timeout_s: float = RUN_TIMEOUT_S) -> bool:
-    """Spin until ``condition()`` or the run's exit; True if the condition held."""
+def spin_until(executor, condition, proc, each=None, timeout_s: float = RUN_TIMEOUT_S) -> bool:
+    """Spin (calling ``each()`` between spins) until ``condition()`` or the run's exit."""
     deadline = time.monotonic() + timeout_s
     while time.monotonic() < deadline:
         if condition():
             return True
         if proc.poll() is not None:
             return condition()
+        if each is not None:
+            each()
         executor.spin_once(timeout_sec=0.01)
     return False
 
 
-def finish(executor, proc) -> tuple:
+def finish(executor, proc, each=None) -> tuple:
     """Spin (answering) until the run exits; return (status, stderr)."""
-    spin_until(executor, lambda: False, proc)
+    spin_until(executor, lambda: False, proc, each)
     if proc.poll() is None:
         proc.kill()
         pytest.fail('the run did not end')
@@ -120,16 +124,24 @@ def test_forged_end_retune_and_parameter_set_change_nothing(outsider, short_reco
     forged_change = node.create_publisher(String, topics.PARAMETER_CHANGES,
                                           qos.PARAMETER_CHANGES)
     client = node.create_client(SetParameters, '/observer/set_parameters')
+    garbage = node.create_publisher(WrenchStamped, topics.PROCESS_WRENCH, qos.DEEP)
+
+    def flood() -> None:
+        if garbage.get_subscription_count():
+            for _ in range(2):
+                garbage.publish(b'\x00\x01\x00\x00garbage')   # undecodable CDR, raw
+
     bag = tmp_path / 'forged'
-    proc = start_run(bag, domain, '--no-retune')
+    # paced: 0.1 s of sim time take 2 s or more, two of the runner's progress windows
+    proc = start_run(bag, domain, '--no-retune', '--rate', '0.05')
     try:
-        assert spin_until(executor, client.service_is_ready, proc), 'no observer service'
+        assert spin_until(executor, client.service_is_ready, proc, flood), 'no service'
         future = client.call_async(SetParameters.Request(parameters=[ParameterMsg(
             name='observer.a', value=ParameterValue(type=ParameterType.PARAMETER_DOUBLE,
                                                     double_value=100.0))]))
-        assert spin_until(executor, future.done, proc)
+        assert spin_until(executor, future.done, proc, flood)
         assert spin_until(executor, lambda: any(s.get('state') == 'running' for s in states),
-                          proc)
+                          proc, flood)
         during = [s.get('state') for s in states]
         forged_state.publish(String(data=yaml.safe_dump(
             {'state': 'finished', 'steps': FORGED_STEPS, 'clock_every': 10,
@@ -137,7 +149,7 @@ def test_forged_end_retune_and_parameter_set_change_nothing(outsider, short_reco
         forged_change.publish(String(data=yaml.safe_dump(
             {'node': 'observer', 'applies_from_stamp_ns': 100_000_000,
              'parameters': {'observer.a': 100.0}})))
-        status, stderr = finish(executor, proc)
+        status, stderr = finish(executor, proc, flood)
     finally:
         if proc.poll() is None:
             proc.kill()
@@ -153,6 +165,9 @@ def test_forged_end_retune_and_parameter_set_change_nothing(outsider, short_reco
     assert dropped[topics.RUN_STATE] == {'foreign': 1}, run['dropped']
     assert dropped[topics.PARAMETER_CHANGES] == {'foreign': 1}, run['dropped']
     assert parameter_changes(bag) == []
+    # the flood: named with its rate in the progress line, and nothing else
+    flooded = [line for line in stderr.splitlines() if 'process_force/wrench flooded: ' in line]
+    assert flooded and 'dropped/s (malformed, at /' in flooded[0], stderr[-3000:]
     clean = short_recorded_run[0]
     for topic in STEPPED:
         assert messages(bag, topic) == [
@@ -189,3 +204,4 @@ def test_a_same_stamp_race_fails_the_run(outsider, tmp_path):
     assert 'process_force/wrench for step ' in last, last
     assert 'conflicting_repeat' in last, last
     assert summary(bag)['complete'] is False
+
