@@ -232,6 +232,9 @@ def watch(executor, progress, timeout_s, exit_codes, waits=None, rate=None,
     if waits is not None and failure is None:
         waits.ran()
     progress.report(force=True)
+    if getattr(progress, 'foreign', 0):
+        print(f'flexjoint run: ignored {progress.foreign} run_state message(s) not signed '
+              'by this run (a foreign writer on the domain)', file=sys.stderr, flush=True)
     return failure
 
 

@@ -165,6 +165,7 @@ def test_forged_end_retune_and_parameter_set_change_nothing(outsider, short_reco
     assert dropped[topics.RUN_STATE] == {'foreign': 1}, run['dropped']
     assert dropped[topics.PARAMETER_CHANGES] == {'foreign': 1}, run['dropped']
     assert parameter_changes(bag) == []
+    assert 'ignored 1 run_state message(s) not signed by this run' in stderr, stderr[-3000:]
     # the flood: named with its rate in the progress line, and nothing else
     flooded = [line for line in stderr.splitlines() if 'process_force/wrench flooded: ' in line]
     assert flooded and 'dropped/s (malformed, at /' in flooded[0], stderr[-3000:]
