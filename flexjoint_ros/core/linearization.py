@@ -31,6 +31,7 @@ from typing import Callable
 import numpy as np
 from scipy.linalg import expm
 
+from . import model_error
 from .encoder import EncoderQuantizer
 from .kalman import force_of_joint_torque, KalmanObserver
 from .robot import coriolis, inertia, jacobian, RobotModel
@@ -509,14 +510,22 @@ def spectral_radius(matrix: np.ndarray) -> float:
 
 
 def _nominal_loop(scenario, speed_source: str = None) -> ClosedLoop:
-    """Return the unquantized loop of ``scenario``, its correction fed by the truth."""
+    """
+    Return the unquantized loop of ``scenario``, its correction and damping fed by the truth.
+
+    The damping too: with a model off the plant, the damping from an estimate can run away
+    before the point (kalman, rotor inertia -20 %: a non-finite estimate at 0.07 s), and
+    the point would never be reached to say why.
+    """
     if scenario.correction.mode == 'estimated':
         scenario = replace(scenario, correction=replace(scenario.correction, mode='truth'))
+    if scenario.damping.mode == 'estimated':
+        scenario = replace(scenario, damping=replace(scenario.damping, mode='truth'))
     return linearisable(scenario, speed_source)
 
 
 def _as_combination(loop: ClosedLoop, scenario) -> ClosedLoop:
-    """Return a copy of the nominal ``loop`` with the correction of ``scenario``."""
+    """Return a copy of the nominal ``loop`` with the correction and damping of ``scenario``."""
     out = copy.deepcopy(loop)
     out.scenario = scenario
     out.correction.set_params(scenario.loop_correction)
@@ -528,7 +537,8 @@ def operating_loop(scenario, k: int, speed_source: str = None) -> ClosedLoop:
     Return the loop of ``scenario`` at the start of step ``k`` on its nominal path.
 
     Unquantized (:func:`linearisable`). In mode estimated the loop is run to k with the
-    correction fed by the true force, then switched to the estimate (the blend is
+    correction fed by the true force (and the damping by the true link speed), then
+    switched to the estimate (the blend is
     already 1, the filtered forces agree to the estimator's error): a combination that
     is unstable reaches its point on the path instead of running away before it.
     """
@@ -592,3 +602,18 @@ def combination_modes(scenario, points: dict, speed_source: str = None) -> dict:
             loop.step()
         out[name] = loop_modes(_as_combination(loop, scenario))
     return out
+
+
+def model_error_modes(scenario, errors: dict, points: dict, speed_source: str = None) -> dict:
+    """
+    Return :func:`combination_modes` with the plant true and the model off by ``errors``.
+
+    ``errors``: {group: relative error} of core/model_error.py; the plant and the process
+    keep the scenario's true robot, the gains, correction, damping and observer assume the
+    model (:func:`model_error.on_assumed_model`). The loop's matrix is the production
+    loop's by finite differences, so each part reads its own robot: the plant's Jacobian
+    the true one, the observer's and the cascade's the model (docs/observer_control.md,
+    the robust design of issue 20).
+    """
+    return combination_modes(model_error.on_assumed_model(scenario, errors), points,
+                             speed_source)

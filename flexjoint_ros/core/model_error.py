@@ -89,3 +89,20 @@ def label(errors: dict) -> str:
     """Return 'nominal model' or e.g. 'model stiffness -10%, link_mass +5%' (nonzero groups)."""
     parts = [f'{group} {100.0 * e:+.3g}%' for group, e in validate(errors).items() if e != 0.0]
     return 'model ' + ', '.join(parts) if parts else 'nominal model'
+
+
+def on_assumed_model(scenario, errors: dict):
+    """
+    Return ``scenario`` with its plant true and every model user on the assumed model.
+
+    The plant (and the process) keep ``scenario.plant_robot``; the controller's gains,
+    the correction, the damping (``robot``) and the observer (``observer_robot``) assume
+    :func:`assumed_robot` of it with ``errors``: a robot measured 10-20 % off, as in
+    issue 20's robustness table. ``scenario`` is any object with those three fields
+    (core/scenario.py's Scenario); no errors return it unchanged.
+    """
+    truth = scenario.plant_robot
+    assumed = assumed_robot(truth, errors)
+    if assumed is truth and scenario.robot == truth and scenario.observer_robot == truth:
+        return scenario
+    return replace(scenario, robot=assumed, observer_robot=assumed, plant_robot=truth)
