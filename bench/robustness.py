@@ -38,15 +38,16 @@ import argparse
 from dataclasses import replace
 import json
 import multiprocessing
+from pathlib import Path
 import sys
 import time
 
 from correction_table import window_errors
 import numpy as np
 
-from flexjoint_ros.core import model_error
+from flexjoint_ros.core import identification as ident, model_error
 from flexjoint_ros.core.simulation import simulate
-from flexjoint_ros.param_files import load_scenario
+from flexjoint_ros.param_files import config_dir, load_scenario
 
 ERRORS = (-0.2, -0.1, 0.1, 0.2)
 # estimator: (observer.method, the closed loop's measurement case)
@@ -54,20 +55,55 @@ ESTIMATORS = {'hgo': ('hgo', 'quantized_exact_speed'),
               'kalman': ('kalman', 'quantized_fd_speed')}
 # correction mode: (correction.mode, damping.mode)
 MODES = {'none': ('none', 'none'), 'estimated': ('estimated', 'none'),
-         'damped': ('estimated', 'estimated')}
+         'damped': ('estimated', 'estimated'),
+         # the model identified first (issue 21): the identification run on the wrong model
+         # (its gains, plant true), `flexjoint identify`'s fit from it, then the loop on it
+         'identified': ('estimated', 'none'), 'identified_damped': ('estimated', 'estimated')}
+# a mode's tuning apart from the defaults: the robust design of bench/robust_design.py (the
+# Kalman filter's force through a 10 rad/s filter: every mode stable over +-20 % in K, J_m
+# and the masses); the hgo's force filter is not the Kalman one's, so its rows are estimated's
+TUNING = {'robust': {'kalman_force_filter_rad_s': 10.0}}
+MODES['robust'] = ('estimated', 'none')
+# the identified models, kept: one identification run (27 s simulated) per group and error
+IDENTIFIED = Path('bags/robustness/identified')
 WINDOWS = ('steady_cut', 'entry')      # the table's order; correction_table measures both
 STEADY_GOAL_M = 1e-4           # issue 20: at +-10 % in any group, steady cut <= 1e-4 m
+
+
+def identified_robot(group: str, error: float):
+    """
+    Return the robot `flexjoint identify` gives when the model is off by ``error`` in ``group``.
+
+    config/scenario_identify.yaml through the core loop (the graph's bag bit for bit,
+    test_identify_graph.py) with the plant true and the loop's gains on the wrong model,
+    then core.identification from that model (K, J_m, f_m, f_q; the rest, the link masses
+    among it, stays the wrong model's). Kept in IDENTIFIED.
+    """
+    kept = IDENTIFIED / f'{group}_{100 * error:+.0f}.json'
+    scenario = model_error.on_assumed_model(
+        load_scenario(config_dir() / 'scenario_identify.yaml'), {group: error})
+    if kept.is_file():
+        return ident.with_parameters(scenario.robot, json.loads(kept.read_text()))
+    history = simulate(scenario)
+    result = ident.identify(history.measured_q_m, history.gamma_m, scenario.control_period_s,
+                            scenario.excitation, scenario.robot)
+    IDENTIFIED.mkdir(parents=True, exist_ok=True)
+    kept.write_text(json.dumps(result.values.tolist()))
+    return result.robot
 
 
 def scenario_of(estimator: str, mode: str, group: str, error: float, duration_s=None):
     """Return the scenario: the plant on Table 1, every model user on the assumed model."""
     method, case = ESTIMATORS[estimator]
     overrides = {'encoder_case': case, **({'duration_s': duration_s} if duration_s else {})}
-    base = load_scenario(overrides=overrides)
-    assumed = model_error.assumed_robot(base.robot, {group: error} if group else {})
-    return replace(base, robot=assumed, observer_robot=assumed, plant_robot=base.robot,
-                   observer=replace(base.observer, method=method),
-                   correction=replace(base.correction, mode=MODES[mode][0]),
+    base = model_error.on_assumed_model(load_scenario(overrides=overrides),
+                                        {group: error} if group else {})
+    if mode.startswith('identified') and group:
+        model = identified_robot(group, error)
+        base = replace(base, robot=model, observer_robot=model)
+    return replace(base, observer=replace(base.observer, method=method),
+                   correction=replace(base.correction, mode=MODES[mode][0],
+                                      **TUNING.get(mode, {})),
                    damping=replace(base.damping, mode=MODES[mode][1])).validate()
 
 
@@ -79,7 +115,9 @@ def run(key: tuple) -> tuple:
     try:
         with np.errstate(over='raise', invalid='raise'):
             history = simulate(scenario)
-    except (ValueError, FloatingPointError, OverflowError) as failure:
+    # ArithmeticError: a float overflow and the estimator's NonFiniteEstimateError too (which
+    # a worker must not send back raised: its pickle does not rebuild, and the pool dies)
+    except (ValueError, ArithmeticError) as failure:
         return key, {'diverged': ' '.join(str(failure).split())[:80]}, time.monotonic() - started
     if not np.all(np.isfinite(history.state)):
         return key, {'diverged': 'non-finite state'}, time.monotonic() - started
@@ -95,13 +133,32 @@ def worst(row: dict, window: str) -> float:
     return max(row[window]['along_max_m'], row[window]['across_max_m'])
 
 
-def cell(row, window: str) -> str:
-    """Return a table cell: the worse of along and across, 'diverged', or 'not run'."""
+def bound_of(results: dict, estimator: str, group: str, error: float) -> float:
+    """
+    Return issue 20's bound on a corrected steady cut at ``error``, m.
+
+    At +-10 % (and the exact model) 1e-4 m; at +-20 % the uncorrected loop's steady cut with
+    the same model (the exact model's when that was not run).
+    """
+    if abs(error) < 0.15:
+        return STEADY_GOAL_M
+    return worst(results.get((estimator, 'none', group, error))
+                 or results[(estimator, 'none', None, 0.0)], 'steady_cut')
+
+
+def cell(row, window: str, bound: float = None) -> str:
+    """
+    Return a table cell: the worse of along and across, 'diverged', or 'not run'.
+
+    With a ``bound`` the verdict follows: ``better`` (within it) or ``worse``.
+    """
     if row is None:
         return 'not run'
     if 'diverged' in row:
         return 'diverged'
-    return f'{worst(row, window):.1e}'
+    if bound is None:
+        return f'{worst(row, window):.1e}'
+    return f"{worst(row, window):.1e} {'better' if worst(row, window) <= bound else 'worse'}"
 
 
 def tables(results: dict, groups, modes=tuple(MODES)) -> list:
@@ -113,13 +170,20 @@ def tables(results: dict, groups, modes=tuple(MODES)) -> list:
                   'Table 1, every model user on the model with one group scaled by 1 + e:', '',
                   '| estimator | correction | group | e = -20 % | -10 % | exact model | +10 % '
                   '| +20 % |', '|---|---|---|---|---|---|---|---|']
+        if window == 'steady_cut':
+            lines[-2:-2] = ['Verdicts: at +-10 % and the exact model `better` is <= 1e-4 m, '
+                            'at +-20 % no worse than the uncorrected loop on the same model.',
+                            '']
         for estimator in ESTIMATORS:
             for mode in modes:
                 exact = results.get((estimator, mode, None, 0.0))
+                judged = window == 'steady_cut' and mode != 'none' \
+                    and (estimator, 'none', None, 0.0) in results
                 for group in groups:
-                    cells = [cell(results.get((estimator, mode, group, e)), window)
+                    cells = [cell(results.get((estimator, mode, group, e)), window,
+                                  bound_of(results, estimator, group, e) if judged else None)
                              for e in ERRORS]
-                    cells.insert(2, cell(exact, window))
+                    cells.insert(2, cell(exact, window, STEADY_GOAL_M if judged else None))
                     lines.append(f'| {estimator} | {mode} | {group} | ' + ' | '.join(cells)
                                  + ' |')
     return lines
@@ -165,6 +229,9 @@ def main(argv=None) -> int:
     parser.add_argument('--json', default=None, help='also write the results as JSON')
     parser.add_argument('--only', default=None, metavar='EST:MODE,..',
                         help='run only these rows (the exact models always)')
+    parser.add_argument('--errors', default=','.join(f'{e:g}' for e in ERRORS),
+                        help='the model errors of the rows, comma separated (of -0.2,-0.1,'
+                        '0.1,0.2)')
     parser.add_argument('--log', default=None, help='append each finished run (JSON lines)')
     parser.add_argument('--resume', default=None, help='skip the runs of such a log')
     args = parser.parse_args(argv)
@@ -181,8 +248,11 @@ def main(argv=None) -> int:
         if unknown:
             parser.error(f'--only: unknown row {":".join(unknown[0])}')
     keys = [(est, mode, None, 0.0, args.duration) for est in ESTIMATORS for mode in modes]
+    errors = [float(e) for e in args.errors.split(',') if e]
+    if not set(errors) <= set(ERRORS):
+        parser.error(f'--errors: each of {", ".join(f"{e:g}" for e in ERRORS)}')
     keys += [(est, mode, group, e, args.duration) for est, mode in rows
-             for group in groups for e in ERRORS]
+             for group in groups for e in errors]
     results = {}
     if args.resume:
         with open(args.resume, encoding='utf-8') as stream:

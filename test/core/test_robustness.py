@@ -94,3 +94,21 @@ def test_the_hgo_correction_on_a_wrong_rotor_inertia_is_unstable_the_kalman_one_
     kalman = combination(ENCODER_ALONE, 'kalman')
     assert lin.model_error_modes(kalman, {'rotor_inertia': 2 * error}, STEADY)[
         'steady cut 0.8 s']['radius'] < 1.0
+
+
+def test_the_robust_kalman_filter_holds_the_cut_on_a_stiffness_20_percent_low():
+    """
+    K 20 % low: the correction over-corrects by 1 / 0.8, and the loop through the cut grows.
+
+    At the entry (the cut loop's least damped point) the 35 rad/s force filter of eq. C2
+    leaves a growing mode near the joint frequency; the robust design's 10 rad/s
+    (bench/robust_design.py: every mode stable over +-20 % in K, J_m and the masses) makes
+    it decay, as the exact model's does with either.
+    """
+    entry = {'entry': 5400}
+    default = combination(ENCODER_ALONE, 'kalman')
+    robust = combination(ENCODER_ALONE, 'kalman', kalman_force_filter_rad_s=10.0)
+    grows = lin.model_error_modes(default, {'stiffness': -0.2}, entry)['entry']
+    assert grows['radius'] > 1.0 and 100.0 < grows['omega_rad_s'] < 250.0, grows
+    assert lin.model_error_modes(robust, {'stiffness': -0.2}, entry)['entry']['radius'] < 1.0
+    assert lin.model_error_modes(default, {}, entry)['entry']['radius'] < 1.0
