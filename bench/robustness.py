@@ -59,11 +59,15 @@ MODES = {'none': ('none', 'none'), 'estimated': ('estimated', 'none'),
          # the model identified first (issue 21): the identification run on the wrong model
          # (its gains, plant true), `flexjoint identify`'s fit from it, then the loop on it
          'identified': ('estimated', 'none'), 'identified_damped': ('estimated', 'estimated')}
-# a mode's tuning apart from the defaults: the robust design of bench/robust_design.py (the
-# Kalman filter's force through a 10 rad/s filter: every mode stable over +-20 % in K, J_m
-# and the masses); the hgo's force filter is not the Kalman one's, so its rows are estimated's
-TUNING = {'robust': {'kalman_force_filter_rad_s': 10.0}}
-MODES['robust'] = ('estimated', 'none')
+# a mode's tuning apart from the defaults, {group: {field: value}}: the robust design of
+# bench/robust_design.py (the Kalman filter's force through a 10 rad/s filter, with or
+# without a damping C = (30, 0.6): every mode stable over +-20 % in K, J_m and the masses);
+# the hgo's force filter is not the Kalman one's, so its rows are estimated's (and damped's
+# with that C)
+TUNING = {'robust': {'correction': {'kalman_force_filter_rad_s': 10.0}},
+          'robust_damped': {'correction': {'kalman_force_filter_rad_s': 10.0},
+                            'damping': {'link_damping_nms_per_rad': (30.0, 0.6)}}}
+MODES.update({'robust': ('estimated', 'none'), 'robust_damped': ('estimated', 'estimated')})
 # the identified models, kept: one identification run (27 s simulated) per group and error
 IDENTIFIED = Path('bags/robustness/identified')
 WINDOWS = ('steady_cut', 'entry')      # the table's order; correction_table measures both
@@ -103,8 +107,9 @@ def scenario_of(estimator: str, mode: str, group: str, error: float, duration_s=
         base = replace(base, robot=model, observer_robot=model)
     return replace(base, observer=replace(base.observer, method=method),
                    correction=replace(base.correction, mode=MODES[mode][0],
-                                      **TUNING.get(mode, {})),
-                   damping=replace(base.damping, mode=MODES[mode][1])).validate()
+                                      **TUNING.get(mode, {}).get('correction', {})),
+                   damping=replace(base.damping, mode=MODES[mode][1],
+                                   **TUNING.get(mode, {}).get('damping', {}))).validate()
 
 
 def run(key: tuple) -> tuple:
