@@ -194,17 +194,25 @@ def tables(results: dict, groups, modes=tuple(MODES)) -> list:
     return lines
 
 
+def verdict(ran: bool, misses: list) -> str:
+    """Return 'not run', 'met', or 'missed in N: ...' for one goal."""
+    if not ran:
+        return 'not run'
+    return 'met' if not misses else f'missed in {len(misses)}: ' + '; '.join(misses)
+
+
 def goal_lines(results: dict, groups, corrected_mode: str = 'estimated') -> tuple:
     """Return (lines, worst corrected steady at +-10 %) of issue 20's robustness goals."""
     lines = ['', f'Goals (issue 20, for the corrected loop, {corrected_mode}):']
-    worst_10 = 0.0
+    worst_10 = float('nan')     # no run at +-10 %: no figure, not a pass
     for estimator in ESTIMATORS:
-        worse, over = [], []
+        worse, over, ran = [], [], set()
         for group in groups:
             for e in ERRORS:
                 row = results.get((estimator, corrected_mode, group, e))
                 if row is None:
                     continue
+                ran.add(abs(e))
                 corrected = worst(row, 'steady_cut')
                 # the uncorrected loop with the same model, else (not run) with the exact one
                 plain = worst(results.get((estimator, 'none', group, e))
@@ -212,13 +220,13 @@ def goal_lines(results: dict, groups, corrected_mode: str = 'estimated') -> tupl
                 if abs(e) == 0.2 and corrected > plain:
                     worse.append(f'{group} {100 * e:+.0f} % ({corrected:.1e} > {plain:.1e} m)')
                 if abs(e) == 0.1:
-                    worst_10 = max(worst_10, corrected)
+                    worst_10 = corrected if not worst_10 >= corrected else worst_10
                     if corrected > STEADY_GOAL_M:
                         over.append(f'{group} {100 * e:+.0f} % ({corrected:.1e} m)')
         lines.append(f'- {estimator}, +-20 %, never worse than uncorrected: '
-                     + ('met' if not worse else f'missed in {len(worse)}: ' + '; '.join(worse)))
+                     + verdict(0.2 in ran, worse))
         lines.append(f'- {estimator}, +-10 %, steady cut <= {STEADY_GOAL_M:.0e} m: '
-                     + ('met' if not over else f'missed in {len(over)}: ' + '; '.join(over)))
+                     + verdict(0.1 in ran, over))
     return lines, worst_10
 
 
