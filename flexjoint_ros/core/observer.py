@@ -53,9 +53,14 @@ class NonFiniteEstimateError(ArithmeticError):
     """An estimate that is no longer a finite number: the estimator has diverged."""
 
     def __init__(self, method: str, step: int, t_s: float, what: str = 'estimate'):
-        self.method, self.step, self.t_s = method, int(step), float(t_s)
+        self.method, self.step, self.t_s, self.what = method, int(step), float(t_s), what
         super().__init__(f'the {method} {what} is not finite at step {int(step)} '
                          f'(t = {float(t_s):.4f} s): the estimator diverged')
+
+    def __reduce__(self):
+        # rebuilt from its fields: the default pickle calls __init__ with the message
+        # alone, so a worker process that raised it killed its pool (bench/robustness.py)
+        return type(self), (self.method, self.step, self.t_s, self.what)
 
 
 def estimate_is_finite(q_hat: tuple, qd_hat: tuple, force_hat: tuple) -> bool:

@@ -8,6 +8,7 @@ every combination here. Short runs only: a point of free motion (0.06 s) or of t
 """
 
 from dataclasses import replace
+import pickle
 
 import pytest
 
@@ -112,3 +113,11 @@ def test_the_robust_kalman_filter_holds_the_cut_on_a_stiffness_20_percent_low():
     assert grows['radius'] > 1.0 and 100.0 < grows['omega_rad_s'] < 250.0, grows
     assert lin.model_error_modes(robust, {'stiffness': -0.2}, entry)['entry']['radius'] < 1.0
     assert lin.model_error_modes(default, {}, entry)['entry']['radius'] < 1.0
+
+
+def test_a_non_finite_estimate_crosses_a_process_boundary():
+    """A worker that raises it sends it pickled: before, the pool died unpickling it."""
+    error = NonFiniteEstimateError('kalman', 7449, 0.7449)
+    back = pickle.loads(pickle.dumps(error))
+    assert (type(back), str(back), back.method, back.step, back.t_s) == (
+        NonFiniteEstimateError, str(error), 'kalman', 7449, 0.7449)
