@@ -65,9 +65,13 @@ MODES = {'none': ('none', 'none'), 'estimated': ('estimated', 'none'),
 # the hgo's force filter is not the Kalman one's, so its rows are estimated's (and damped's
 # with that C)
 TUNING = {'robust': {'correction': {'kalman_force_filter_rad_s': 10.0}},
+          # the table's design: the fastest filter whose rows meet both goals (its frozen-time
+          # entry has a growing mode at K -20 % that the pass crosses: full pass 2.0e-4 m)
+          'robust_27': {'correction': {'kalman_force_filter_rad_s': 27.0}},
           'robust_damped': {'correction': {'kalman_force_filter_rad_s': 10.0},
                             'damping': {'link_damping_nms_per_rad': (30.0, 0.6)}}}
-MODES.update({'robust': ('estimated', 'none'), 'robust_damped': ('estimated', 'estimated')})
+MODES.update({'robust': ('estimated', 'none'), 'robust_damped': ('estimated', 'estimated'),
+              'robust_27': ('estimated', 'none')})
 # the identified models, kept: one identification run (27 s simulated) per group and error
 IDENTIFIED = Path('bags/robustness/identified')
 WINDOWS = ('steady_cut', 'entry')      # the table's order; correction_table measures both
