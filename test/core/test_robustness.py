@@ -97,22 +97,30 @@ def test_the_hgo_correction_on_a_wrong_rotor_inertia_is_unstable_the_kalman_one_
         'steady cut 0.8 s']['radius'] < 1.0
 
 
-def test_the_robust_kalman_filter_holds_the_cut_on_a_stiffness_20_percent_low():
+def test_the_kalman_force_filter_that_holds_a_stiffness_20_percent_low():
     """
     K 20 % low: the correction over-corrects by 1 / 0.8, and the loop through the cut grows.
 
-    At the entry (the cut loop's least damped point) the 35 rad/s force filter of eq. C2
-    leaves a growing mode near the joint frequency; the robust design's 10 rad/s
-    (bench/robust_design.py: every mode stable over +-20 % in K, J_m and the masses) makes
-    it decay, as the exact model's does with either.
+    With today's 35 rad/s force filter (eq. C2) the cut's mode grows (the full pass:
+    3.7e-3 m); at 27 rad/s it decays in the cut (the full pass: 2.0e-4 m), though the entry
+    still has a growing frozen mode, which the pass crosses; 10 rad/s, the frozen-time
+    design of bench/robust_design.py, makes the entry decay too. The exact model is
+    stable at 35.
     """
-    entry = {'entry': 5400}
-    default = combination(ENCODER_ALONE, 'kalman')
-    robust = combination(ENCODER_ALONE, 'kalman', kalman_force_filter_rad_s=10.0)
-    grows = lin.model_error_modes(default, {'stiffness': -0.2}, entry)['entry']
-    assert grows['radius'] > 1.0 and 100.0 < grows['omega_rad_s'] < 250.0, grows
-    assert lin.model_error_modes(robust, {'stiffness': -0.2}, entry)['entry']['radius'] < 1.0
-    assert lin.model_error_modes(default, {}, entry)['entry']['radius'] < 1.0
+    points = {'entry': 5400, 'cut': 8000}
+    low = {'stiffness': -0.2}
+
+    def modes(filter_rad_s, errors, only=None):
+        scenario = combination(ENCODER_ALONE, 'kalman', kalman_force_filter_rad_s=filter_rad_s)
+        return lin.model_error_modes(scenario, errors, only or points)
+
+    today = modes(35.0, low)
+    assert today['entry']['radius'] > 1.0 and today['cut']['radius'] > 1.0, today
+    assert 100.0 < today['cut']['omega_rad_s'] < 250.0, today
+    fast = modes(27.0, low)
+    assert fast['cut']['radius'] < 1.0 < fast['entry']['radius'], fast
+    assert modes(10.0, low, {'entry': 5400})['entry']['radius'] < 1.0
+    assert all(m['radius'] < 1.0 for m in modes(35.0, {}).values())
 
 
 def test_a_non_finite_estimate_crosses_a_process_boundary():
