@@ -15,9 +15,12 @@ NODE_EXECUTABLES = [
     'bag_recorder',
     'visualizer',
 ]
+# the read-only gateway of `flexjoint run --discovery subnet` (nodes/gateway.py)
+GATEWAY_EXECUTABLE = 'flexjoint_gateway = flexjoint_ros.nodes.gateway:main'
 
 CONSOLE_SCRIPTS = [
     'flexjoint = flexjoint_ros.tools.cli:main',
+    GATEWAY_EXECUTABLE,
 ] + [
     f'{name} = {package_name}.nodes.{name}:main' for name in NODE_EXECUTABLES
 ]

@@ -3,7 +3,7 @@
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.clock import Clock, ClockType
 
-from . import topics
+from . import qos, topics
 
 PUBLISH_PERIOD_S = 1.0
 # At most one /diagnostics message a node publishes on a drop within this time (the 1 Hz
@@ -24,16 +24,19 @@ class DropCounter:
     ``repeat(topic)`` counts an identical repeat of the last step (a resent
     step, answered from cache), which is not a drop. ``recorded`` (the
     recorder's), a callable returning {topic: count}, adds those counts as
-    ``recorded[<topic>]``.
+    ``recorded[<topic>]``. ``extra`` (the gateway's), a callable returning {key: value},
+    adds its own keys.
     """
 
     def __init__(self, node, recorded=None):
         self.node = node
         self.recorded = recorded
+        self.extra = None
         self.counts = {}
         self.repeats = {}
         self.last_detail = ''
-        self.publisher = node.create_publisher(DiagnosticArray, topics.DIAGNOSTICS, 10)
+        self.publisher = node.create_publisher(DiagnosticArray, topics.DIAGNOSTICS,
+                                               qos.DIAGNOSTICS)
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
         self._last_publish_ns = 0
         node.create_timer(PUBLISH_PERIOD_S, self.publish, clock=self._steady)
@@ -80,6 +83,9 @@ class DropCounter:
         if self.recorded is not None:
             status.values += [KeyValue(key=f'recorded[{topic}]', value=str(n))
                               for topic, n in sorted(self.recorded().items())]
+        if self.extra is not None:
+            status.values += [KeyValue(key=key, value=str(v))
+                              for key, v in sorted(self.extra().items())]
         msg = DiagnosticArray()
         msg.header.stamp = self.node.get_clock().now().to_msg()
         msg.status = [status]

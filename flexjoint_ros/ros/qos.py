@@ -26,3 +26,7 @@ READY = QoSProfile(depth=20, reliability=ReliabilityPolicy.RELIABLE,
 PARAMETER_CHANGES = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE,
                                durability=DurabilityPolicy.TRANSIENT_LOCAL,
                                history=HistoryPolicy.KEEP_LAST)
+# /diagnostics: rclpy's default for a depth of 10 (reliable, volatile), what every node's
+# DropCounter has always published with; the gateway repeats it on the network.
+DIAGNOSTICS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE,
+                         durability=DurabilityPolicy.VOLATILE, history=HistoryPolicy.KEEP_LAST)

@@ -218,7 +218,8 @@ def _cell_options(args) -> dict:
                          'must join the same domain')
     return {'discovery': args.discovery, 'peers': tuple(args.peer), 'rate': args.rate,
             'nodes': args.nodes.split(',') if args.nodes else None,
-            'wait_timeout_s': args.wait_timeout, 'namespace': args.namespace}
+            'wait_timeout_s': args.wait_timeout, 'namespace': args.namespace,
+            'expose': tuple(args.expose)}
 
 
 def _print_tuning_changes(bag, result, changes) -> None:
@@ -419,8 +420,14 @@ def build_parser() -> argparse.ArgumentParser:
                    'subnet); open config/foxglove_layout.json there')
     p.add_argument('--discovery', choices=('localhost', 'subnet'), default='localhost',
                    help='localhost (default): loopback UDP, discovery on this machine only; '
-                   "subnet: UDP on the host's interfaces, reachable from a cell PC on the "
-                   'same --domain-id (no shared memory either way)')
+                   'subnet: the graph stays on this machine (a private domain) and a '
+                   'read-only gateway republishes /estimated_wrench (and --expose) on '
+                   "the host's interfaces, on --domain-id, for a cell PC; with --nodes the "
+                   'lockstep itself crosses the network (no shared memory either way)')
+    p.add_argument('--expose', nargs='+', default=[], metavar='TOPIC',
+                   help='with --discovery subnet: outputs the gateway republishes besides '
+                   '/estimated_wrench: /observer/joint_states, /diagnostics, '
+                   '/visualization/{markers,tool_pose,tool_error,q_error}')
     p.add_argument('--peer', action='append', default=[], metavar='HOST',
                    help='static unicast discovery peer (ROS_STATIC_PEERS), with --discovery '
                    'subnet; repeatable')

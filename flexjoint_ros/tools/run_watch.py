@@ -205,6 +205,8 @@ class WaitReport:
         self.matched = 0
         self.started = False
         self.last_print = time.monotonic()
+        # with the gateway: a callable giving the count matched on the network side
+        self.counter = None
 
     def report(self, progress) -> None:
         if self.started or not self.wanted:
@@ -216,7 +218,8 @@ class WaitReport:
             self.started = True
             print(f'flexjoint run: {self.describe()}; starting', file=sys.stderr, flush=True)
             return
-        count = progress.node.count_subscribers(self.topic)
+        count = (self.counter() if self.counter is not None
+                 else progress.node.count_subscribers(self.topic))
         self.matched = max(0, count - self.internal)
         now = time.monotonic()
         if now - self.last_print >= PROGRESS_PERIOD_S:

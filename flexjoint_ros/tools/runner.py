@@ -29,6 +29,7 @@ from ..param_files import (
     VISUALIZER,
 )
 from ..ros import topics, transport
+from ..ros.gateway_link import NODE_NAME as GATEWAY
 from .domains import DomainLease, free_domain_id
 from .preflight import check_run, NodeRefusedError, RefusedRunError
 from .run_errors import RunError, RunInterruptedError
@@ -52,7 +53,7 @@ def build_run(scenario_file, bag_path: Path, duration_s, wait_subscribers: int,
               rate: float = None, wait_timeout_s: float = None,
               correction: str = None, observer_params: dict = None,
               namespace: str = topics.ROOT, visualizer: bool = False,
-              robots=(None, None)) -> tuple:
+              robots=(None, None), gateway=None) -> tuple:
     """
     Write the runner's parameter overrides; return (overrides file, run_info YAML).
 
@@ -65,6 +66,8 @@ def build_run(scenario_file, bag_path: Path, duration_s, wait_subscribers: int,
     ``<node>:`` reaches only ``/<node>``). run_info records the ``namespace``, which
     the bag tools strip from the bag's topic names (tools/bagdata.py), and, with
     ``robots`` (model file, true-robot file), both robots under ``robots``.
+    ``gateway`` (tools/gateway_run.GatewayPlan) adds the gateway's section and counts it
+    among the subscribers of what it exposes.
     """
     overrides = {}
     if correction is not None:
@@ -87,6 +90,9 @@ def build_run(scenario_file, bag_path: Path, duration_s, wait_subscribers: int,
         f'{topics.OBSERVER_JOINT_STATES}={1 + int(visualizer)}',
         f'{topics.ESTIMATED_WRENCH}={2 + int(visualizer) + int(wait_subscribers)}']}
     overrides['observer'].update(observer_params or {})
+    if gateway is not None:
+        from ..nodes.plant_simulator import DEFAULT_NODES
+        gateway.apply(overrides, DEFAULT_NODES)
     tmp = Path(tempfile.mkdtemp(prefix='flexjoint_run_'))
     path = tmp / 'runner.yaml'
 
@@ -178,6 +184,13 @@ def _visualizer_start() -> None:
     os.nice(VISUALIZER_NICENESS)
 
 
+def _gateway_start() -> None:
+    """Start the gateway below the lockstep's priority, above the visualizer's."""
+    from .gateway_run import GATEWAY_NICENESS
+    _die_with_parent()
+    os.nice(GATEWAY_NICENESS)
+
+
 def _die_with_parent() -> None:
     """In a child, before exec: get SIGTERM when the runner dies, however it dies."""
     try:
@@ -217,7 +230,7 @@ def run_graph(scenario_file=None, bag_path: Path = None, duration_s=None,
               wait_timeout_s: float = None, correction: str = None,
               observer_params: dict = None, namespace: str = topics.ROOT,
               visualizer: bool = True, foxglove_port: int = None,
-              robots=(None, None)) -> Path:
+              robots=(None, None), expose=()) -> Path:
     """
     Run the graph and return the bag directory; RunError names what failed.
 
@@ -235,6 +248,9 @@ def run_graph(scenario_file=None, bag_path: Path = None, duration_s=None,
     interface with ``discovery`` 'subnet'.
     ``robots`` (model file, true-robot file) give every node the model and the plant
     and process nodes the true robot after it (robot_file.py).
+    With ``discovery`` 'subnet' and the whole graph here, the graph stays on a private
+    loopback domain and only the gateway (tools/gateway_run.py) is on ``domain_id``,
+    republishing estimated_wrench and the outputs of ``expose``.
     """
     namespace = topics.namespace(namespace)
     split = bool(nodes)
@@ -243,25 +259,43 @@ def run_graph(scenario_file=None, bag_path: Path = None, duration_s=None,
                  else live_view_arguments(foxglove_port, discovery, namespace))
     if rate is not None and not rate > 0.0:
         raise ValueError(f'--rate must be > 0, got {rate}')
-    overrides_file, _ = build_run(scenario_file, bag_path, duration_s, wait_subscribers,
-                                  rate, wait_timeout_s, correction, observer_params,
-                                  namespace, VISUALIZER in nodes, robots)
+    gateway_mode = discovery == 'subnet' and not split
+    if expose and not gateway_mode:
+        raise ValueError('--expose needs --discovery subnet and the whole graph here (no '
+                         '--nodes): it chooses what the gateway republishes on the network')
+    if gateway_mode and single_process:
+        raise ValueError('--single-process with --discovery subnet: the gateway runs as '
+                         'processes of its own; leave out --single-process')
     if domain_id is None:
         lease = free_domain_id()
     else:
         # a fixed id is the user's choice; hold its lock if we can, so runners avoid it
         lease = DomainLease.try_acquire(domain_id) or DomainLease(domain_id, None)
+    gateway = None
+    if gateway_mode:
+        from .gateway_run import GatewayPlan
+        gateway = GatewayPlan(expose, lease.domain, peers, wait_subscribers,
+                              VISUALIZER in nodes, namespace)
+        # the graph on a private domain, confined to this host; the network gets the gateway
+        network_lease, lease = lease, free_domain_id()
+        discovery, peers = 'localhost', ()
+    overrides_file, _ = build_run(scenario_file, bag_path, duration_s,
+                                  0 if gateway else wait_subscribers, rate, wait_timeout_s,
+                                  correction, observer_params, namespace, VISUALIZER in nodes,
+                                  robots, gateway)
     # loopback UDP only, discovery on this machine (ros/transport.py says why)
     env = transport.graph_environment(domain_id=lease.domain, discovery=discovery,
                                       peers=peers)
     # this process's own rclpy node (progress) joins the same domain
     transport.apply_to_this_process(env)
-    if discovery != 'localhost' or split:
+    if gateway is not None:
+        print(gateway.describe(lease.domain), file=sys.stderr)
+    elif discovery != 'localhost' or split:
         print(f'flexjoint run: discovery {discovery}'
               + (f', static peers {env["ROS_STATIC_PEERS"]}' if env.get('ROS_STATIC_PEERS')
                  else '') + f'; nodes here: {", ".join(nodes)}', file=sys.stderr)
-    waits = WaitReport(wait_subscribers, (RECORDER in nodes) + ('axis_controller' in nodes)
-                       + (VISUALIZER in nodes), namespace)
+    waits = WaitReport(wait_subscribers, 0 if gateway else (
+        (RECORDER in nodes) + ('axis_controller' in nodes) + (VISUALIZER in nodes)), namespace)
 
     def arguments(node: str) -> list:
         return node_arguments(node, scenario_file, overrides_file, namespace, robots)
@@ -280,7 +314,8 @@ def run_graph(scenario_file=None, bag_path: Path = None, duration_s=None,
         if single_process:
             _run_single_process(arguments, env, timeout_s, namespace, nodes, live_args)
         else:
-            _run_processes(arguments, env, timeout_s, nodes, waits, rate, namespace, live_args)
+            _run_processes(arguments, env, timeout_s, nodes, waits, rate, namespace, live_args,
+                           arguments(GATEWAY) if gateway else None)
     except NodeRefusedError as error:
         discard_unstarted_bag(bag_path, error)
         raise
@@ -299,6 +334,8 @@ def run_graph(scenario_file=None, bag_path: Path = None, duration_s=None,
         raise
     finally:
         lease.release()
+        if gateway is not None:
+            network_lease.release()
         # the overrides file is read by the nodes at start only; nothing needs it now
         shutil.rmtree(overrides_file.parent, ignore_errors=True)
     return bag_path
@@ -365,11 +402,12 @@ def discard_unstarted_bag(bag_path: Path, error: NodeRefusedError) -> None:
 
 
 def _run_processes(arguments, env, timeout_s, nodes=NODE_NAMES, waits=None, rate=None,
-                   namespace: str = topics.ROOT, live_args=None) -> None:
+                   namespace: str = topics.ROOT, live_args=None, gateway_args=None) -> None:
     """
     Start each node of ``nodes`` as a process with ``arguments(node)``; watch the run.
 
-    ``live_args``: the ROS arguments of the Foxglove live view, started beside the graph.
+    ``live_args``: the ROS arguments of the Foxglove live view, started beside the graph;
+    ``gateway_args`` those of the gateway (``--discovery subnet``).
     """
     import rclpy
     from rclpy.context import Context
@@ -398,6 +436,12 @@ def _run_processes(arguments, env, timeout_s, nodes=NODE_NAMES, waits=None, rate
             procs[LIVE_VIEW] = subprocess.Popen(
                 [sys.executable, '-m', 'flexjoint_ros.tools.live_view', *live_args], env=env,
                 start_new_session=True, preexec_fn=_visualizer_start)
+        if gateway_args is not None:
+            from .gateway_run import NetworkCount
+            procs[GATEWAY] = subprocess.Popen(
+                [sys.executable, '-m', 'flexjoint_ros.nodes.gateway', *gateway_args], env=env,
+                start_new_session=True, preexec_fn=_gateway_start)
+            waits.counter = NetworkCount(progress.node, namespace)
         failure = watch(executor, progress, timeout_s,
                          lambda: {n: p.poll() for n, p in procs.items()}, waits, rate, stop)
     except KeyboardInterrupt:

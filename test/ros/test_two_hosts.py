@@ -5,7 +5,10 @@ The graph runs in namespace A (127.0.100.1); a plain rclpy subscriber of
 ``/estimated_wrench`` with a ROS install's default middleware settings runs in
 namespace B (127.0.100.2), with a correct QoS (reliable, KEEP_LAST 10000).
 
-- ``--discovery subnet --wait-subscribers 1``: B receives every sample (one per step);
+- ``--discovery subnet --wait-subscribers 1``: the graph stays on A's loopback, a gateway
+  republishes the estimates; B, an outsider, receives every one (one per step), discovers
+  the gateway's writers and nothing else, and its forgeries (a parameter set, run_state,
+  parameter_changes, the same-stamp race) change no sample of the bag;
 - the default (``localhost``): B receives nothing, and the run is complete;
 - the graph split over A (plant, recorder) and B (encoder, controller, process force,
   observer), ``--nodes`` on each side: the bag equals the core loop's (which the
@@ -21,10 +24,13 @@ import sys
 import cell_controller
 from netns_helpers import in_namespace, two_hosts
 import numpy as np
+import outsider
 import pytest
 from run_helpers import env as graph_env
+import yaml
 
 from flexjoint_ros.bag import reader
+from flexjoint_ros.bag.reader import custom_data, read_strings
 from flexjoint_ros.core.simulation import simulate
 from flexjoint_ros.ros import topics
 from flexjoint_ros.tools.bagdata import history_of, scenario_of
@@ -35,6 +41,9 @@ pytestmark = pytest.mark.graph
 REPO = Path(__file__).resolve().parents[2]
 DURATION_S = 0.05
 N_STEPS = int(round(DURATION_S / 1e-4)) + 1
+# the gateway's run: the 5001 of 5001 estimates
+GATEWAY_DURATION_S = 0.5
+GATEWAY_STEPS = int(round(GATEWAY_DURATION_S / 1e-4)) + 1
 LISTEN_UNTIL_KILLED_S = 24 * 3600.0
 
 
@@ -48,9 +57,10 @@ def cell_env(domain: int) -> dict:
     return env
 
 
-def start_subscriber(namespace: str, domain: int, want: int, listen_s: float):
+def start_subscriber(namespace: str, domain: int, want: int, listen_s: float,
+                     script: str = cell_controller.SCRIPT):
     # the cell PC's side: nothing of flexjoint_ros, only rclpy and a ROS install's defaults
-    proc = subprocess.Popen(in_namespace(namespace, [sys.executable, cell_controller.SCRIPT,
+    proc = subprocess.Popen(in_namespace(namespace, [sys.executable, script,
                                                       str(want), str(listen_s)]),
                             env=cell_env(domain), stdout=subprocess.PIPE, text=True)
     assert proc.stdout.readline().strip() == 'subscribed'
@@ -70,10 +80,10 @@ def received(proc, timeout_s: float = 120) -> tuple:
     return int(words[i + 1]), words[i + 3] == 'True'
 
 
-def run_in(namespace: str, bag: Path, domain: int, *extra, timeout_s: float = 240):
+def run_in(namespace: str, bag: Path, domain: int, *extra, duration_s: float = DURATION_S):
     cmd = in_namespace(namespace, [
         sys.executable, '-m', 'flexjoint_ros.tools.cli', 'run', '--bag', str(bag),
-        '--duration', str(DURATION_S), '--no-report', '--timeout', '200',
+        '--duration', str(duration_s), '--no-report', '--timeout', '200',
         '--domain-id', str(domain), *extra])
     return subprocess.Popen(cmd, env=graph_env(), cwd=REPO, stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, text=True)
@@ -111,17 +121,38 @@ def domain():
     lease.release()
 
 
-def test_subnet_run_reaches_a_subscriber_on_the_other_host(hosts, domain, tmp_path):
-    far = start_subscriber(hosts[1], domain, N_STEPS, 150.0)
+def test_gateway_gives_the_network_the_estimates_and_nothing_else(hosts, domain, tmp_path):
+    far = start_subscriber(hosts[1], domain, GATEWAY_STEPS, 400.0, outsider.SCRIPT)
     try:
         code, err = finish(run_in(hosts[0], tmp_path / 'bag', domain, '--discovery', 'subnet',
-                                  '--wait-subscribers', '1'))
-        assert code == 0, err[-3000:]
-        assert '--wait-subscribers 1: 1 of 1 external subscribers of /estimated_wrench' in err
-        count, in_order = received(far)
+                                  '--wait-subscribers', '1', duration_s=GATEWAY_DURATION_S),
+                           timeout_s=400)
+        seen = outsider.report(far.communicate(timeout=120)[0])
     finally:
         far.kill()
-    assert (count, in_order) == (N_STEPS, True)
+    assert code == 0, err[-3000:]
+    assert '--wait-subscribers 1: 1 of 1 external subscribers of /estimated_wrench' in err
+    assert (seen['received'], seen['in_order']) == (GATEWAY_STEPS, True), seen
+    # one node on the network, a writer of the estimates (and rclpy's own parameter events,
+    # which it never sends: it has no parameter service); no reader, no service
+    assert seen['nodes'] == {'/flexjoint_gateway': {
+        'publishers': ['/estimated_wrench', '/parameter_events'], 'subscribers': [],
+        'services': []}}, seen['nodes']
+    assert seen['parameter_sets'] == []
+    assert min(seen['forged'].values()) > 0, seen['forged']
+    # the forgeries changed nothing: every step as the core loop computes it (which the
+    # one-host graph equals bit for bit), no change recorded, the run complete
+    bag = tmp_path / 'bag'
+    history, core = history_of(bag), simulate(scenario_of(bag))
+    assert len(history.stamp_ns) == GATEWAY_STEPS
+    for field in ('stamp_ns', 'state', 'measured_q_m', 'measured_qd_m', 'gamma_m', 'force',
+                  'q_ref', 'qd_ref', 'est_q', 'est_qd', 'est_force'):
+        assert np.array_equal(getattr(history, field), getattr(core, field)), field
+    assert list(read_strings(bag, '/flexjoint/parameter_changes')) == []
+    summary = yaml.safe_load(custom_data(bag)['flexjoint_ros.run_summary'])
+    assert (summary['ended'], summary['complete'], summary['steps']) == (
+        'finished', True, GATEWAY_STEPS), summary
+    assert 'gateway: /estimated_wrench 5001 forwarded, 0 dropped' in err
 
 
 def test_default_run_stays_on_its_host(hosts, domain, tmp_path):
