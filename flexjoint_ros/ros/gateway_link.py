@@ -69,7 +69,8 @@ def exposed_topics(names, visualizer: bool = True) -> tuple:
     chosen = list(DEFAULT_EXPOSED)
     for name in names or ():
         text = str(name).strip()
-        key = topics.DIAGNOSTICS if text == topics.DIAGNOSTICS else text.lstrip('/')
+        key = text.lstrip('/')
+        key = topics.DIAGNOSTICS if '/' + key == topics.DIAGNOSTICS else key
         if key not in OUTPUTS:
             raise ValueError(
                 f'{text}: not an output of the graph; the gateway exposes only '

@@ -22,13 +22,15 @@ GATEWAY_NICENESS = 5
 class GatewayPlan:
     """What the gateway of a run exposes, where, and for how many cell subscribers."""
 
-    def __init__(self, expose, network_domain: int, peers=(), wait_subscribers: int = 0,
-                 visualizer: bool = True, namespace: str = topics.ROOT):
+    def __init__(self, expose, peers=(), wait_subscribers: int = 0, visualizer: bool = True,
+                 namespace: str = topics.ROOT):
+        """ValueError for an ``expose`` that is not an output (before any domain is leased)."""
         try:
             self.exposed = link.exposed_topics(expose, visualizer)
         except ValueError as error:
             raise ValueError(f'--expose {error}') from None
-        self.network_domain = int(network_domain)
+        # the cell's domain, set once the runner holds it
+        self.network_domain = None
         self.peers = tuple(str(p) for p in peers)
         self.wait_subscribers = int(wait_subscribers or 0)
         self.namespace = topics.namespace(namespace)

@@ -263,20 +263,21 @@ def run_graph(scenario_file=None, bag_path: Path = None, duration_s=None,
     if expose and not gateway_mode:
         raise ValueError('--expose needs --discovery subnet and the whole graph here (no '
                          '--nodes): it chooses what the gateway republishes on the network')
-    if gateway_mode and single_process:
-        raise ValueError('--single-process with --discovery subnet: the gateway runs as '
-                         'processes of its own; leave out --single-process')
+    gateway = None
+    if gateway_mode:
+        if single_process:
+            raise ValueError('--single-process with --discovery subnet: the gateway runs as '
+                             'processes of its own; leave out --single-process')
+        from .gateway_run import GatewayPlan
+        gateway = GatewayPlan(expose, peers, wait_subscribers, VISUALIZER in nodes, namespace)
     if domain_id is None:
         lease = free_domain_id()
     else:
         # a fixed id is the user's choice; hold its lock if we can, so runners avoid it
         lease = DomainLease.try_acquire(domain_id) or DomainLease(domain_id, None)
-    gateway = None
-    if gateway_mode:
-        from .gateway_run import GatewayPlan
-        gateway = GatewayPlan(expose, lease.domain, peers, wait_subscribers,
-                              VISUALIZER in nodes, namespace)
+    if gateway is not None:
         # the graph on a private domain, confined to this host; the network gets the gateway
+        gateway.network_domain = lease.domain
         network_lease, lease = lease, free_domain_id()
         discovery, peers = 'localhost', ()
     overrides_file, _ = build_run(scenario_file, bag_path, duration_s,
