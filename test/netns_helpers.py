@@ -66,6 +66,16 @@ def two_hosts():
             _ip('netns', 'delete', name, check=False)
 
 
+def cell_env(domain: int) -> dict:
+    """Return a cell PC's environment: the domain, Fast DDS, no flexjoint settings."""
+    env = {k: v for k, v in os.environ.items()
+           if k not in ('FASTRTPS_DEFAULT_PROFILES_FILE', 'ROS_STATIC_PEERS',
+                        'ROS_AUTOMATIC_DISCOVERY_RANGE', 'FASTDDS_BUILTIN_TRANSPORTS',
+                        'ROS_LOCALHOST_ONLY')}
+    env.update(ROS_DOMAIN_ID=str(domain), RMW_IMPLEMENTATION='rmw_fastrtps_cpp')
+    return env
+
+
 def in_namespace(name: str, argv: list) -> list:
     """Return ``argv`` run inside namespace ``name``."""
     return ['ip', 'netns', 'exec', name, *argv]

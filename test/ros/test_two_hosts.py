@@ -16,13 +16,12 @@ namespace B (127.0.100.2), with a correct QoS (reliable, KEEP_LAST 10000).
   once the plant and the recorder have left.
 """
 
-import os
 from pathlib import Path
 import subprocess
 import sys
 
 import cell_controller
-from netns_helpers import in_namespace, two_hosts
+from netns_helpers import cell_env, in_namespace, two_hosts
 import numpy as np
 import outsider
 import pytest
@@ -45,16 +44,6 @@ N_STEPS = int(round(DURATION_S / 1e-4)) + 1
 GATEWAY_DURATION_S = 0.5
 GATEWAY_STEPS = int(round(GATEWAY_DURATION_S / 1e-4)) + 1
 LISTEN_UNTIL_KILLED_S = 24 * 3600.0
-
-
-def cell_env(domain: int) -> dict:
-    """Return a cell PC's environment: the domain, Fast DDS, no flexjoint settings."""
-    env = {k: v for k, v in os.environ.items()
-           if k not in ('FASTRTPS_DEFAULT_PROFILES_FILE', 'ROS_STATIC_PEERS',
-                        'ROS_AUTOMATIC_DISCOVERY_RANGE', 'FASTDDS_BUILTIN_TRANSPORTS',
-                        'ROS_LOCALHOST_ONLY')}
-    env.update(ROS_DOMAIN_ID=str(domain), RMW_IMPLEMENTATION='rmw_fastrtps_cpp')
-    return env
 
 
 def start_subscriber(namespace: str, domain: int, want: int, listen_s: float,
