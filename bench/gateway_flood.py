@@ -23,6 +23,7 @@ last line). Last line: ``gateway_flood: R x`` (the median flooded / clean steppi
 import os
 from pathlib import Path
 import re
+import signal
 import statistics
 import subprocess
 import sys
@@ -79,6 +80,13 @@ def flooder(domain: int, rate_hz: int, subscribers: int) -> None:
     print('subscribed', flush=True)
     sent = 0
     started = time.monotonic()
+
+    def said_and_gone(*_):
+        elapsed = time.monotonic() - started
+        print(f'flooded {sent / elapsed:.0f} /s messages and {sent / elapsed:.0f} /s '
+              f'datagrams; subscribers took {min(received)}-{max(received)}', flush=True)
+        os._exit(0)
+    signal.signal(signal.SIGTERM, said_and_gone)
     batch = max(1, rate_hz // 200)
     while True:
         for _ in range(50):       # the subscribers take what came, as a cell would
@@ -125,9 +133,14 @@ def one_run(hosts, work: Path, duration_s: float, flooded: bool) -> dict:
         out, _ = cell.communicate(timeout=120)
         got = cell_controller.report(out)
     finally:
+        flood = ''
         for proc in procs:
-            proc.kill()
-            proc.communicate()
+            proc.terminate()
+            try:
+                flood = proc.communicate(timeout=30)[0].strip()
+            except subprocess.TimeoutExpired:
+                proc.kill()
+                proc.communicate()
         lease.release()
     stamps = {kind: float(t) for t, kind in LOG_STAMP.findall(run.stderr)}
     gateway = re.search(r'gateway: /estimated_wrench (\d+) forwarded, (\d+) dropped',
@@ -138,6 +151,7 @@ def one_run(hosts, work: Path, duration_s: float, flooded: bool) -> dict:
             'received': got['received'], 'steps': steps,
             'forwarded': int(gateway.group(1)) if gateway else -1,
             'dropped': int(gateway.group(2)) if gateway else -1,
+            'flood': flood,
             'tail': '' if run.returncode == 0 else run.stderr[-400:].replace('\n', ' ')}
 
 
@@ -159,6 +173,7 @@ def main() -> int:
             print(f"| {'flooded' if flooded else 'clean'} {i + 1} | {r['exit']} | "
                   f"{r['stepping_s']:.1f} | {r['whole_s']:.1f} | {r['received']} of "
                   f"{r['steps']} | {r['forwarded']} | {r['dropped']} |"
+                  + (f" {r['flood']}" if r['flood'] else '')
                   + (f" {r['tail']}" if r['tail'] else ''), flush=True)
     ratio = statistics.median(times[True]) / statistics.median(times[False])
     print(f'gateway_flood: {ratio:.2f} x')

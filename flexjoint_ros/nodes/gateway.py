@@ -39,7 +39,8 @@ from ..ros.transport import graph_environment
 from .base import GraphNode
 
 NODE_NAME = link.NODE_NAME
-FLUSH_PERIOD_S = 0.005
+# the queue is flushed at every message; the timer drains it when none comes
+FLUSH_PERIOD_S = 0.02
 # the longest the node waits at its end for the network half to publish what is queued
 # and for the cell's readers to acknowledge it (inside the runner's 5 s grace)
 CLOSE_TIMEOUT_S = 4.0
@@ -98,11 +99,18 @@ class GatewayNode(GraphNode):
         if self.wanted_subscribers < 0:
             raise ParameterError("parameter 'network_subscribers': must be >= 0, "
                                  f'got {self.wanted_subscribers}')
+        queue_messages = declare(
+            self, 'network_queue_messages', link.QUEUE_FRAMES, 'messages the private half '
+            'holds for a network half that is behind, beyond which it drops and counts',
+            read_only=True)
+        if queue_messages < 1:
+            raise ParameterError("parameter 'network_queue_messages': must be >= 1, "
+                                 f'got {queue_messages}')
         self.network_counts = {}
         self.forwarded = {name: 0 for name in self.exposed}
         self.last_stamp = {}
         self.drops.extra = self._diagnostic_values
-        self.queue = link.BoundedQueue()
+        self.queue = link.BoundedQueue(max_frames=queue_messages)
         self.sock, far_end = link.socket_pair()
         self.half = self._start_network_half(far_end, peers)
         subs = {}

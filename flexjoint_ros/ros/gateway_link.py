@@ -43,9 +43,9 @@ PER_STEP_OUTPUTS = (topics.ESTIMATED_WRENCH, topics.OBSERVER_JOINT_STATES)
 
 DATA = b'D'
 STATUS = b'S'
-# The socket's send buffer (the kernel's wmem_max caps it; 4 MiB here): a MarkerArray of
+# The socket's send buffer (1 MiB, the kernel doubles it): a MarkerArray of
 # the default 2000 trace points is about 50 kB. A bigger message is dropped and counted.
-SOCKET_BUFFER_BYTES = 4 * 1024 * 1024
+SOCKET_BUFFER_BYTES = 1024 * 1024
 # The private half's queue in front of the socket: 5 s of sim time of two per-step
 # topics, and a bound in bytes. Beyond it a message is dropped and counted, never waited
 # for: the gateway must not hold the graph's writers back.
