@@ -10,13 +10,15 @@ unicast discovery to the local participant ports, no multicast. rmw_fastrtps
 leaves a profile's transports alone under ``SUBNET``, the range set here; the
 profile, not the range, keeps every packet on this machine.
 
-``discovery='subnet'`` (``flexjoint run --discovery subnet``) makes the graph
-reachable from a cell PC on purpose: the profile ``config/fastdds_subnet.xml``
-(UDPv4 on every interface, multicast discovery announced every 0.5 s after 10
-initial announcements 0.1 s apart, static peers over 32 participant ids, still no
-shared memory) and ``ROS_STATIC_PEERS`` from ``peers`` (``--peer``), or the caller's
-own if none. The faster announcements are what lets the far part of a split graph
-meet a plant that lives a few seconds (docs/results.md, bench/split_discovery.py).
+``discovery='subnet'`` makes a process reachable from other hosts on purpose: the
+gateway's network half (nodes/gateway.py; ``flexjoint run --discovery subnet`` keeps
+the graph itself on loopback) and the parts of a split graph (``--nodes``). The
+profile ``config/fastdds_subnet.xml`` (UDPv4 on every interface, multicast discovery
+announced every 0.5 s after 10 initial announcements 0.1 s apart, static peers over 32
+participant ids, still no shared memory) and ``ROS_STATIC_PEERS`` from ``peers``
+(``--peer``), or the caller's own if none. The faster announcements are what lets the
+far part of a split graph meet a plant that lives a few seconds (docs/results.md,
+bench/split_discovery.py).
 """
 
 import os
