@@ -57,9 +57,12 @@ def flooder(domain: int, rate_hz: int, subscribers: int) -> None:
 
     from geometry_msgs.msg import WrenchStamped
     import rclpy
+    from rclpy.executors import SingleThreadedExecutor
     from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
     rclpy.init()
     node = rclpy.create_node('flooder')
+    executor = SingleThreadedExecutor()
+    executor.add_node(node)
     received = [0] * subscribers
 
     def counter(i):
@@ -90,7 +93,7 @@ def flooder(domain: int, rate_hz: int, subscribers: int) -> None:
     batch = max(1, rate_hz // 200)
     while True:
         for _ in range(50):       # the subscribers take what came, as a cell would
-            rclpy.spin_once(node, timeout_sec=0)
+            executor.spin_once(timeout_sec=0)
         due = int((time.monotonic() - started) * rate_hz)
         while sent < due:
             for _ in range(batch):
@@ -100,7 +103,7 @@ def flooder(domain: int, rate_hz: int, subscribers: int) -> None:
                 except OSError:
                     pass
                 sent += 1
-        time.sleep(0.002)
+        time.sleep(0.001)
 
 
 def start_in(namespace: str, argv: list, env: dict) -> subprocess.Popen:
