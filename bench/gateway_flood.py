@@ -79,7 +79,10 @@ def flooder(domain: int, rate_hz: int, subscribers: int) -> None:
     base = 7400 + 250 * domain
     # discovery (multicast port, sent unicast) and each participant's unicast ports
     ports = [base] + [base + 10 + 2 * p + k for p in range(4) for k in (0, 1)]
-    rtps = b'RTPS' + bytes((2, 3, 1, 15)) + os.urandom(12)
+    header = b'RTPS' + bytes((2, 3, 1, 15)) + os.urandom(12)
+    # garbage made once: the flood's rate is then the sends', not the random generator's
+    payloads = [os.urandom(24) for _ in range(64)]
+    datagrams = [header + os.urandom(40) for _ in range(64)]
     print('subscribed', flush=True)
     sent = 0
     started = time.monotonic()
@@ -94,15 +97,15 @@ def flooder(domain: int, rate_hz: int, subscribers: int) -> None:
     while True:
         for _ in range(50):       # the subscribers take what came, as a cell would
             executor.spin_once(timeout_sec=0)
-        due = int((time.monotonic() - started) * rate_hz)
+        # four batches a loop at most: a flooder short of CPU floods slower, and still spins
+        due = min(int((time.monotonic() - started) * rate_hz), sent + 4 * batch)
         while sent < due:
-            for _ in range(batch):
-                garbage_pub.publish(os.urandom(24))
-                try:
-                    udp.sendto(rtps + os.urandom(40), (ADDRESSES[0], ports[sent % len(ports)]))
-                except OSError:
-                    pass
-                sent += 1
+            garbage_pub.publish(payloads[sent % 64])
+            try:
+                udp.sendto(datagrams[sent % 64], (ADDRESSES[0], ports[sent % len(ports)]))
+            except OSError:
+                pass
+            sent += 1
         time.sleep(0.001)
 
 
