@@ -8,11 +8,13 @@ network; namespace B (127.0.100.2) holds the cell controller (test/cell_controll
 the README's subscriber) and, in the flooded run, a flooder that
 
 - publishes 10,000 garbage messages/s on ``/process_force/wrench`` of the network domain
-  (the issue's attack, which held an exposed graph at step 1 at 6,600/s), as raw bytes;
-- sends 10,000 UDP datagrams/s with an RTPS header and garbage after it to the RTPS ports
-  of participants 0-3 of that domain on A (the gateway's network half among them);
-- holds 30 extra reliable subscribers of ``/estimated_wrench`` (the issue's 30, which
-  made an exposed graph 9.3x slower), spinning.
+  (the issue's attack, which held an exposed graph at step 1 at 6,600/s), as raw bytes,
+  and sends as many UDP datagrams/s with an RTPS header and garbage after it to the RTPS
+  ports of participants 0-3 of that domain on A (the gateway's network half among them),
+  as fast as its CPU allows up to that rate (it says the rate it reached);
+- and, in a process of its own, holds 30 extra reliable subscribers of
+  ``/estimated_wrench`` (the issue's 30, which made an exposed graph 9.3x slower),
+  spinning (it says how many estimates each took).
 
 Clean and flooded runs alternate (clean first in even pairs). Per run: the stepping wall
 time (the plant's ``all nodes ready`` to ``finished`` log stamps), the whole command's,
@@ -51,29 +53,17 @@ def network_env(domain: int) -> dict:
     return env
 
 
-def flooder(domain: int, rate_hz: int, subscribers: int) -> None:
-    """Flood the network domain from namespace B (``--flooder DOMAIN``) until killed."""
+def flooder(domain: int, rate_hz: int) -> None:
+    """Flood the network domain from namespace B (``--flooder DOMAIN``) until SIGTERM."""
     import socket
 
     from geometry_msgs.msg import WrenchStamped
     import rclpy
-    from rclpy.executors import SingleThreadedExecutor
     from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
     rclpy.init()
     node = rclpy.create_node('flooder')
-    executor = SingleThreadedExecutor()
-    executor.add_node(node)
-    received = [0] * subscribers
-
-    def counter(i):
-        def on_message(_):
-            received[i] += 1
-        return on_message
     reliable = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE,
                           history=HistoryPolicy.KEEP_LAST)
-    for i in range(subscribers):
-        node.create_subscription(WrenchStamped, '/estimated_wrench', counter(i), reliable,
-                                 raw=True)
     garbage_pub = node.create_publisher(WrenchStamped, '/process_force/wrench', reliable)
     udp = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     base = 7400 + 250 * domain
@@ -83,22 +73,13 @@ def flooder(domain: int, rate_hz: int, subscribers: int) -> None:
     # garbage made once: the flood's rate is then the sends', not the random generator's
     payloads = [os.urandom(24) for _ in range(64)]
     datagrams = [header + os.urandom(40) for _ in range(64)]
-    print('subscribed', flush=True)
     sent = 0
     started = time.monotonic()
-
-    def said_and_gone(*_):
-        elapsed = time.monotonic() - started
-        print(f'flooded {sent / elapsed:.0f} /s messages and {sent / elapsed:.0f} /s '
-              f'datagrams; subscribers took {min(received)}-{max(received)}', flush=True)
-        os._exit(0)
-    signal.signal(signal.SIGTERM, said_and_gone)
-    batch = max(1, rate_hz // 200)
+    _say_on_sigterm(lambda elapsed: f'flooded {sent / elapsed:.0f} messages/s and as many '
+                                    'datagrams/s')
+    print('subscribed', flush=True)
     while True:
-        for _ in range(50):       # the subscribers take what came, as a cell would
-            executor.spin_once(timeout_sec=0)
-        # four batches a loop at most: a flooder short of CPU floods slower, and still spins
-        due = min(int((time.monotonic() - started) * rate_hz), sent + 4 * batch)
+        due = int((time.monotonic() - started) * rate_hz)
         while sent < due:
             garbage_pub.publish(payloads[sent % 64])
             try:
@@ -107,6 +88,43 @@ def flooder(domain: int, rate_hz: int, subscribers: int) -> None:
                 pass
             sent += 1
         time.sleep(0.001)
+
+
+def subscribers(count: int) -> None:
+    """Hold ``count`` reliable subscribers of /estimated_wrench, spinning (``--subscribers``)."""
+    from geometry_msgs.msg import WrenchStamped
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+    rclpy.init()
+    node = rclpy.create_node('extra_subscribers')
+    executor = SingleThreadedExecutor()
+    executor.add_node(node)
+    received = [0] * count
+
+    def counter(i):
+        def on_message(_):
+            received[i] += 1
+        return on_message
+    reliable = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE,
+                          history=HistoryPolicy.KEEP_LAST)
+    for i in range(count):
+        node.create_subscription(WrenchStamped, '/estimated_wrench', counter(i), reliable,
+                                 raw=True)
+    _say_on_sigterm(lambda _: f'{count} subscribers took {min(received)}-{max(received)}')
+    print('subscribed', flush=True)
+    while True:
+        executor.spin_once(timeout_sec=0.05)
+
+
+def _say_on_sigterm(line) -> None:
+    """On SIGTERM print ``line(elapsed_s)`` and exit: the bench reads it."""
+    started = time.monotonic()
+
+    def say_and_go(*_):
+        print(line(time.monotonic() - started), flush=True)
+        os._exit(0)
+    signal.signal(signal.SIGTERM, say_and_go)
 
 
 def start_in(namespace: str, argv: list, env: dict) -> subprocess.Popen:
@@ -122,8 +140,9 @@ def one_run(hosts, work: Path, duration_s: float, flooded: bool) -> dict:
     procs = []
     try:
         if flooded:
-            procs.append(start_in(hosts[1], [sys.executable, __file__, '--flooder',
-                                             str(lease.domain)], network_env(lease.domain)))
+            for role in ('--flooder', '--subscribers'):
+                procs.append(start_in(hosts[1], [sys.executable, __file__, role,
+                                                 str(lease.domain)], network_env(lease.domain)))
         cell = start_in(hosts[1], [sys.executable, cell_controller.SCRIPT, str(steps), '600'],
                         network_env(lease.domain))
         env = transport.graph_environment()
@@ -139,14 +158,15 @@ def one_run(hosts, work: Path, duration_s: float, flooded: bool) -> dict:
         out, _ = cell.communicate(timeout=120)
         got = cell_controller.report(out)
     finally:
-        flood = ''
+        said = []
         for proc in procs:
             proc.terminate()
             try:
-                flood = proc.communicate(timeout=30)[0].strip()
+                said.append(proc.communicate(timeout=30)[0].strip())
             except subprocess.TimeoutExpired:
                 proc.kill()
                 proc.communicate()
+        flood = '; '.join(said)
         lease.release()
     stamps = {kind: float(t) for t, kind in LOG_STAMP.findall(run.stderr)}
     gateway = re.search(r'gateway: /estimated_wrench (\d+) forwarded, (\d+) dropped',
@@ -163,8 +183,9 @@ def one_run(hosts, work: Path, duration_s: float, flooded: bool) -> dict:
 
 def main() -> int:
     if sys.argv[1:2] == ['--flooder']:
-        flooder(int(sys.argv[2]), FLOOD_RATE_HZ, EXTRA_SUBSCRIBERS)
-        return 0
+        flooder(int(sys.argv[2]), FLOOD_RATE_HZ)
+    if sys.argv[1:2] == ['--subscribers']:
+        subscribers(EXTRA_SUBSCRIBERS)
     pairs = int(sys.argv[1]) if len(sys.argv) > 1 else 2
     duration_s = float(sys.argv[2]) if len(sys.argv) > 2 else 0.5
     times = {False: [], True: []}
