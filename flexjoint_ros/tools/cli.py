@@ -219,7 +219,8 @@ def _cell_options(args) -> dict:
     return {'discovery': args.discovery, 'peers': tuple(args.peer), 'rate': args.rate,
             'nodes': args.nodes.split(',') if args.nodes else None,
             'wait_timeout_s': args.wait_timeout, 'namespace': args.namespace,
-            'no_retune': args.no_retune, 'allow_retune': args.allow_retune}
+            'no_retune': args.no_retune, 'allow_retune': args.allow_retune,
+            'expose': tuple(args.expose)}
 
 
 def _print_tuning_changes(bag, result, changes) -> None:
@@ -420,8 +421,14 @@ def build_parser() -> argparse.ArgumentParser:
                    'subnet); open config/foxglove_layout.json there')
     p.add_argument('--discovery', choices=('localhost', 'subnet'), default='localhost',
                    help='localhost (default): loopback UDP, discovery on this machine only; '
-                   "subnet: UDP on the host's interfaces, reachable from a cell PC on the "
-                   'same --domain-id (no shared memory either way)')
+                   'subnet: the graph stays on this machine (a private domain) and a '
+                   'read-only gateway republishes /estimated_wrench (and --expose) on '
+                   "the host's interfaces, on --domain-id, for a cell PC; with --nodes the "
+                   'lockstep itself crosses the network (no shared memory either way)')
+    p.add_argument('--expose', nargs='+', default=[], metavar='TOPIC',
+                   help='with --discovery subnet: outputs the gateway republishes besides '
+                   '/estimated_wrench: /observer/joint_states, /diagnostics, '
+                   '/visualization/{markers,tool_pose,tool_error,q_error}')
     retunes = p.add_mutually_exclusive_group()
     retunes.add_argument('--no-retune', action='store_true',
                          help='refuse every runtime parameter change of the run (with that '
