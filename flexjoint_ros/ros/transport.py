@@ -77,7 +77,9 @@ def apply_to_this_process(env: dict) -> None:
     """Copy the graph's middleware settings into ``os.environ`` (before ``rclpy.init``)."""
     for key in CLEARED:
         os.environ.pop(key, None)
+    # OPENSSL_CONF: a TLS run's (ros/tls.py), before the first TLS context of Fast DDS
     for key in ('RMW_IMPLEMENTATION', 'ROS_AUTOMATIC_DISCOVERY_RANGE',
-                'FASTRTPS_DEFAULT_PROFILES_FILE', 'ROS_DOMAIN_ID', 'ROS_STATIC_PEERS'):
+                'FASTRTPS_DEFAULT_PROFILES_FILE', 'ROS_DOMAIN_ID', 'ROS_STATIC_PEERS',
+                'OPENSSL_CONF'):
         if key in env:
             os.environ[key] = env[key]

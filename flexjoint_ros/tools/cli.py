@@ -218,7 +218,19 @@ def _cell_options(args) -> dict:
                          'must join the same domain')
     return {'discovery': args.discovery, 'peers': tuple(args.peer), 'rate': args.rate,
             'nodes': args.nodes.split(',') if args.nodes else None,
-            'wait_timeout_s': args.wait_timeout, 'namespace': args.namespace}
+            'wait_timeout_s': args.wait_timeout, 'namespace': args.namespace,
+            'certs': args.certs}
+
+
+def cmd_certs(args) -> int:
+    """Make a run CA and one certificate directory per host (tools/certs.py)."""
+    from .certs import make_certs
+    for host in make_certs(args.directory, args.hosts, args.days):
+        print(f'flexjoint certs: {host}: give it to that host, for '
+              f'flexjoint run --nodes ... --certs {host}', file=sys.stderr)
+    print(f'flexjoint certs: keep {args.directory / "ca"} (the CA key) on this machine only',
+          file=sys.stderr)
+    return 0
 
 
 def _print_tuning_changes(bag, result, changes) -> None:
@@ -436,8 +448,21 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument('--nodes', default=None, metavar='N1,N2,...',
                    help='start only these nodes here (the rest on another host, same fixed '
                    '--domain-id); the part without bag_recorder writes no bag')
+    p.add_argument('--certs', type=Path, default=None, metavar='DIR/HOST',
+                   help='with --nodes: the graph split over hosts on TLS-authenticated TCP '
+                   'only, with the CA and certificate of DIR/HOST (flexjoint certs); '
+                   'without it --nodes stays on this machine')
     _robot_options(p)
     p.set_defaults(func=cmd_run)
+
+    p = sub.add_parser('certs', help='a run CA and one certificate per host, for run --certs')
+    p.add_argument('directory', type=Path, help='new directory: DIR/ca and DIR/<host>')
+    p.add_argument('--hosts', nargs='+', required=True, metavar='NAME=ADDRESS',
+                   help='the hosts of the split graph, each NAME=ADDRESS or an IPv4 ADDRESS')
+    from .certs import DEFAULT_DAYS
+    p.add_argument('--days', type=int, default=DEFAULT_DAYS,
+                   help=f'validity of the CA and the certificates (default {DEFAULT_DAYS})')
+    p.set_defaults(func=cmd_certs)
 
     p = sub.add_parser('replay', help='re-estimate a recorded bag with a new observer tuning')
     p.add_argument('bag', type=Path, help='recorded bag directory')

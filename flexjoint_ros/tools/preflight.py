@@ -128,3 +128,45 @@ def check_run(arguments_of, bag_path: Path, domain_id: int = None) -> None:
 def _hint(name: str, declared) -> str:
     close = difflib.get_close_matches(name, sorted(declared), n=1)
     return f"; did you mean '{close[0]}'?" if close else ''
+
+
+def check_run_apart(arguments_of, bag_path: Path, domain_id: int, env: dict) -> None:
+    """
+    Run check_run in a forked child with the middleware environment ``env``.
+
+    For a TLS run (ros/tls.py): Fast DDS loads its profile once per process, and a
+    throwaway participant on the runner's own port left the remote side holding a link
+    of that port, so that the runner's real participant, on the same port after it, was
+    refused by every peer for the whole run. The child, before this process made any
+    participant, takes the loopback profile instead; its refusal comes back as one line.
+    """
+    import multiprocessing
+    import os
+
+    from ..ros import transport
+
+    context = multiprocessing.get_context('fork')
+    receive, send = context.Pipe(duplex=False)
+
+    def child() -> None:
+        transport.apply_to_this_process(env)
+        try:
+            check_run(arguments_of, bag_path, domain_id)
+            send.send(None)
+        except RefusedRunError as error:
+            send.send(str(error))
+        except BaseException as error:  # noqa: BLE001 - said in the parent, in one line
+            send.send(f'the preflight check failed: {type(error).__name__}: {error}')
+        finally:
+            os._exit(0)
+
+    proc = context.Process(target=child, daemon=True)
+    proc.start()
+    send.close()
+    try:
+        refusal = receive.recv()
+    except EOFError:
+        refusal = f'the preflight check died (exit status {proc.join() or proc.exitcode})'
+    proc.join()
+    if refusal is not None:
+        raise RefusedRunError(refusal)

@@ -28,9 +28,9 @@ from ..param_files import (
     parameter_files,
     VISUALIZER,
 )
-from ..ros import topics, transport
+from ..ros import tls, topics, transport
 from .domains import DomainLease, free_domain_id
-from .preflight import check_run, NodeRefusedError, RefusedRunError
+from .preflight import check_run, check_run_apart, NodeRefusedError, RefusedRunError
 from .run_errors import RunError, RunInterruptedError
 from .run_watch import PLANT, Progress, RECORDER, WaitReport, watch
 
@@ -217,7 +217,7 @@ def run_graph(scenario_file=None, bag_path: Path = None, duration_s=None,
               wait_timeout_s: float = None, correction: str = None,
               observer_params: dict = None, namespace: str = topics.ROOT,
               visualizer: bool = True, foxglove_port: int = None,
-              robots=(None, None)) -> Path:
+              robots=(None, None), certs=None) -> Path:
     """
     Run the graph and return the bag directory; RunError names what failed.
 
@@ -235,8 +235,13 @@ def run_graph(scenario_file=None, bag_path: Path = None, duration_s=None,
     interface with ``discovery`` 'subnet'.
     ``robots`` (model file, true-robot file) give every node the model and the plant
     and process nodes the true robot after it (robot_file.py).
+    ``certs`` (a host directory of ``flexjoint certs``) runs the ``nodes`` of a graph
+    split over hosts on TLS-authenticated TCP only (ros/tls.py); ``nodes`` with
+    ``discovery`` 'subnet' and no ``certs`` is refused (ValueError).
     """
     namespace = topics.namespace(namespace)
+    tls.refuse_split(nodes, discovery, certs, single_process, foxglove_port)
+    tls_host = tls.TlsHost(certs) if certs is not None else None
     split = bool(nodes)
     nodes = [n for n in check_nodes(nodes) if visualizer or n != VISUALIZER]
     live_args = (None if foxglove_port is None
@@ -254,9 +259,16 @@ def run_graph(scenario_file=None, bag_path: Path = None, duration_s=None,
     # loopback UDP only, discovery on this machine (ros/transport.py says why)
     env = transport.graph_environment(domain_id=lease.domain, discovery=discovery,
                                       peers=peers)
+    node_env = None
+    if tls_host is not None:
+        env_of = tls.write_environment(tls_host, lease.domain, overrides_file.parent / 'tls')
+        env, node_env = env_of(env, tls.RUNNER), (lambda node: env_of(env, node))
+        print(f'flexjoint run: TLS only, this host {tls_host.name} ({tls_host.address}) of '
+              + ', '.join(f'{n} ({a})' for n, a in tls_host.hosts)
+              + f'; nodes here: {", ".join(nodes)}', file=sys.stderr)
     # this process's own rclpy node (progress) joins the same domain
     transport.apply_to_this_process(env)
-    if discovery != 'localhost' or split:
+    if (discovery != 'localhost' or split) and tls_host is None:
         print(f'flexjoint run: discovery {discovery}'
               + (f', static peers {env["ROS_STATIC_PEERS"]}' if env.get('ROS_STATIC_PEERS')
                  else '') + f'; nodes here: {", ".join(nodes)}', file=sys.stderr)
@@ -271,7 +283,12 @@ def run_graph(scenario_file=None, bag_path: Path = None, duration_s=None,
         # before any process, in a domain of its own: a refusal is the only line printed
         scratch = free_domain_id()
         try:
-            check_run(arguments, bag_path, scratch.domain)
+            if tls_host is None:
+                check_run(arguments, bag_path, scratch.domain)
+            else:
+                # apart, on loopback UDP: not on this process's TLS port (preflight.py)
+                check_run_apart(arguments, bag_path, scratch.domain,
+                                transport.graph_environment(domain_id=scratch.domain))
         finally:
             scratch.release()
         print(f'flexjoint run: ROS_DOMAIN_ID={lease.domain}'
@@ -280,7 +297,8 @@ def run_graph(scenario_file=None, bag_path: Path = None, duration_s=None,
         if single_process:
             _run_single_process(arguments, env, timeout_s, namespace, nodes, live_args)
         else:
-            _run_processes(arguments, env, timeout_s, nodes, waits, rate, namespace, live_args)
+            _run_processes(arguments, env, timeout_s, nodes, waits, rate, namespace, live_args,
+                           node_env)
     except NodeRefusedError as error:
         discard_unstarted_bag(bag_path, error)
         raise
@@ -365,11 +383,12 @@ def discard_unstarted_bag(bag_path: Path, error: NodeRefusedError) -> None:
 
 
 def _run_processes(arguments, env, timeout_s, nodes=NODE_NAMES, waits=None, rate=None,
-                   namespace: str = topics.ROOT, live_args=None) -> None:
+                   namespace: str = topics.ROOT, live_args=None, node_env=None) -> None:
     """
     Start each node of ``nodes`` as a process with ``arguments(node)``; watch the run.
 
     ``live_args``: the ROS arguments of the Foxglove live view, started beside the graph.
+    ``node_env(node)``: a node's own environment (a TLS run's profile), else ``env``.
     """
     import rclpy
     from rclpy.context import Context
@@ -391,7 +410,7 @@ def _run_processes(arguments, env, timeout_s, nodes=NODE_NAMES, waits=None, rate
         for node in order:
             cmd = [sys.executable, '-m', f'flexjoint_ros.nodes.{node}', *arguments(node)]
             procs[node] = subprocess.Popen(
-                cmd, env=env, start_new_session=True,
+                cmd, env=node_env(node) if node_env else env, start_new_session=True,
                 preexec_fn=_visualizer_start if node == VISUALIZER else _die_with_parent)
         if live_args is not None:
             from .live_view import NODE_NAME as LIVE_VIEW
