@@ -23,6 +23,8 @@
   <exec_depend>builtin_interfaces</exec_depend>
   <exec_depend>rcl_interfaces</exec_depend>
   <exec_depend>rmw_fastrtps_cpp</exec_depend>
+  <!-- flexjoint certs (tools/certs.py): the openssl command makes the run CA -->
+  <exec_depend>openssl</exec_depend>
   <!-- launch/flexjoint.launch.py only (not needed by `flexjoint run`) -->
   <exec_depend>launch</exec_depend>
   <exec_depend>launch_ros</exec_depend>

@@ -127,7 +127,7 @@ def profile_xml(address: str, port: int, participant_id: int, peers, ca_file,
     initial = (f'\n        <initialPeersList>{peer_list}</initialPeersList>'
                if peer_list else '')
     return f"""<?xml version="1.0" encoding="UTF-8" ?>
-<!-- written by flexjoint run --certs (flexjoint_ros/ros/tls.py says why) -->
+<!-- written by `flexjoint run` for its certificates: flexjoint_ros/ros/tls.py says why -->
 <profiles xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
   <transport_descriptors>
     <transport_descriptor>

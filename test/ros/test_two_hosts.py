@@ -8,26 +8,31 @@ namespace B (127.0.100.2), with a correct QoS (reliable, KEEP_LAST 10000).
 - ``--discovery subnet --wait-subscribers 1``: B receives every sample (one per step);
 - the default (``localhost``): B receives nothing, and the run is complete;
 - the graph split over A (plant, recorder) and B (encoder, controller, process force,
-  observer), ``--nodes`` on each side: the bag equals the core loop's (which the
-  one-host graph equals bit for bit, test_graph.py), and the far part ends by itself
-  once the plant and the recorder have left.
+  observer), ``--nodes`` and ``--certs`` on each side (TLS only): the bag equals the core
+  loop's (which the one-host graph equals bit for bit, test_graph.py), the far part ends
+  by itself once the plant and the recorder have left, and a participant on B with a
+  certificate of another CA discovers no node and injects nothing, while one with B's
+  own certificate discovers the graph.
 """
 
 import os
 from pathlib import Path
+import signal
 import subprocess
 import sys
 
 import cell_controller
-from netns_helpers import in_namespace, two_hosts
+from netns_helpers import ADDRESSES, in_namespace, two_hosts
 import numpy as np
 import pytest
 from run_helpers import env as graph_env
+import tls_outsider
 
 from flexjoint_ros.bag import reader
 from flexjoint_ros.core.simulation import simulate
-from flexjoint_ros.ros import topics
+from flexjoint_ros.ros import tls, topics
 from flexjoint_ros.tools.bagdata import history_of, scenario_of
+from flexjoint_ros.tools.certs import make_certs
 from flexjoint_ros.tools.domains import free_domain_id
 
 pytestmark = pytest.mark.graph
@@ -155,19 +160,71 @@ def test_default_run_waiting_for_a_far_subscriber_gives_up_without_a_bag(hosts, 
     assert not (tmp_path / 'bag').exists()
 
 
-def test_graph_split_over_two_hosts_equals_the_one_host_graph(hosts, domain, tmp_path):
-    # as the README says: the same --domain-id and --discovery subnet, --nodes on each side
-    recorder_side = run_in(hosts[0], tmp_path / 'split', domain, '--discovery', 'subnet',
-                           '--nodes', 'plant_simulator,bag_recorder')
-    other_side = run_in(hosts[1], tmp_path / 'unused', domain, '--discovery', 'subnet',
-                        '--nodes', 'encoder_quantizer,axis_controller,process_force,observer')
-    code_a, err_a = finish(recorder_side)
-    # the far part ends by itself once it saw the plant and the recorder leave
-    code_b, err_b = finish(other_side, timeout_s=60)
+def start_participant(namespace: str, env: dict, listen_s: float, *want):
+    proc = subprocess.Popen(in_namespace(namespace, [sys.executable, tls_outsider.SCRIPT,
+                                                      str(listen_s), *want]),
+                            env=env, stdout=subprocess.PIPE, text=True)
+    assert proc.stdout.readline().strip() == 'started'
+    return proc
+
+
+def participant_report(proc, stop: bool = False, timeout_s: float = 120) -> dict:
+    if stop:
+        proc.send_signal(signal.SIGINT)
+    try:
+        out, _ = proc.communicate(timeout=timeout_s)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        out, _ = proc.communicate()
+    return tls_outsider.report(out)
+
+
+def test_graph_split_over_tls_equals_the_one_host_graph_and_admits_no_outsider(hosts, domain,
+                                                                              tmp_path):
+    # as the README says: `flexjoint certs`, then --nodes and --certs DIR/HOST on each side
+    certs, rogue = tmp_path / 'certs', tmp_path / 'rogue'
+    make_certs(certs, [f'a={ADDRESSES[0]}', f'b={ADDRESSES[1]}'], days=1)
+    make_certs(rogue, [f'x={ADDRESSES[1]}'], days=1)
+    host_b = tls.TlsHost(certs / 'b')
+    # the outsider on host b trusts the run's CA but has a certificate of another CA: the
+    # strongest one can hold without the CA's key. It tries every port of the graph.
+    every_port = [(address, tls.participant_port(domain, slot))
+                  for slot in range(len(tls.SLOTS)) for _, address in host_b.hosts]
+    (tmp_path / 'rogue.xml').write_text(tls.profile_xml(
+        ADDRESSES[1], tls.participant_port(domain, len(tls.SLOTS)), len(tls.SLOTS), every_port,
+        host_b.file(tls.CA_FILE), rogue / 'x' / tls.CERT_FILE, rogue / 'x' / tls.KEY_FILE))
+    # the vantage point works: a participant of host b itself, in the visualizer's slot
+    # (not run here), discovers the graph
+    (tmp_path / 'own.xml').write_text(host_b.profile(domain, tls.SLOTS['visualizer']))
+    (tmp_path / 'openssl.cnf').write_text(tls.openssl_conf_text())
+    base = dict(cell_env(domain), ROS_AUTOMATIC_DISCOVERY_RANGE='SUBNET')
+    outsider = start_participant(hosts[1], dict(
+        base, FASTRTPS_DEFAULT_PROFILES_FILE=str(tmp_path / 'rogue.xml')), LISTEN_UNTIL_KILLED_S)
+    own = start_participant(hosts[1], dict(
+        base, FASTRTPS_DEFAULT_PROFILES_FILE=str(tmp_path / 'own.xml'),
+        OPENSSL_CONF=str(tmp_path / 'openssl.cnf')), 150.0, 'plant_simulator', 'observer')
+    try:
+        recorder_side = run_in(hosts[0], tmp_path / 'split', domain, '--certs', certs / 'a',
+                               '--nodes', 'plant_simulator,bag_recorder')
+        other_side = run_in(hosts[1], tmp_path / 'unused', domain, '--certs', certs / 'b',
+                            '--nodes',
+                            'encoder_quantizer,axis_controller,process_force,observer')
+        code_a, err_a = finish(recorder_side)
+        # the far part ends by itself once it saw the plant and the recorder leave
+        code_b, err_b = finish(other_side, timeout_s=60)
+        seen_by_own = participant_report(own)
+    finally:
+        seen_by_outsider = participant_report(outsider, stop=True)
+        own.kill()
     assert code_a == 0, err_a[-3000:] + '\n-- other side:\n' + err_b[-2000:]
     assert code_b == 0, err_b[-3000:]
+    assert 'TLS only, this host b (127.0.100.2)' in err_b
     assert 'left the graph' in err_b
     assert not (tmp_path / 'unused').exists()
+    assert {'plant_simulator', 'observer'} <= seen_by_own['seen'], seen_by_own
+    # the outsider discovered nothing, received nothing, and its forgeries reached no one
+    assert seen_by_outsider['seen'] == set(), seen_by_outsider
+    assert seen_by_outsider['estimates'] == 0 and seen_by_outsider['forged'] > 0
     split = step_messages(tmp_path / 'split')
     assert {n: len(m) for n, m in split.items()} == {n: N_STEPS for n in topics.PER_STEP}
     history, core = history_of(tmp_path / 'split'), simulate(scenario_of(tmp_path / 'split'))

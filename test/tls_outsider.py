@@ -1,0 +1,59 @@
+"""
+A participant beside a TLS graph: it lists the nodes it discovers and forges process forces.
+
+Run as ``python tls_outsider.py LISTEN_S [WANT_NODE ...]`` with its own Fast DDS profile in
+the environment (a TLS one: the graph has no UDP). It prints ``started``, then, every
+spin, notes the node names it discovers and publishes a forged ``/process_force/wrench``
+(a plausible 50 N, a stamp of the lockstep's grid), until LISTEN_S seconds have passed,
+it has seen every WANT_NODE, or SIGINT/SIGTERM. Then one line, read by :func:`report`::
+
+    seen <name,name,...|-> estimates <count> forged <count>
+"""
+
+import sys
+import time
+
+SCRIPT = __file__
+
+
+def report(out: str) -> dict:
+    """Return {'seen': set of node names, 'estimates': int, 'forged': int}."""
+    words = out.split()
+    assert 'seen' in words, out
+    i = words.index('seen')
+    names = set() if words[i + 1] == '-' else set(words[i + 1].split(','))
+    return {'seen': names, 'estimates': int(words[i + 3]), 'forged': int(words[i + 5])}
+
+
+def main(listen_s: float, want: set) -> None:
+    from geometry_msgs.msg import WrenchStamped
+    import rclpy
+    from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+    rclpy.init()
+    node = rclpy.create_node('tls_outsider')
+    qos = QoSProfile(depth=1000, history=HistoryPolicy.KEEP_LAST,
+                     reliability=ReliabilityPolicy.RELIABLE)
+    estimates = []
+    node.create_subscription(WrenchStamped, '/estimated_wrench', estimates.append, qos)
+    forge = node.create_publisher(WrenchStamped, '/process_force/wrench', qos)
+    seen, forged = set(), 0
+    print('started', flush=True)
+    deadline = time.monotonic() + listen_s
+    try:
+        while rclpy.ok() and time.monotonic() < deadline and not (want and want <= seen):
+            rclpy.spin_once(node, timeout_sec=0.05)
+            seen |= {name for name, _ in node.get_node_names_and_namespaces()} - {node.get_name()}
+            msg = WrenchStamped()
+            msg.header.stamp.nanosec = (forged % 500) * 100_000
+            msg.header.frame_id = 'tool0'
+            msg.wrench.force.x = 50.0
+            forge.publish(msg)
+            forged += 1
+    except (Exception, KeyboardInterrupt):  # noqa: BLE001 - SIGINT ends the listening
+        pass
+    print('seen', ','.join(sorted(seen)) or '-', 'estimates', len(estimates),
+          'forged', forged, flush=True)
+
+
+if __name__ == '__main__':
+    main(float(sys.argv[1]), set(sys.argv[2:]))
