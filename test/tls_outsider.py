@@ -25,6 +25,22 @@ def report(out: str) -> dict:
     return {'seen': names, 'estimates': int(words[i + 3]), 'forged': int(words[i + 5])}
 
 
+def foreign_profile(host, domain_id: int, foreign_dir) -> str:
+    """
+    Return the profile of an outsider on ``host`` (a tls.TlsHost): another CA's certificate.
+
+    It trusts the run's CA (public) and tries every port of the graph on every host: the
+    strongest outsider without the CA's key. ``foreign_dir``: a host directory of
+    another ``flexjoint certs``. Its own port is the one after the graph's table.
+    """
+    from flexjoint_ros.ros import tls
+    every_port = [(address, tls.participant_port(domain_id, slot))
+                  for slot in range(len(tls.SLOTS)) for _, address in host.hosts]
+    return tls.profile_xml(host.address, tls.participant_port(domain_id, len(tls.SLOTS)),
+                           len(tls.SLOTS), every_port, host.file(tls.CA_FILE),
+                           foreign_dir / tls.CERT_FILE, foreign_dir / tls.KEY_FILE)
+
+
 def main(listen_s: float, want: set) -> None:
     from geometry_msgs.msg import WrenchStamped
     import rclpy

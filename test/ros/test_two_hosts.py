@@ -186,13 +186,10 @@ def test_graph_split_over_tls_equals_the_one_host_graph_and_admits_no_outsider(h
     make_certs(certs, [f'a={ADDRESSES[0]}', f'b={ADDRESSES[1]}'], days=1)
     make_certs(rogue, [f'x={ADDRESSES[1]}'], days=1)
     host_b = tls.TlsHost(certs / 'b')
-    # the outsider on host b trusts the run's CA but has a certificate of another CA: the
-    # strongest one can hold without the CA's key. It tries every port of the graph.
-    every_port = [(address, tls.participant_port(domain, slot))
-                  for slot in range(len(tls.SLOTS)) for _, address in host_b.hosts]
-    (tmp_path / 'rogue.xml').write_text(tls.profile_xml(
-        ADDRESSES[1], tls.participant_port(domain, len(tls.SLOTS)), len(tls.SLOTS), every_port,
-        host_b.file(tls.CA_FILE), rogue / 'x' / tls.CERT_FILE, rogue / 'x' / tls.KEY_FILE))
+    # the outsider on host b trusts the run's CA, has a certificate of another CA and
+    # tries every port of the graph
+    (tmp_path / 'rogue.xml').write_text(tls_outsider.foreign_profile(host_b, domain,
+                                                                     rogue / 'x'))
     # the vantage point works: a participant of host b itself, in the visualizer's slot
     # (not run here), discovers the graph
     (tmp_path / 'own.xml').write_text(host_b.profile(domain, tls.SLOTS['visualizer']))
