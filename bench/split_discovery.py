@@ -71,7 +71,7 @@ def start_outsider(namespace: str, work: Path, domain: int):
     env.update(ROS_DOMAIN_ID=str(domain), RMW_IMPLEMENTATION='rmw_fastrtps_cpp',
                ROS_AUTOMATIC_DISCOVERY_RANGE='SUBNET', FASTRTPS_DEFAULT_PROFILES_FILE=str(profile))
     proc = subprocess.Popen(in_namespace(namespace, [sys.executable, tls_outsider.SCRIPT,
-                                                      '86400']), env=env,
+                                                      'forge', '86400']), env=env,
                             stdout=subprocess.PIPE, text=True)
     assert proc.stdout.readline().strip() == 'started'
     return proc

@@ -1,11 +1,14 @@
 """
 A participant beside a TLS graph: it lists the nodes it discovers and forges process forces.
 
-Run as ``python tls_outsider.py LISTEN_S [WANT_NODE ...]`` with its own Fast DDS profile in
-the environment (a TLS one: the graph has no UDP). It prints ``started``, then, every
-spin, notes the node names it discovers and publishes a forged ``/process_force/wrench``
-(a plausible 50 N, a stamp of the lockstep's grid), until LISTEN_S seconds have passed,
-it has seen every WANT_NODE, or SIGINT/SIGTERM. Then one line, read by :func:`report`::
+Run as ``python tls_outsider.py forge|watch LISTEN_S [WANT_NODE ...]`` with its own Fast
+DDS profile in the environment (a TLS one: the graph has no UDP). It prints ``started``,
+then, every spin, notes the node names it discovers and, with ``forge``, publishes a
+forged ``/process_force/wrench`` (a plausible 50 N, a stamp of the lockstep's grid), until
+LISTEN_S seconds have passed, it has seen every WANT_NODE, or SIGINT/SIGTERM. (A
+participant that holds a host certificate is the graph: its forgeries reach the plant,
+so the one that shows the vantage point works only watches.) Then one line, read by
+:func:`report`::
 
     seen <name,name,...|-> estimates <count> forged <count>
 """
@@ -41,7 +44,7 @@ def foreign_profile(host, domain_id: int, foreign_dir) -> str:
                            foreign_dir / tls.CERT_FILE, foreign_dir / tls.KEY_FILE)
 
 
-def main(listen_s: float, want: set) -> None:
+def main(forging: bool, listen_s: float, want: set) -> None:
     from geometry_msgs.msg import WrenchStamped
     import rclpy
     from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -59,12 +62,13 @@ def main(listen_s: float, want: set) -> None:
         while rclpy.ok() and time.monotonic() < deadline and not (want and want <= seen):
             rclpy.spin_once(node, timeout_sec=0.05)
             seen |= {name for name, _ in node.get_node_names_and_namespaces()} - {node.get_name()}
-            msg = WrenchStamped()
-            msg.header.stamp.nanosec = (forged % 500) * 100_000
-            msg.header.frame_id = 'tool0'
-            msg.wrench.force.x = 50.0
-            forge.publish(msg)
-            forged += 1
+            if forging:
+                msg = WrenchStamped()
+                msg.header.stamp.nanosec = (forged % 500) * 100_000
+                msg.header.frame_id = 'tool0'
+                msg.wrench.force.x = 50.0
+                forge.publish(msg)
+                forged += 1
     except (Exception, KeyboardInterrupt):  # noqa: BLE001 - SIGINT ends the listening
         pass
     print('seen', ','.join(sorted(seen)) or '-', 'estimates', len(estimates),
@@ -72,4 +76,6 @@ def main(listen_s: float, want: set) -> None:
 
 
 if __name__ == '__main__':
-    main(float(sys.argv[1]), set(sys.argv[2:]))
+    if sys.argv[1] not in ('forge', 'watch'):
+        raise SystemExit(f'tls_outsider.py: forge or watch, not {sys.argv[1]!r}')
+    main(sys.argv[1] == 'forge', float(sys.argv[2]), set(sys.argv[3:]))

@@ -263,9 +263,6 @@ def run_graph(scenario_file=None, bag_path: Path = None, duration_s=None,
     if tls_host is not None:
         env_of = tls.write_environment(tls_host, lease.domain, overrides_file.parent / 'tls')
         env, node_env = env_of(env, tls.RUNNER), (lambda node: env_of(env, node))
-        print(f'flexjoint run: TLS only, this host {tls_host.name} ({tls_host.address}) of '
-              + ', '.join(f'{n} ({a})' for n, a in tls_host.hosts)
-              + f'; nodes here: {", ".join(nodes)}', file=sys.stderr)
     # this process's own rclpy node (progress) joins the same domain
     transport.apply_to_this_process(env)
     if (discovery != 'localhost' or split) and tls_host is None:
@@ -291,6 +288,10 @@ def run_graph(scenario_file=None, bag_path: Path = None, duration_s=None,
                                 transport.graph_environment(domain_id=scratch.domain))
         finally:
             scratch.release()
+        if tls_host is not None:
+            print(f'flexjoint run: TLS only, this host {tls_host.name} ({tls_host.address}) '
+                  'of ' + ', '.join(f'{n} ({a})' for n, a in tls_host.hosts)
+                  + f'; nodes here: {", ".join(nodes)}', file=sys.stderr)
         print(f'flexjoint run: ROS_DOMAIN_ID={lease.domain}'
               + (f', namespace {namespace}' if namespace != topics.ROOT else '')
               + f', bag {bag_path}', file=sys.stderr)

@@ -160,9 +160,9 @@ def test_default_run_waiting_for_a_far_subscriber_gives_up_without_a_bag(hosts, 
     assert not (tmp_path / 'bag').exists()
 
 
-def start_participant(namespace: str, env: dict, listen_s: float, *want):
+def start_participant(namespace: str, env: dict, mode: str, listen_s: float, *want):
     proc = subprocess.Popen(in_namespace(namespace, [sys.executable, tls_outsider.SCRIPT,
-                                                      str(listen_s), *want]),
+                                                      mode, str(listen_s), *want]),
                             env=env, stdout=subprocess.PIPE, text=True)
     assert proc.stdout.readline().strip() == 'started'
     return proc
@@ -196,10 +196,12 @@ def test_graph_split_over_tls_equals_the_one_host_graph_and_admits_no_outsider(h
     (tmp_path / 'openssl.cnf').write_text(tls.openssl_conf_text())
     base = dict(cell_env(domain), ROS_AUTOMATIC_DISCOVERY_RANGE='SUBNET')
     outsider = start_participant(hosts[1], dict(
-        base, FASTRTPS_DEFAULT_PROFILES_FILE=str(tmp_path / 'rogue.xml')), LISTEN_UNTIL_KILLED_S)
+        base, FASTRTPS_DEFAULT_PROFILES_FILE=str(tmp_path / 'rogue.xml')), 'forge',
+        LISTEN_UNTIL_KILLED_S)
     own = start_participant(hosts[1], dict(
         base, FASTRTPS_DEFAULT_PROFILES_FILE=str(tmp_path / 'own.xml'),
-        OPENSSL_CONF=str(tmp_path / 'openssl.cnf')), 150.0, 'plant_simulator', 'observer')
+        OPENSSL_CONF=str(tmp_path / 'openssl.cnf')), 'watch', 150.0, 'plant_simulator',
+        'observer')
     try:
         recorder_side = run_in(hosts[0], tmp_path / 'split', domain, '--certs', certs / 'a',
                                '--nodes', 'plant_simulator,bag_recorder')

@@ -81,6 +81,17 @@ def test_single_process_runs_refuse_the_same_way(tmp_path):
     assert_refused(result, bag, 'joint_names')
 
 
+def test_tls_runs_refuse_the_same_way(tmp_path):
+    # the dry run of a TLS part runs in a forked child on loopback UDP (preflight.py)
+    from flexjoint_ros.tools.certs import make_certs
+    make_certs(tmp_path / 'certs', ['a=127.0.100.1'], days=1)
+    bag = tmp_path / 'bag'
+    result = run(scenario_with(tmp_path, extra=SHARED + '    joint_names: [joint1]\n'),
+                 '--bag', bag, '--certs', tmp_path / 'certs' / 'a', '--domain-id', 17,
+                 '--nodes', 'plant_simulator,bag_recorder')
+    assert_refused(result, bag, 'joint_names')
+
+
 # A node that refuses at start although the dry run let it through: skip the dry run.
 NO_DRY_RUN = """
 import sys
