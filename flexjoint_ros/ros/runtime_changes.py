@@ -23,20 +23,22 @@ LOCALHOST = 'localhost'
 
 
 def refusal(discovery: str = LOCALHOST, no_retune: bool = False,
-            allow_retune: bool = False) -> str:
+            allow_retune: bool = False, certs: bool = False) -> str:
     """
     Return why a run refuses runtime parameter changes ('' if it takes them).
 
-    ``--no-retune`` always refuses; a run whose discovery is not ``localhost``
-    (reachable from the network) refuses unless ``--allow-retune``.
+    ``--no-retune`` always refuses; a run whose discovery is not ``localhost``, or a
+    part of a graph split over hosts on TLS (``certs``), is reachable from the network
+    and refuses unless ``--allow-retune``.
     """
     if no_retune and allow_retune:
         raise ValueError('--no-retune and --allow-retune contradict each other: give one')
     if no_retune:
         return 'runtime parameter changes are off for this run (--no-retune)'
-    if discovery != LOCALHOST and not allow_retune:
+    if (discovery != LOCALHOST or certs) and not allow_retune:
+        how = '--certs' if certs else f'--discovery {discovery}'
         return (f'runtime parameter changes are off for a run reachable from the network '
-                f'(--discovery {discovery}); --allow-retune takes them')
+                f'({how}); --allow-retune takes them')
     return ''
 
 

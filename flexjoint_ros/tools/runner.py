@@ -29,10 +29,10 @@ from ..param_files import (
     parameter_files,
     VISUALIZER,
 )
-from ..ros import run_key, runtime_changes, topics, transport
+from ..ros import run_key, runtime_changes, tls, topics, transport
 from ..ros.gateway_link import NODE_NAME as GATEWAY
 from .domains import DomainLease, free_domain_id
-from .preflight import check_run, NodeRefusedError, RefusedRunError
+from .preflight import check_run, check_run_apart, NodeRefusedError, RefusedRunError
 from .run_errors import RunError, RunInterruptedError
 from .run_watch import PLANT, Progress, RECORDER, WaitReport, watch
 
@@ -232,7 +232,7 @@ def run_graph(scenario_file=None, bag_path: Path = None, duration_s=None,
               observer_params: dict = None, namespace: str = topics.ROOT,
               visualizer: bool = True, foxglove_port: int = None,
               robots=(None, None), no_retune: bool = False,
-              allow_retune: bool = False, expose=()) -> Path:
+              allow_retune: bool = False, expose=(), certs=None) -> Path:
     """
     Run the graph and return the bag directory; RunError names what failed.
 
@@ -255,10 +255,16 @@ def run_graph(scenario_file=None, bag_path: Path = None, duration_s=None,
     With ``discovery`` 'subnet' and the whole graph here, the graph stays on a private
     loopback domain and only the gateway (tools/gateway_run.py) is on ``domain_id``,
     republishing estimated_wrench and the outputs of ``expose``.
+    ``certs`` (a host directory of ``flexjoint certs``) runs the ``nodes`` of a graph
+    split over hosts on TLS-authenticated TCP only (ros/tls.py); ``nodes`` with
+    ``discovery`` 'subnet' and no ``certs`` is refused (ValueError).
     """
     namespace = topics.namespace(namespace)
+    tls.refuse_split(nodes, discovery, certs, single_process, foxglove_port)
+    tls_host = tls.TlsHost(certs) if certs is not None else None
     split = bool(nodes)
-    retune_refusal = runtime_changes.refusal(discovery, no_retune, allow_retune)
+    retune_refusal = runtime_changes.refusal(discovery, no_retune, allow_retune,
+                                             certs is not None)
     nodes = [n for n in check_nodes(nodes) if visualizer or n != VISUALIZER]
     live_args = (None if foxglove_port is None
                  else live_view_arguments(foxglove_port, discovery, namespace))
@@ -294,17 +300,24 @@ def run_graph(scenario_file=None, bag_path: Path = None, duration_s=None,
                                       peers=peers)
     # the run's own writers of run_state and parameter_changes sign with this key (a
     # split graph shares one: the user's FLEXJOINT_RUN_KEY, ros/run_key.py)
+    if tls_host is not None and not env.get(run_key.ENV):
+        # the run's shared key, made with the certificates (flexjoint certs)
+        env[run_key.ENV] = tls_host.run_key
     if split and not env.get(run_key.ENV):
         print(f'flexjoint run: a split graph: give every part the same {run_key.ENV} (64 hex '
               "digits), or each part drops the other's run_state and parameter_changes as "
               'foreign', file=sys.stderr)
     env[run_key.ENV] = env.get(run_key.ENV) or run_key.new_key()
     env.update(runtime_changes.environment(retune_refusal))
+    node_env = None
+    if tls_host is not None:
+        env_of = tls.write_environment(tls_host, lease.domain, overrides_file.parent / 'tls')
+        env, node_env = env_of(env, tls.RUNNER), (lambda node: env_of(env, node))
     # this process's own rclpy node (progress) joins the same domain
     transport.apply_to_this_process(env)
     if gateway is not None:
         print(gateway.describe(lease.domain), file=sys.stderr)
-    elif discovery != 'localhost' or split:
+    elif (discovery != 'localhost' or split) and tls_host is None:
         print(f'flexjoint run: discovery {discovery}'
               + (f', static peers {env["ROS_STATIC_PEERS"]}' if env.get('ROS_STATIC_PEERS')
                  else '') + f'; nodes here: {", ".join(nodes)}', file=sys.stderr)
@@ -318,9 +331,18 @@ def run_graph(scenario_file=None, bag_path: Path = None, duration_s=None,
         # before any process, in a domain of its own: a refusal is the only line printed
         scratch = free_domain_id()
         try:
-            check_run(arguments, bag_path, scratch.domain)
+            if tls_host is None:
+                check_run(arguments, bag_path, scratch.domain)
+            else:
+                # apart, on loopback UDP: not on this process's TLS port (preflight.py)
+                check_run_apart(arguments, bag_path, scratch.domain,
+                                transport.graph_environment(domain_id=scratch.domain))
         finally:
             scratch.release()
+        if tls_host is not None:
+            print(f'flexjoint run: TLS only, this host {tls_host.name} ({tls_host.address}) '
+                  'of ' + ', '.join(f'{n} ({a})' for n, a in tls_host.hosts)
+                  + f'; nodes here: {", ".join(nodes)}', file=sys.stderr)
         print(f'flexjoint run: ROS_DOMAIN_ID={lease.domain}'
               + (f', namespace {namespace}' if namespace != topics.ROOT else '')
               + f', bag {bag_path}', file=sys.stderr)
@@ -328,7 +350,7 @@ def run_graph(scenario_file=None, bag_path: Path = None, duration_s=None,
             _run_single_process(arguments, env, timeout_s, namespace, nodes, live_args)
         else:
             _run_processes(arguments, env, timeout_s, nodes, waits, rate, namespace, live_args,
-                           arguments(GATEWAY) if gateway else None)
+                           arguments(GATEWAY) if gateway else None, node_env)
     except NodeRefusedError as error:
         discard_unstarted_bag(bag_path, error)
         raise
@@ -415,12 +437,14 @@ def discard_unstarted_bag(bag_path: Path, error: NodeRefusedError) -> None:
 
 
 def _run_processes(arguments, env, timeout_s, nodes=NODE_NAMES, waits=None, rate=None,
-                   namespace: str = topics.ROOT, live_args=None, gateway_args=None) -> None:
+                   namespace: str = topics.ROOT, live_args=None, gateway_args=None,
+                   node_env=None) -> None:
     """
     Start each node of ``nodes`` as a process with ``arguments(node)``; watch the run.
 
     ``live_args``: the ROS arguments of the Foxglove live view, started beside the graph;
     ``gateway_args`` those of the gateway (``--discovery subnet``).
+    ``node_env(node)``: a node's own environment (a TLS run's profile), else ``env``.
     """
     import rclpy
     from rclpy.context import Context
@@ -442,7 +466,7 @@ def _run_processes(arguments, env, timeout_s, nodes=NODE_NAMES, waits=None, rate
         for node in order:
             cmd = [sys.executable, '-m', f'flexjoint_ros.nodes.{node}', *arguments(node)]
             procs[node] = subprocess.Popen(
-                cmd, env=env, start_new_session=True,
+                cmd, env=node_env(node) if node_env else env, start_new_session=True,
                 preexec_fn=_visualizer_start if node == VISUALIZER else _die_with_parent)
         if live_args is not None:
             from .live_view import NODE_NAME as LIVE_VIEW

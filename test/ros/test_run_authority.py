@@ -33,16 +33,18 @@ def test_a_signature_holds_only_for_its_key_and_its_text():
         run_key.parse_key('abc')
 
 
-@pytest.mark.parametrize('discovery, no_retune, allow_retune, refused', [
-    ('localhost', False, False, ''),
-    ('localhost', True, False, '--no-retune'),
-    ('subnet', False, False, '--discovery subnet'),
-    ('subnet', False, True, ''),
-    ('subnet', True, False, '--no-retune'),
+@pytest.mark.parametrize('discovery, no_retune, allow_retune, certs, refused', [
+    ('localhost', False, False, False, ''),
+    ('localhost', True, False, False, '--no-retune'),
+    ('subnet', False, False, False, '--discovery subnet'),
+    ('subnet', False, True, False, ''),
+    ('subnet', True, False, False, '--no-retune'),
+    ('localhost', False, False, True, '(--certs)'),    # a split over hosts on TLS
+    ('localhost', False, True, True, ''),
 ])
 def test_retunes_are_off_on_a_run_reachable_from_the_network(discovery, no_retune,
-                                                             allow_retune, refused):
-    reason = runtime_changes.refusal(discovery, no_retune, allow_retune)
+                                                             allow_retune, certs, refused):
+    reason = runtime_changes.refusal(discovery, no_retune, allow_retune, certs)
     assert (refused in reason) if refused else reason == ''
 
 
