@@ -33,7 +33,6 @@ import functools
 import math
 
 import numpy as np
-from scipy.linalg import expm
 
 from .correction import link_deflection, PathCorrection
 from .plant import derivative as plant_derivative
@@ -115,6 +114,9 @@ def check_integrable(params, model: RobotModel, dt_s: float) -> None:
 def _l1_norm(closed_loop: np.ndarray, b: np.ndarray, pole_rad_s: float) -> np.ndarray:
     """L1 norms of the impulse responses from input ``b`` to each state of e' = M e + b u."""
     # the responses are cubics times exp(-p t): 40 / p holds all but ~e^-30 of them
+    # scipy here, not at the top: every node imports this module (check_integrable) and
+    # scipy.linalg was about 0.3 s of a node's 0.6 s import; only the tools reach this
+    from scipy.linalg import expm
     n = 2000
     dt = 40.0 / pole_rad_s / n
     step = expm(closed_loop * dt)

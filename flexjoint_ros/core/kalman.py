@@ -46,7 +46,6 @@ Methods:
 import math
 
 import numpy as np
-import scipy.linalg
 
 from .observer import HighGainObserver, ObserverParams
 from .plant import step as plant_step
@@ -220,6 +219,9 @@ class KalmanObserver:
         # sec. 6.5): the DARE of A / rho, rho = exp(-sigma dt), puts every pole of the
         # error map (I - L C) A inside |z| < rho; sigma = 0 is the plain design
         rho = math.exp(-self.params.kalman_min_decay_1_s * dt_s)
+        # scipy here, not at the top: the plant node imports this module (core/simulation)
+        # and never designs a filter; scipy.linalg was half of its import
+        import scipy.linalg
         prior = scipy.linalg.solve_discrete_are(a.T / rho, c.T, q, r)
         prior = 0.5 * (prior + prior.T)
         self._prior = prior
