@@ -48,6 +48,13 @@ def yaml_error_line(error: yaml.YAMLError) -> str:
     return f'invalid YAML at line {mark.line + 1}, column {mark.column + 1}: {problem}'
 
 
+# libyaml's loader where PyYAML has it: a run's overrides file holds run_info twice as
+# quoted strings (about 29 kB), which the pure-Python loader took 0.04 s to parse, and
+# the runner's check and every node read it tens of times (a graph run's start, loaded:
+# about 2 s of the preflight's 5 s); results are equal on every file of config/
+_FAST_LOADER = getattr(yaml, 'CSafeLoader', yaml.SafeLoader)
+
+
 def read_parameter_file(path) -> dict:
     """
     Read one parameter file as a mapping; ValueError (one line, naming the file) if not.
@@ -55,11 +62,16 @@ def read_parameter_file(path) -> dict:
     A YAML syntax error becomes a ValueError too, so every command reports it as
     bad input in one line instead of a traceback.
     """
+    with open(path, encoding='utf-8') as stream:
+        text = stream.read()
     try:
-        with open(path, encoding='utf-8') as stream:
-            document = yaml.safe_load(stream) or {}
-    except yaml.YAMLError as error:
-        raise ValueError(f'{path}: {yaml_error_line(error)}') from None
+        document = yaml.load(text, Loader=_FAST_LOADER) or {}
+    except yaml.YAMLError:
+        # the pure-Python loader decides what is refused, and how the message reads
+        try:
+            document = yaml.safe_load(text) or {}
+        except yaml.YAMLError as error:
+            raise ValueError(f'{path}: {yaml_error_line(error)}') from None
     if not isinstance(document, dict):
         raise ValueError(f'{path}: expected a mapping of node names')
     return document
