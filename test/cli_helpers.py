@@ -1,5 +1,7 @@
 """Running the ``flexjoint`` command in tests: one command, or a run stopped by a signal."""
 
+import contextlib
+import os
 import re
 import subprocess
 import sys
@@ -12,6 +14,35 @@ def cli(*args, timeout=180):
     return subprocess.run([sys.executable, '-m', 'flexjoint_ros.tools.cli', *map(str, args)],
                           capture_output=True, text=True, timeout=timeout, cwd=REPO,
                           env=dict(env(), MPLBACKEND='Agg'))
+
+
+def cli_in_process(capfd, *args) -> subprocess.CompletedProcess:
+    """
+    Run ``flexjoint <args>`` in this process; return its exit status, stdout and stderr.
+
+    For a test about a command's message and exit status, not about its process: a new
+    interpreter costs about 1 s of imports (numpy, rclpy) before the command starts.
+    ``capfd`` takes what C code writes to the file descriptors too (rcl's logger), so
+    a test of "one stderr line" still counts every line. The command runs in the
+    repository as :func:`cli` does, and the middleware environment that ``flexjoint run``
+    puts into its own process (ros/transport.py) is taken back after it.
+    """
+    from flexjoint_ros.tools import cli as flexjoint_cli
+    saved = dict(os.environ)
+    capfd.readouterr()                  # what came before is not this command's
+    try:
+        with contextlib.chdir(REPO):
+            code = flexjoint_cli.main([str(arg) for arg in args])
+    except SystemExit as stop:          # argparse's usage errors
+        code = stop.code
+    finally:
+        os.environ.clear()
+        os.environ.update(saved)
+    sys.stdout.flush()
+    sys.stderr.flush()
+    out, err = capfd.readouterr()
+    return subprocess.CompletedProcess(['flexjoint', *map(str, args)],
+                                       0 if code is None else code, out, err)
 
 
 def interrupted_run(bag, signum, stop_at_s, timeout_s=200):

@@ -4,7 +4,9 @@
 Values that only a node rejects must not start six processes, end with exit
 status 1 and leave an empty bag directory that blocks re-running the same
 command: the run builds every node in-process first (a dry run), and a node
-that still refuses at start ends the run with 2 and its empty bag removed.
+that still refuses at start ends the run with 2 and its empty bag removed. The
+refusals before any process run the command in the test's process (cli.main): what is
+tested is the line and the status, and a new interpreter per case cost about 1 s.
 """
 
 import os
@@ -12,17 +14,18 @@ from pathlib import Path
 import subprocess
 import sys
 
+from cli_helpers import cli_in_process
 import pytest
 from run_helpers import env, REPO
 
 CONFIG = REPO / 'config'
 
 
-def run(*args, environment=None, timeout=120):
-    cmd = [sys.executable, '-m', 'flexjoint_ros.tools.cli', 'run', '--duration', '0.02',
-           '--no-report', '--timeout', '60', *map(str, args)]
-    return subprocess.run(cmd, capture_output=True, text=True, timeout=timeout,
-                          env=environment or env(), cwd=REPO)
+@pytest.fixture
+def run(capfd):
+    """Return ``run(*args)``: ``flexjoint run`` of 0.02 s, in this process."""
+    return lambda *args: cli_in_process(capfd, 'run', '--duration', '0.02', '--no-report',
+                                        '--timeout', '60', *args)
 
 
 def scenario_with(tmp_path: Path, old: str = None, new: str = None, extra: str = '') -> Path:
@@ -62,19 +65,19 @@ CASES = {
 
 
 @pytest.mark.parametrize('case', sorted(CASES))
-def test_a_value_only_a_node_rejects_is_refused_before_any_process(tmp_path, case):
+def test_a_value_only_a_node_rejects_is_refused_before_any_process(tmp_path, case, run):
     (old, new), extra, words = CASES[case]
     bag = tmp_path / 'bag'
     result = run(scenario_with(tmp_path, old, new, extra), '--bag', bag)
     assert_refused(result, bag, *words)
 
 
-def test_an_unwritable_bag_path_is_refused_before_any_process():
+def test_an_unwritable_bag_path_is_refused_before_any_process(run):
     bag = Path('/proc/flexjoint_bag')   # not creatable, even by root
     assert_refused(run('--bag', bag), bag, str(bag), 'cannot create')
 
 
-def test_single_process_runs_refuse_the_same_way(tmp_path):
+def test_single_process_runs_refuse_the_same_way(tmp_path, run):
     bag = tmp_path / 'bag'
     result = run(scenario_with(tmp_path, extra=SHARED + '    joint_names: [joint1]\n'),
                  '--bag', bag, '--single-process')

@@ -1,24 +1,24 @@
 """
 Bad parameter input to the tools: one line on stderr naming it, exit status 2.
 
-Each command is run as a user runs it (``python -m flexjoint_ros.tools.cli``);
-none of these cases gets as far as starting a node or reading a bag.
+None of these cases gets as far as starting a node or reading a bag, so each command
+runs in the test's process (``cli.main``, cli_helpers.cli_in_process): what is tested is
+its one line and its exit status, and a new interpreter per case cost about 1 s.
 """
 
 from pathlib import Path
-import subprocess
-import sys
 
+from cli_helpers import cli_in_process
 import pytest
-from run_helpers import env, REPO
+from run_helpers import REPO
 
 CONFIG = REPO / 'config'
 
 
-def cli(*args, timeout=120):
-    return subprocess.run([sys.executable, '-m', 'flexjoint_ros.tools.cli', *map(str, args)],
-                          capture_output=True, text=True, timeout=timeout, env=env(),
-                          cwd=REPO)
+@pytest.fixture
+def cli(capfd):
+    """Return ``cli(*args)``: the command's CompletedProcess, run in this process."""
+    return lambda *args: cli_in_process(capfd, *args)
 
 
 def assert_one_line(result, *words):
@@ -43,7 +43,7 @@ def scenario_copy(tmp_path: Path, old: str, new: str) -> Path:
 
 @pytest.mark.parametrize('command', [['paper-table', '--duration', '0.01'],
                                      ['run', '--duration', '0.01', '--no-report']])
-def test_a_yaml_syntax_error_in_the_scenario_is_one_line(tmp_path, command):
+def test_a_yaml_syntax_error_in_the_scenario_is_one_line(tmp_path, command, cli):
     scenario = scenario_copy(tmp_path, 'teeth: 4', 'teeth: [4,')
     extra = ['--bag', tmp_path / 'bag'] if command[0] == 'run' else []
     result = cli(command[0], scenario, *command[1:], *extra)
@@ -51,13 +51,13 @@ def test_a_yaml_syntax_error_in_the_scenario_is_one_line(tmp_path, command):
     assert not (tmp_path / 'bag').exists()
 
 
-def test_a_yaml_syntax_error_in_a_replay_value_is_one_line(tmp_path):
+def test_a_yaml_syntax_error_in_a_replay_value_is_one_line(tmp_path, cli):
     # the -p values are read before the bag, so no bag is needed to meet the error
     result = cli('replay', tmp_path / 'no_bag', '-p', 'a:=[1500,')
     assert_one_line(result, "-p 'a:=[1500,'", 'invalid YAML')
 
 
-def test_a_stray_word_taken_as_the_scenario_is_named_as_one(tmp_path):
+def test_a_stray_word_taken_as_the_scenario_is_named_as_one(tmp_path, cli):
     # '--namespace robot 1' leaves '1' as the positional scenario file
     result = cli('run', '--duration', '0.01', '--no-report', '--bag', tmp_path / 'bag',
                  '--namespace', 'robot', '1')
@@ -67,13 +67,13 @@ def test_a_stray_word_taken_as_the_scenario_is_named_as_one(tmp_path):
 
 # -- unknown parameter names ---------------------------------------------------------------
 
-def test_paper_table_refuses_an_unknown_name_in_the_scenario(tmp_path):
+def test_paper_table_refuses_an_unknown_name_in_the_scenario(tmp_path, cli):
     scenario = scenario_copy(tmp_path, 'teeth: 4', 'tooth: 4')
     result = cli('paper-table', scenario, '--duration', '0.01')
     assert_one_line(result, "'milling.tooth'", str(scenario), "'milling.teeth'")
 
 
-def test_replay_refuses_an_unknown_name_in_its_params_file(tmp_path):
+def test_replay_refuses_an_unknown_name_in_its_params_file(tmp_path, cli):
     tuning = tmp_path / 'tuning.yaml'
     tuning.write_text('observer:\n  ros__parameters:\n    observer:\n      aa: 1500.0\n',
                       encoding='utf-8')
@@ -90,14 +90,14 @@ def test_replay_refuses_an_unknown_name_in_its_params_file(tmp_path):
     ('kalman_force_psd_n2_s:=-1', ('kalman_force_psd_n2_s must be > 0',)),
     ('kalman_nosie:=1', ("unknown observer parameter 'kalman_nosie'",)),
 ])
-def test_a_bad_method_or_kalman_parameter_is_one_line(tmp_path, command, assignment, words):
+def test_a_bad_method_or_kalman_parameter_is_one_line(tmp_path, command, assignment, words, cli):
     extra = ['--bag', tmp_path / 'bag', '--no-report'] if command == 'run' else []
     result = cli(command, '--duration', '0.01', '-p', assignment, *extra)
     assert_one_line(result, *words)
     assert not (tmp_path / 'bag').exists()
 
 
-def test_run_refuses_a_model_error_before_the_graph_starts(tmp_path):
+def test_run_refuses_a_model_error_before_the_graph_starts(tmp_path, cli):
     # a model error is a replay's and a sweep's; the observer node would refuse it only
     # after the whole graph had started
     result = cli('run', '--duration', '0.01', '--no-report', '--bag', tmp_path / 'bag',
@@ -151,7 +151,7 @@ def test_a_refused_group_value_names_the_group_field_and_the_file(tmp_path, grou
     assert '\n' not in message
 
 
-def test_run_names_the_group_and_the_file_of_a_bad_fsw_value(tmp_path):
+def test_run_names_the_group_and_the_file_of_a_bad_fsw_value(tmp_path, cli):
     text = (CONFIG / 'scenario_fsw.yaml').read_text(encoding='utf-8')
     scenario = tmp_path / 'scenario.yaml'
     scenario.write_text(text.replace('tilt_deg: 1.0', 'tilt_deg: 9.0'), encoding='utf-8')
