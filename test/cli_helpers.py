@@ -6,6 +6,7 @@ import re
 import subprocess
 import sys
 import time
+import warnings
 
 from run_helpers import env, REPO
 
@@ -25,13 +26,16 @@ def cli_in_process(capfd, *args) -> subprocess.CompletedProcess:
     ``capfd`` takes what C code writes to the file descriptors too (rcl's logger), so
     a test of "one stderr line" still counts every line. The command runs in the
     repository as :func:`cli` does, and the middleware environment that ``flexjoint run``
-    puts into its own process (ros/transport.py) is taken back after it.
+    puts into its own process (ros/transport.py) is taken back after it. A warning goes
+    to stderr under a new interpreter's filters, not into pytest's record: a stray line
+    still fails a one-line test.
     """
     from flexjoint_ros.tools import cli as flexjoint_cli
     saved = dict(os.environ)
     capfd.readouterr()                  # what came before is not this command's
     try:
-        with contextlib.chdir(REPO):
+        with contextlib.chdir(REPO), warnings.catch_warnings():
+            _warnings_as_a_new_interpreter()
             code = flexjoint_cli.main([str(arg) for arg in args])
     except SystemExit as stop:          # argparse's usage errors
         code = stop.code
@@ -43,6 +47,18 @@ def cli_in_process(capfd, *args) -> subprocess.CompletedProcess:
     out, err = capfd.readouterr()
     return subprocess.CompletedProcess(['flexjoint', *map(str, args)],
                                        0 if code is None else code, out, err)
+
+
+def _warnings_as_a_new_interpreter() -> None:
+    """Inside catch_warnings: Python's default filters, each warning printed to stderr."""
+    warnings.resetwarnings()
+    for category in (DeprecationWarning, PendingDeprecationWarning, ImportWarning,
+                     ResourceWarning):
+        warnings.simplefilter('ignore', category)
+
+    def to_stderr(message, category, filename, lineno, file=None, line=None):
+        sys.stderr.write(warnings.formatwarning(message, category, filename, lineno, line))
+    warnings.showwarning = to_stderr
 
 
 def interrupted_run(bag, signum, stop_at_s, timeout_s=200):

@@ -1,9 +1,8 @@
 """The paper table: its stable JSON, its windows, and the figures the paper states."""
 
 import json
-import subprocess
-import sys
 
+from cli_helpers import cli_in_process
 import numpy as np
 import pytest
 
@@ -17,10 +16,11 @@ METRICS = ('q_err_max_rad', 'q_err_rms_rad', 'qd_err_max_rad_s', 'qd_err_rms_rad
 
 
 @pytest.fixture(scope='module')
-def table():
+def table(paper_loop):
     """Table of a 1.2 s run: ramp, first contact, entry and 0.5 s of steady cut."""
-    scenario = load_scenario(overrides={'duration_s': 1.2})
-    return paper_table(simulate(scenario), scenario)
+    # the session's paper loop (conftest.paper_loop), not a fourth simulation of it
+    scenario, history = paper_loop(1.2)
+    return paper_table(history, scenario)
 
 
 def test_json_has_the_documented_keys(table):
@@ -90,10 +90,9 @@ def test_the_real_table_judges_each_row_against_the_paper_or_its_derived_bound(t
     assert table['diverged'] == []
 
 
-def test_cli_prints_the_json():
-    result = subprocess.run(
-        [sys.executable, '-m', 'flexjoint_ros.tools.cli', 'paper-table', '--json',
-         '--duration', '0.7'], capture_output=True, text=True, timeout=120, check=True)
+def test_cli_prints_the_json(capfd):
+    result = cli_in_process(capfd, 'paper-table', '--json', '--duration', '0.7')
+    assert result.returncode == 0, result.stderr[-2000:]
     table = json.loads(result.stdout)
     assert table['scenario'] == 'paper_milling'
     assert 'steady_force_n' in table
@@ -119,10 +118,8 @@ def test_a_kalman_row_names_its_own_parameters_not_the_unused_gain():
     assert tuning_label({**hgo, 'set_by': 'replay'}) == 'a=2000 G=1 (replay)'
 
 
-def test_cli_names_a_missing_scenario_file(tmp_path):
-    result = subprocess.run(
-        [sys.executable, '-m', 'flexjoint_ros.tools.cli', 'paper-table',
-         str(tmp_path / 'nope.yaml')], capture_output=True, text=True, timeout=60)
+def test_cli_names_a_missing_scenario_file(tmp_path, capfd):
+    result = cli_in_process(capfd, 'paper-table', tmp_path / 'nope.yaml')
     assert result.returncode == 2
     assert 'nope.yaml' in result.stderr
     assert 'Traceback' not in result.stderr

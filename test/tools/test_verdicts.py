@@ -3,7 +3,7 @@
 from dataclasses import replace
 from pathlib import Path
 
-from cli_helpers import cli
+from cli_helpers import cli_in_process
 import numpy as np
 import pytest
 from run_helpers import env, REPO
@@ -28,6 +28,12 @@ from flexjoint_ros.tools.analysis import (
 OVERFLOWING = ('-p', 'form:=literal', '-p', 'a:=2e4', '-p', 'force_bound_n:=1e300')
 # the printed form with its saturation: bounded, its force pinned far off (about 5e4 N)
 PINNED_OFF = ('-p', 'form:=literal')
+
+
+@pytest.fixture
+def cli(capfd):
+    """Return ``cli(*args)``: the command run in this process (its line and status)."""
+    return lambda *args, timeout=None: cli_in_process(capfd, *args)
 
 
 def _row(q=(1e-7, 1e-7), qd=(1e-4, 1e-4), f=1.0, along=1e-4, across=1e-6):
@@ -71,7 +77,7 @@ def test_each_verdict_is_the_figure_against_its_bound():
         'verdict'] == 'diverged (tool along 0.0015 m > 0.001 m)'
 
 
-def test_a_tuning_rk4_cannot_integrate_is_refused_at_start():
+def test_a_tuning_rk4_cannot_integrate_is_refused_at_start(cli):
     """The issue's NaN rows: a = 5e4 is past the limit of RK4 at 0.1 ms (2.785e4)."""
     result = cli('paper-table', '--duration', '0.8', '-p', 'a:=5e4', timeout=60)
     assert result.returncode == 2, result.stdout[-2000:]
@@ -81,7 +87,7 @@ def test_a_tuning_rk4_cannot_integrate_is_refused_at_start():
     assert 'a <= 27852.9, or raise substeps' in line
 
 
-def test_a_diverging_loop_is_judged_diverged_and_the_command_exits_1():
+def test_a_diverging_loop_is_judged_diverged_and_the_command_exits_1(cli):
     """The printed observer's pinned-off force through the correction drives the tool away."""
     result = cli('paper-table', '--duration', '0.56', '--correction', 'estimated',
                  *PINNED_OFF, timeout=120)
@@ -104,7 +110,7 @@ def _in_process_divergence_step(correction: str) -> int:
     return error.value.step
 
 
-def test_a_non_finite_estimate_ends_paper_table_naming_estimator_and_step():
+def test_a_non_finite_estimate_ends_paper_table_naming_estimator_and_step(cli):
     step = _in_process_divergence_step('estimated')
     assert 10 < step < 500
     result = cli('paper-table', '--duration', '0.05', '--correction', 'estimated',
@@ -116,7 +122,7 @@ def test_a_non_finite_estimate_ends_paper_table_naming_estimator_and_step():
     assert 'Traceback' not in result.stderr and 'NaN' not in result.stderr
 
 
-def test_replay_of_a_non_finite_tuning_ends_in_one_line(short_recorded_run):
+def test_replay_of_a_non_finite_tuning_ends_in_one_line(short_recorded_run, cli):
     bag, _ = short_recorded_run
     result = cli('replay', bag, *OVERFLOWING, timeout=60)
     assert result.returncode == 1, result.stderr[-2000:]
@@ -126,6 +132,7 @@ def test_replay_of_a_non_finite_tuning_ends_in_one_line(short_recorded_run):
     assert line.endswith('the estimator diverged; no figure printed, no bag written')
 
 
+@pytest.mark.graph
 def test_run_ends_on_a_non_finite_estimate_naming_the_observer_and_step(tmp_path):
     """The graph's observer says it on run_state: the run's one line is not a reply timeout."""
     import subprocess
@@ -166,7 +173,7 @@ def test_a_weld_row_is_judged_by_its_own_bounds_and_can_say_worse():
     assert 'no paper figure' not in format_table(moved)
 
 
-def test_replay_and_report_say_where_each_figure_comes_from(short_recorded_run, tmp_path):
+def test_replay_and_report_say_where_each_figure_comes_from(short_recorded_run, tmp_path, cli):
     from flexjoint_ros.tools.bagdata import history_of, scenario_of
     from flexjoint_ros.tools.replay import (
         origin_line as replay_origins,
