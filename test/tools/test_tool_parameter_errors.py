@@ -2,23 +2,16 @@
 Bad parameter input to the tools: one line on stderr naming it, exit status 2.
 
 None of these cases gets as far as starting a node or reading a bag, so each command
-runs in the test's process (``cli.main``, cli_helpers.cli_in_process): what is tested is
+runs in the test's process (the ``cli`` fixture, cli_helpers.cli_in_process): what is tested is
 its one line and its exit status, and a new interpreter per case cost about 1 s.
 """
 
 from pathlib import Path
 
-from cli_helpers import cli_in_process
 import pytest
 from run_helpers import REPO
 
 CONFIG = REPO / 'config'
-
-
-@pytest.fixture
-def cli(capfd):
-    """Return ``cli(*args)``: the command's CompletedProcess, run in this process."""
-    return lambda *args: cli_in_process(capfd, *args)
 
 
 def assert_one_line(result, *words):

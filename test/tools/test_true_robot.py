@@ -8,7 +8,7 @@ with the core loop); here the parts that need no graph, each cheap.
 from dataclasses import replace
 
 import pytest
-from test_tool_parameter_errors import assert_one_line, cli
+from test_tool_parameter_errors import assert_one_line
 import yaml
 
 from flexjoint_ros.core.robot import RobotParams
@@ -90,7 +90,7 @@ RUN = ['run', '--duration', '0.01', '--no-report']
     (PAPER_TABLE, '--model'), (PAPER_TABLE, '--true-robot'), (RUN, '--model'),
     (RUN, '--true-robot'), (['replay', 'no_bag'], '--model')])
 def test_a_bad_robot_file_is_refused_in_one_line_naming_key_and_file(tmp_path, command,
-                                                                     option):
+                                                                     option, cli):
     bad = robot_file(tmp_path / 'bad.yaml', joint_stiffness_nm_per_rad=[3.67e4, -1.0])
     extra = ['--bag', tmp_path / 'bag'] if command[0] == 'run' else []
     result = cli(*command, option, bad, *extra)

@@ -3,7 +3,6 @@
 from dataclasses import replace
 from pathlib import Path
 
-from cli_helpers import cli_in_process
 import numpy as np
 import pytest
 from run_helpers import env, REPO
@@ -28,12 +27,6 @@ from flexjoint_ros.tools.analysis import (
 OVERFLOWING = ('-p', 'form:=literal', '-p', 'a:=2e4', '-p', 'force_bound_n:=1e300')
 # the printed form with its saturation: bounded, its force pinned far off (about 5e4 N)
 PINNED_OFF = ('-p', 'form:=literal')
-
-
-@pytest.fixture
-def cli(capfd):
-    """Return ``cli(*args)``: the command run in this process (its line and status)."""
-    return lambda *args, timeout=None: cli_in_process(capfd, *args)
 
 
 def _row(q=(1e-7, 1e-7), qd=(1e-4, 1e-4), f=1.0, along=1e-4, across=1e-6):
