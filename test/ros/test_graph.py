@@ -87,14 +87,10 @@ def test_single_process_bag_equals_multi_process_bag(multi_bag, tmp_path):
         assert np.array_equal(getattr(a, field), getattr(b, field)), field
 
 
-def test_controller_waiting_for_the_estimate_runs_the_same_graph(multi_bag, tmp_path):
+def test_controller_waiting_for_the_estimate_runs_the_same_graph(multi_bag, two_runs_at_once):
     """wait_for_estimate puts the observer on the critical path; the result stays the same."""
     bag, _ = multi_bag
-    scenario = yaml.safe_load((REPO / 'config' / 'scenario_paper.yaml').read_text())
-    scenario['axis_controller'] = {'ros__parameters': {'wait_for_estimate': True}}
-    scenario_file = tmp_path / 'waiting.yaml'
-    scenario_file.write_text(yaml.safe_dump(scenario))
-    waiting, _ = record(tmp_path / 'waiting', 0.3, str(scenario_file))
+    waiting = two_runs_at_once[1]
     info = run_info(waiting)
     assert info['node_parameters']['axis_controller']['wait_for_estimate'] is True
     a, b = history_of(bag), history_of(waiting)
@@ -140,14 +136,32 @@ def test_external_subscriber_receives_every_estimate_in_order(tmp_path):
     assert got['evenly'] is True
 
 
-def test_two_runs_at_once_do_not_cross_talk(tmp_path):
+@pytest.fixture(scope='module')
+def two_runs_at_once(tmp_path_factory):
+    """
+    Two 0.3 s runs at the same time: the paper's graph, and one whose controller waits.
+
+    One pair of runs, two probes: no cross-talk between concurrent runs (each bag
+    complete, both the same loop), and wait_for_estimate (the observer on the critical
+    path) changes no sample. Each had a run of its own. Return the two bags.
+    """
+    tmp = tmp_path_factory.mktemp('two_runs')
+    scenario = yaml.safe_load((REPO / 'config' / 'scenario_paper.yaml').read_text())
+    scenario['axis_controller'] = {'ros__parameters': {'wait_for_estimate': True}}
+    scenario_file = tmp / 'waiting.yaml'
+    scenario_file.write_text(yaml.safe_dump(scenario))
     from concurrent.futures import ThreadPoolExecutor
     with ThreadPoolExecutor(2) as pool:
-        runs = list(pool.map(lambda name: record(tmp_path / name, 0.3), ('one', 'two')))
+        runs = list(pool.map(lambda args: record(tmp / args[0], 0.3, *args[1:]),
+                             [('one',), ('waiting', str(scenario_file))]))
+    return [bag for bag, _ in runs]
+
+
+def test_two_runs_at_once_do_not_cross_talk(two_runs_at_once):
     n = int(round(0.3 / 1e-4)) + 1
-    for bag, _ in runs:
+    for bag in two_runs_at_once:
         counts = reader.topic_counts(bag)
         for topic in topics.PER_STEP:
             assert counts['/' + topic] == n, (bag, topic)
-    a, b = history_of(runs[0][0]), history_of(runs[1][0])
+    a, b = (history_of(bag) for bag in two_runs_at_once)
     assert np.array_equal(a.state, b.state)
