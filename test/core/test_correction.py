@@ -32,6 +32,11 @@ def with_mode(scenario, mode: str, **changes):
     return replace(scenario, correction=replace(scenario.correction, mode=mode, **changes))
 
 
+# The tests on `loops` and `short_runs` are marked slow (out of make test-fast, still in make
+# test): the two fixtures step 248,000 and 105,000 loop steps, 17 s and 9 s of CPU.
+SLOW = pytest.mark.slow
+
+
 @pytest.fixture(scope='module')
 def loops():
     """Return the exact-measurement loop of each mode, stopped at each point of the path."""
@@ -45,6 +50,7 @@ def loops():
     return out
 
 
+@SLOW
 @pytest.mark.parametrize('mode', ['none', 'truth'])
 @pytest.mark.parametrize('point', list(POINTS))
 def test_the_derived_linearisation_is_the_production_loops(loops, mode, point):
@@ -61,6 +67,7 @@ def test_the_derived_linearisation_is_the_production_loops(loops, mode, point):
     assert np.abs(za - zn).max() < 1e-6
 
 
+@SLOW
 @pytest.mark.parametrize('mode', ['none', 'truth', 'estimated'])
 def test_the_loop_is_stable_at_every_point_of_the_path(loops, mode):
     """Every frozen-time eigenvalue inside the unit circle: at entry, in the cut, at exit."""
@@ -73,6 +80,7 @@ def test_the_loop_is_stable_at_every_point_of_the_path(loops, mode):
         assert np.abs(z).max() < 1.0, (mode, point, np.abs(z).max())
 
 
+@SLOW
 def test_a_faster_force_filter_destabilises_the_loop_through_the_cut(loops):
     """
     The limit on the filter: at 1000 rad/s the truth loop is unstable in the cut.
@@ -111,6 +119,7 @@ def short_runs():
     return out
 
 
+@SLOW
 def test_without_inverse_dynamics_what_is_left_is_the_compliance_of_the_motion(short_runs):
     """
     Truth correction of the force alone: the tool lags by J K^-1 (D qdd + H + f_q qd).
@@ -135,6 +144,7 @@ def test_without_inverse_dynamics_what_is_left_is_the_compliance_of_the_motion(s
     assert abs(np.mean(along_full[mask_full])) < 0.05 * abs(np.mean(predicted_along))
 
 
+@SLOW
 @pytest.mark.parametrize('case', ['exact', 'quantized_exact_speed'])
 def test_the_estimated_correction_comes_within_a_factor_of_the_truth_bound(short_runs, case):
     """Entry: within 1.5 x the truth bound; steady cut: both below the goal (2e-5 m)."""
