@@ -17,7 +17,15 @@ physics: every answer is a copy of what it answers.
   skipping steps it has estimated) and publishes observer/joint_states and
   estimated_wrench;
 - recorder subscribes the 8 recorded data topics raw and counts each step once (the stamp
-  read from the bytes, as the recorder node does).
+  read from the bytes, as the recorder node does);
+- visualizer (niced by 10, as the runner starts it) reads plant/joint_states,
+  observer/joint_states, process_force/wrench and estimated_wrench best effort and deep,
+  like the visualizer node, and keeps nothing; the controller also reads both wrench
+  topics (the axis controller reads them in every correction mode, through their gates).
+
+``FJB_RING_TRAFFIC=bare`` leaves out the visualizer's and the controller's wrench readers:
+the ring as it was before the graph had them (six processes, 14 deliveries a step against
+the graph's 20), for comparisons with figures measured then.
 
 Start on discovery: each node publishes its name on flexjoint/ready (latched) once its
 endpoints are matched (flexjoint_ros.ros.lockstep.Readiness, the graph's own check); the
@@ -43,6 +51,7 @@ from geometry_msgs.msg import WrenchStamped
 import rclpy
 from rclpy.clock import Clock, ClockType
 from rclpy.executors import ExternalShutdownException
+from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.serialization import serialize_message
 from rclpy.signals import SignalHandlerOptions
 from rosgraph_msgs.msg import Clock as ClockMsg
@@ -54,7 +63,11 @@ from flexjoint_ros.ros import qos, topics
 from flexjoint_ros.ros.lockstep import Readiness
 from flexjoint_ros.ros.spin import make_executor
 
-ROLES = ('plant', 'encoder', 'controller', 'force', 'observer', 'recorder')
+# the graph's traffic (default), or the ring before the visualizer and the controller's
+# wrench readers ('bare')
+BARE = os.environ.get('FJB_RING_TRAFFIC', 'graph') == 'bare'
+ROLES = ('plant', 'encoder', 'controller', 'force', 'observer', 'recorder') + (
+    () if BARE else ('visualizer',))
 NAMES = ['joint1', 'joint2']
 DT_NS = 100_000
 CLOCK_EVERY = 10
@@ -233,12 +246,25 @@ class Answer:
     IN = OUT = OUT_TYPE = None
     SUBSCRIBERS = 0
 
+    READS = ()         # other topics read and dropped (the controller's wrench readers)
+
     def __init__(self, node, steps: int):
         self.received = 0
         self.pub = node.create_publisher(self.OUT_TYPE, self.OUT, DEEP)
         self.sub = node.create_subscription(JointState, self.IN, self.on_state, STEP, raw=RAW)
         self.wrench_template = _templates()[2]
-        Readiness(node, {self.OUT: (self.pub, self.SUBSCRIBERS)}, {self.IN: self.sub})
+        subs = {self.IN: self.sub}
+        for topic in () if BARE else self.READS:
+            subs[topic] = node.create_subscription(WrenchStamped, topic, self.on_read, DEEP,
+                                                   raw=RAW)
+        Readiness(node, {self.OUT: (self.pub, self.subscribers())}, subs)
+
+    @classmethod
+    def subscribers(cls) -> int:
+        return cls.SUBSCRIBERS
+
+    def on_read(self, msg) -> None:
+        self.read_stamp_ns = raw_stamp_ns(msg) if RAW else ns_of(msg.header.stamp)
 
     def status(self) -> dict:
         return {'received': self.received, 'matched': [self.sub.get_publisher_count(),
@@ -263,6 +289,7 @@ class Encoder(Answer):
 class Controller(Answer):
     IN, OUT, OUT_TYPE, SUBSCRIBERS = (topics.ENCODER_JOINT_STATES, topics.MOTOR_TORQUE,
                                       JointState, 3)
+    READS = (topics.PROCESS_WRENCH, topics.ESTIMATED_WRENCH)
 
     def answer(self, msg):
         return copy_state(msg)
@@ -271,6 +298,10 @@ class Controller(Answer):
 class Force(Answer):
     IN, OUT, OUT_TYPE, SUBSCRIBERS = (topics.PLANT_JOINT_STATES, topics.PROCESS_WRENCH,
                                       WrenchStamped, 2)
+
+    @classmethod
+    def subscribers(cls) -> int:
+        return cls.SUBSCRIBERS + (0 if BARE else 1)   # and the controller
 
     def answer(self, msg):
         return wrench_of(msg.header.stamp, msg.position[0], msg.position[1])
@@ -291,7 +322,7 @@ class Observer:
                                           DEEP, raw=RAW)
         self.wrench_template = _templates()[2]
         Readiness(node, {topics.OBSERVER_JOINT_STATES: (self.est_pub, 1),
-                         topics.ESTIMATED_WRENCH: (self.wrench_pub, 1)},
+                         topics.ESTIMATED_WRENCH: (self.wrench_pub, 1 if BARE else 2)},
                   {topics.ENCODER_JOINT_STATES: meas, topics.MOTOR_TORQUE: torque})
         self.measurements = {}
         self.torques = {}
@@ -377,7 +408,34 @@ class Recorder:
             emit({'role': 'recorder', 'counts': self.counts, 'bytes': self.bytes})
 
 
-KINDS = dict(zip(ROLES, (Plant, Encoder, Controller, Force, Observer, Recorder)))
+class Visualizer:
+    """The visualizer's readers: four per-step topics, best effort and deep; nothing kept."""
+
+    TOPICS = ((topics.PLANT_JOINT_STATES, JointState),
+              (topics.OBSERVER_JOINT_STATES, JointState),
+              (topics.PROCESS_WRENCH, WrenchStamped),
+              (topics.ESTIMATED_WRENCH, WrenchStamped))
+    WATCH = QoSProfile(depth=10000, reliability=ReliabilityPolicy.BEST_EFFORT,
+                       history=HistoryPolicy.KEEP_LAST)
+
+    def __init__(self, node, steps: int):
+        os.nice(10)   # as the runner starts the visualizer node
+        self.received = 0
+        subs = {name: node.create_subscription(msgtype, name, self.on_message, self.WATCH,
+                                               raw=True)
+                for name, msgtype in self.TOPICS}
+        Readiness(node, {}, subs)
+
+    def status(self) -> dict:
+        return {'received': self.received}
+
+    def on_message(self, data: bytes) -> None:
+        # the node reads the stamp and decodes only a frame's messages (1 in 200)
+        raw_stamp_ns(data)
+        self.received += 1
+
+
+KINDS = dict(zip(ROLES, (Plant, Encoder, Controller, Force, Observer, Recorder, Visualizer)))
 
 
 def main(argv) -> int:
