@@ -68,7 +68,14 @@ from flexjoint_ros.ros import transport  # noqa: E402
 from flexjoint_ros.tools import runner  # noqa: E402
 from flexjoint_ros.tools.runner import free_domain_id  # noqa: E402
 
-RING_ORDER = ('recorder', 'plant', 'encoder', 'controller', 'force', 'observer')
+RING_ORDER = ('recorder', 'plant', 'encoder', 'controller', 'force', 'observer', 'visualizer')
+
+
+def ring_order(env: dict) -> tuple:
+    """Return the ring's processes: the graph's seven, or six for ``FJB_RING_TRAFFIC=bare``."""
+    if env.get('FJB_RING_TRAFFIC', 'graph') == 'bare':
+        return RING_ORDER[:-1]
+    return RING_ORDER
 STALL_RESENDS = 10   # 5 s on one step (a resend every 0.5 s): stalled for good
 PROGRESS_MIN = 2000  # a stalled ring's rate up to the stall counts from this many steps
 RING_TRIES = 3
@@ -180,8 +187,9 @@ def run_ring(steps: int, work: Path, hook_out: Path = None, extra_env: dict = No
     plant = recorder = None
     failure = None
     stalled = False
+    roles = ring_order(env)
     try:
-        for role in RING_ORDER:
+        for role in roles:
             outs[role] = work / f'ring_{role}.out'
             with open(outs[role], 'w') as out, open(work / f'ring_{role}.err', 'w') as err:
                 procs[role] = subprocess.Popen(
@@ -228,7 +236,7 @@ def run_ring(steps: int, work: Path, hook_out: Path = None, extra_env: dict = No
     if failure:
         tails = '\n'.join(f'  {role}: ' + (work / f'ring_{role}.err').read_text()
                           .replace('publishing it again\n', '')[-600:].strip()
-                          for role in RING_ORDER)
+                          for role in roles)
         error = StalledError if stalled else BenchError
         raise error(f'{failure}; domain {lease.domain}; stderr tails:\n{tails}')
     return {'steps': plant['steps'], 'elapsed_s': plant['elapsed_s'],
@@ -535,6 +543,150 @@ def micro() -> dict:
     return out
 
 
+# -- each node's per-step work in-process, through its own callbacks -----------------------
+
+def node_costs(steps: int = 2000, top: int = 6) -> dict:
+    """
+    CPU per step (us) of each node's callbacks, the nodes built as the runner builds them.
+
+    The seven nodes are built in one process from the run's parameter files (as
+    ``--single-process`` builds them) and driven by hand, one lockstep step after the
+    other: each node's subscription callbacks get the bytes the graph would deliver
+    (publish included, into writers with no reader: each node is alone in a domain of its
+    own), so the figures hold no DDS delivery and no executor, only what the node itself
+    does a step. CPU time of this thread (``time.thread_time``, for cProfile too), so
+    other processes' load inflates them less than wall time.
+    Prints, per node, its CPU per step and its ``top`` functions (cProfile, own time, over
+    a quarter as many steps more: the profiler's own cost stays out of the figures).
+    """
+    import cProfile
+    import pstats
+
+    from builtin_interfaces.msg import Time
+    import rclpy
+    from rclpy.context import Context
+    from rclpy.serialization import serialize_message
+    from rosgraph_msgs.msg import Clock as ClockMsg
+
+    from flexjoint_ros.param_files import NODE_NAMES
+    from flexjoint_ros.ros import topics as t
+    from flexjoint_ros.tools.preflight import node_class
+
+    work = Path(tempfile.mkdtemp(prefix='node_costs_'))
+    profiled = max(steps // 4, 100)
+    overrides, _ = runner.build_run(None, work / 'bag', (steps + profiled + 5) * PERIOD_S, 0,
+                                    visualizer=True)
+    # each node alone in a domain of its own: its writers have no reader to deliver to
+    leases, contexts, nodes = [], [], {}
+    try:
+        for name in NODE_NAMES:
+            leases.append(free_domain_id())
+            contexts.append(Context())
+            rclpy.init(context=contexts[-1], args=[], domain_id=leases[-1].domain)
+            nodes[name] = node_class(name)(
+                context=contexts[-1], use_global_arguments=False,
+                cli_args=runner.node_arguments(name, None, overrides))
+        plant, encoder, controller = (nodes[n] for n in NODE_NAMES[:3])
+        force, observer, recorder, viewer = (nodes[n] for n in NODE_NAMES[3:])
+
+        def subscription(node, topic):
+            name = node.resolve_topic_name(topic)
+            return next(s.callback for s in node.subscriptions if s.topic_name == name)
+
+        recorded = {name: (lambda data, topic=topic: recorder._on_message(topic, data))
+                    for name, topic in recorder._topics.items()}
+        viewed = {topic: subscription(viewer, topic) for topic in (
+            t.PLANT_JOINT_STATES, t.OBSERVER_JOINT_STATES, t.PROCESS_WRENCH,
+            t.ESTIMATED_WRENCH)}
+
+        recorded = {name: recorded[recorder.resolve_topic_name(name)] for name in (
+            t.PLANT_MOTOR_STATES, t.PLANT_JOINT_STATES, t.ENCODER_JOINT_STATES, t.MOTOR_TORQUE,
+            t.PROCESS_WRENCH, t.OBSERVER_JOINT_STATES, t.ESTIMATED_WRENCH, t.CLOCK)}
+
+        def record(topic, data):
+            recorded[topic](data)
+
+        cpu = {name: 0.0 for name in NODE_NAMES}
+        thread_time = time.thread_time
+        profiles = {name: cProfile.Profile(thread_time) for name in NODE_NAMES}
+
+        profiling = []
+
+        def call(name, fn, *args):
+            if profiling:
+                profile = profiles[name]
+                profile.enable()
+                fn(*args)
+                profile.disable()
+                return
+            start = thread_time()
+            fn(*args)
+            cpu[name] += thread_time() - start
+
+        plant.start()     # step 0 published (the node's own start, run_info included)
+        # first the figures, then a quarter as many steps under cProfile for the top lists
+        for k in range(steps + profiled):
+            if k == steps:
+                profiling.append(True)
+            joint, motor = plant._step_messages
+            stamp_ns = plant.step_index * plant.dt_ns
+            call('encoder_quantizer', encoder.on_motor_state, motor)
+            measured = encoder.last_output
+            call('process_force', force.on_state, joint)
+            planar = force.last_output[0]
+            call('observer', observer.on_measurement, measured)
+            estimate, estimated_wrench = observer.last_estimate[1:]
+            call('axis_controller', controller.on_force, t.ESTIMATED_WRENCH, estimated_wrench)
+            call('axis_controller', controller.on_force, t.PROCESS_WRENCH, planar)
+            call('axis_controller', controller.on_measurement, measured)
+            torque = controller.last_output
+            call('observer', observer.on_torque, torque)
+            for topic, data in ((t.PLANT_JOINT_STATES, joint),
+                                (t.OBSERVER_JOINT_STATES, estimate),
+                                (t.PROCESS_WRENCH, planar),
+                                (t.ESTIMATED_WRENCH, estimated_wrench)):
+                call('visualizer', viewed[topic], data)
+            for topic, data in ((t.PLANT_MOTOR_STATES, motor), (t.PLANT_JOINT_STATES, joint),
+                                (t.ENCODER_JOINT_STATES, measured),
+                                (t.MOTOR_TORQUE, torque), (t.PROCESS_WRENCH, planar),
+                                (t.OBSERVER_JOINT_STATES, estimate),
+                                (t.ESTIMATED_WRENCH, estimated_wrench)):
+                call('bag_recorder', record, topic, data)
+            if stamp_ns % (plant.clock_every * plant.dt_ns) == 0:
+                clock = serialize_message(ClockMsg(clock=Time(sec=stamp_ns // 10**9,
+                                                              nanosec=stamp_ns % 10**9)))
+                call('bag_recorder', record, t.CLOCK, clock)
+            call('plant_simulator', plant.on_wrench, planar)
+            call('plant_simulator', plant.on_torque, torque)
+        out = {}
+        log(f"\nin-process CPU per step of each node's callbacks ({steps} steps, publish "
+            'included, no DDS delivery, no executor), us; its top functions by own CPU:')
+        total = {}
+        for name in NODE_NAMES:
+            out[name] = 1e6 * cpu[name] / steps
+            log(f'  {name:18s} {out[name]:7.1f} us/step; share of its profiled CPU:')
+            stats = pstats.Stats(profiles[name])
+            total[name] = sum(row[2] for row in stats.stats.values()) or 1.0
+            rows = sorted(stats.stats.items(), key=lambda kv: kv[1][2], reverse=True)[:top]
+            for (path, line, func), (_, calls, own, _cum, _) in rows:
+                where = f'{Path(path).parent.name}/{Path(path).name}:{line}' if line else ''
+                log(f'      {100 * own / total[name]:5.1f} %  {calls / profiled:4.1f} x  '
+                    f'{func} {where}')
+        log(f'  all nodes          {sum(out.values()):7.1f} us/step')
+        return out
+    finally:
+        for node in nodes.values():
+            close = getattr(node, 'close', None)
+            if close is not None:
+                close()
+            node.destroy_node()
+        for context in contexts:
+            rclpy.try_shutdown(context=context)
+        for lease in leases:
+            lease.release()
+        shutil.rmtree(work, ignore_errors=True)
+
+
 # -- main ----------------------------------------------------------------------------------
 
 def parse_env(entries) -> dict:
@@ -561,6 +713,9 @@ def main(argv=None) -> int:
                         help='with --profile: cProfile these process tags (comma list, or all)')
     parser.add_argument('--micro', action='store_true',
                         help="time each node's per-step work in-process")
+    parser.add_argument('--nodes', action='store_true',
+                        help='CPU per step of each node built as the runner builds it, '
+                        'driven in-process through its callbacks, with its top functions')
     parser.add_argument('--ring-env', action='append', metavar='KEY=VALUE',
                         help='an environment variable for the ring only (experiments)')
     parser.add_argument('--variant', action='append', metavar='KEY=VALUE',
@@ -582,6 +737,12 @@ def main(argv=None) -> int:
     args = parser.parse_args(argv)
     if args.steps < 10:
         parser.error('--steps must be >= 10')
+    if args.nodes:
+        # in-process only: no ring, no graph run
+        costs = node_costs(min(args.steps, 5000))
+        print('node_cpu_per_step_us: ' + ', '.join(f'{k} {v:.1f}' for k, v in costs.items()))
+        print(f'nodes_cpu_per_step: {sum(costs.values()):.1f} us')
+        return 0
     ring_env = parse_env(args.ring_env)
     variant_env = dict(ring_env, **parse_env(args.variant)) if args.variant else None
 
