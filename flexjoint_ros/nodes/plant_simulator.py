@@ -17,6 +17,7 @@ cannot keep up runs as fast as it can, and the plant warns how far behind it is.
 """
 
 from dataclasses import asdict, fields
+import time
 
 from geometry_msgs.msg import WrenchStamped
 from rcl_interfaces.msg import SetParametersResult
@@ -37,7 +38,6 @@ from ..core.timebase import ns_to_s
 from ..core.timeouts import BOUNDS, check_timeout, PlantTimeouts
 from ..core.trajectory import LinePath
 from ..ros import qos, topics
-from ..ros.convert import ns_to_stamp
 from ..ros.parameters import (
     build,
     declare,
@@ -49,7 +49,13 @@ from ..ros.parameters import (
     refused_override,
 )
 from ..ros.spin import exit_with
+from ..ros.wire import clock_bytes
 from .base import GraphNode
+
+# The steady clock's time in ns: CLOCK_MONOTONIC, the clock of rclpy's STEADY_TIME timers
+# below, read without building an rclpy Time (a third of the plant's own work a step went
+# into Clock.now(), bench/graph_speed.py --nodes).
+steady_ns = time.monotonic_ns
 
 DEFAULT_NODES = ['encoder_quantizer', 'axis_controller', 'process_force', 'observer',
                  'bag_recorder']
@@ -161,7 +167,7 @@ class PlantSimulatorNode(GraphNode):
         self.finished = False
         self.ready_nodes = set()
         self.steady = Clock(clock_type=ClockType.STEADY_TIME)
-        self.created_ns = self.steady.now().nanoseconds
+        self.created_ns = steady_ns()
         self.published_ns = None
         self.resent_ns = None
         self.resends = 0
@@ -220,7 +226,7 @@ class PlantSimulatorNode(GraphNode):
             gate.start(0)
         self.get_logger().info(f'all nodes ready: running {self.n_steps} steps of '
                                f'{self.dt_s * 1e3:g} ms')
-        self.paced_start_ns = self.steady.now().nanoseconds
+        self.paced_start_ns = steady_ns()
         self.publish_step()
 
     def publish_run_state(self, state: str, reason: str = '') -> None:
@@ -233,15 +239,22 @@ class PlantSimulatorNode(GraphNode):
     # -- lockstep ------------------------------------------------------------------------
     def publish_step(self) -> None:
         stamp_ns = self.step_index * self.dt_ns
-        if self.step_index % self.clock_every == 0:
-            self.clock_pub.publish(ClockMsg(clock=ns_to_stamp(stamp_ns)))
         self._step_messages = self.step_messages(stamp_ns)
-        self.joint_pub.publish(self._step_messages[0])
-        self.motor_pub.publish(self._step_messages[1])
-        self.published_ns = self.steady.now().nanoseconds
+        self._publish_step_messages()
+        # after the step: no node of the lockstep waits for /clock
+        if self.step_index % self.clock_every == 0:
+            self.clock_pub.publish(clock_bytes(stamp_ns))
+        self.published_ns = steady_ns()
         self.resent_ns = self.published_ns
         if self.resend_every and self.step_index % self.resend_every == 0:
             self.resend_step()
+
+    def _publish_step_messages(self) -> None:
+        # the motor states first: their chain to the torque (encoder, then controller) is
+        # the longer of the two replies the plant waits for (process_force answers the
+        # joint states in one hop)
+        self.motor_pub.publish(self._step_messages[1])
+        self.joint_pub.publish(self._step_messages[0])
 
     def step_messages(self, stamp_ns: int) -> tuple:
         """Return the CDR bytes of plant/joint_states and plant/motor_states of this step."""
@@ -277,7 +290,7 @@ class PlantSimulatorNode(GraphNode):
             return
         if self.step_index == self.n_steps - 1:
             self.finished = True
-            self.finished_ns = self.steady.now().nanoseconds
+            self.finished_ns = steady_ns()
             for gate in self.gates.values():
                 gate.stop()
             self.publish_run_state('finished')
@@ -292,7 +305,7 @@ class PlantSimulatorNode(GraphNode):
         self.step_index += 1
         if self.real_time_factor > 0.0 and not self._due():
             # the reply watchdog counts from now: the step is held on purpose
-            self.published_ns = self.resent_ns = self.steady.now().nanoseconds
+            self.published_ns = self.resent_ns = steady_ns()
             self.pending_step = True
             return
         self.publish_step()
@@ -300,7 +313,7 @@ class PlantSimulatorNode(GraphNode):
     # -- pacing (real_time_factor) ---------------------------------------------------------
     def _due(self) -> bool:
         """Return True if the current step's paced wall time has come; warn when behind."""
-        now = self.steady.now().nanoseconds
+        now = steady_ns()
         if self.paced_start_ns is None:
             self.paced_start_ns = now
         due = self.paced_start_ns + self.step_index * self.dt_ns / self.real_time_factor
@@ -319,7 +332,7 @@ class PlantSimulatorNode(GraphNode):
             self.publish_step()
 
     def on_watchdog(self) -> None:
-        now = self.steady.now().nanoseconds
+        now = steady_ns()
         if self.finished:
             # A slow reader (the recorder) may still be repairing lost samples: they
             # exist only in this process's writer histories, so leave when every
@@ -366,20 +379,19 @@ class PlantSimulatorNode(GraphNode):
         ones at a slow reader (the recorder lost samples so, docs/decisions.md).
         """
         self.resends += 1
-        self.resent_ns = self.steady.now().nanoseconds
+        self.resent_ns = steady_ns()
         if not self.resend_every:
             self.get_logger().warning(
                 f'no reply for step {self.step_index} after {self.resend_after_s:g} s: '
                 f'publishing it again ({self.resends} resends so far)',
                 throttle_duration_sec=1.0)
-        self.joint_pub.publish(self._step_messages[0])
-        self.motor_pub.publish(self._step_messages[1])
+        self._publish_step_messages()
 
     def fail(self, reason: str) -> None:
         self.get_logger().error(reason)
         self.publish_run_state('failed', reason)
         self.finished = True
-        self.finished_ns = self.steady.now().nanoseconds
+        self.finished_ns = steady_ns()
         self.finish(1)
 
 

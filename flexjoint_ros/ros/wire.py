@@ -16,6 +16,8 @@ other padding, joints in another order, or a malformed one, which raises
 ``convert.py``. The dependencies point one way: wire -> convert -> codec.
 """
 
+import struct
+
 from geometry_msgs.msg import WrenchStamped
 from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import JointState
@@ -40,6 +42,15 @@ def _rclpy_message(data, msgtype: str):
         return deserialize_message(bytes(data), message_class)
     except Exception as error:   # rclpy's RMWError and the like, whatever the bytes
         raise MessageError(f'undecodable {msgtype}: {error}') from None
+
+
+_CLOCK = struct.Struct('<4siI')
+
+
+def clock_bytes(stamp_ns: int) -> bytes:
+    """Return a rosgraph_msgs/Clock of ``stamp_ns`` as CDR bytes (rclpy's bytes for it)."""
+    sec, nanosec = divmod(stamp_ns, NS_PER_S)
+    return _CLOCK.pack(ENCAPSULATION, sec, nanosec)
 
 
 class JointStateCodec:
@@ -83,9 +94,12 @@ class JointStateCodec:
                 n = self._n
                 p, v, e = self._starts
                 arrays = (items[p:p + n], items[v:v + n], items[e:e + n])
-                for field, values in zip(JOINT_FIELDS, arrays):
-                    if not finite(values):
-                        raise MessageError(f'{field} has a non-finite value')
+                # one check over the three arrays and the counts between them (integers,
+                # finite): the field is looked for only in a message that fails it
+                if not finite(items[p - 1:e + n]):
+                    field = next(f for f, values in zip(JOINT_FIELDS, arrays)
+                                 if not finite(values))
+                    raise MessageError(f'{field} has a non-finite value')
                 return (stamp_of(items[1], items[2]), *arrays)
         return read_joint_state(_rclpy_message(data, 'JointState'), self.names)
 
@@ -120,11 +134,11 @@ class WrenchCodec:
             items = self._struct.unpack(data)
             if self._fixed_of(items) == self._fixed:
                 f = self._force
-                if not finite(items[f:f + 3]):
-                    raise MessageError('force has a non-finite value')
                 # the torque follows the force: unused, but a non-finite one marks the
-                # message as not the graph's (an injected NaN torque was taken as a force)
-                if not finite(items[f + 3:f + 6]):
-                    raise MessageError('torque has a non-finite value')
+                # message as not the graph's (an injected NaN torque was taken as a force);
+                # one check over both, the part named only in a message that fails it
+                if not finite(items[f:f + 6]):
+                    part = 'force' if not finite(items[f:f + 3]) else 'torque'
+                    raise MessageError(f'{part} has a non-finite value')
                 return stamp_of(items[1], items[2]), items[f:f + 2]
         return read_wrench(_rclpy_message(data, 'WrenchStamped'), self.frame_id)

@@ -3,14 +3,16 @@
 import math
 import random
 
+from builtin_interfaces.msg import Time
 from geometry_msgs.msg import WrenchStamped
 import pytest
 from rclpy.serialization import deserialize_message, serialize_message
+from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
 from flexjoint_ros.codec import MessageError
 from flexjoint_ros.ros.convert import joint_state, wrench
-from flexjoint_ros.ros.wire import JointStateCodec, WrenchCodec
+from flexjoint_ros.ros.wire import clock_bytes, JointStateCodec, WrenchCodec
 
 NAMES = ('joint1', 'joint2')
 FRAME = 'tool0'
@@ -54,6 +56,16 @@ def test_wrench_bytes_are_what_rclpy_reads_and_writes():
         assert codec.decode(data) == (stamp_ns, tuple(f))
 
 
+def test_clock_bytes_are_what_rclpy_writes():
+    rng = random.Random(5)
+    for stamp_ns in [0, 999_999_999, 10**9] + [rng.randrange(0, 10**12) for _ in range(200)]:
+        sec, nanosec = divmod(stamp_ns, 10**9)
+        reference = serialize_message(Clock(clock=Time(sec=sec, nanosec=nanosec)))
+        assert clock_bytes(stamp_ns) == reference
+        msg = deserialize_message(clock_bytes(stamp_ns), Clock)
+        assert msg.clock.sec * 10**9 + msg.clock.nanosec == stamp_ns
+
+
 def test_other_layouts_take_the_general_decoder():
     codec = JointStateCodec(NAMES)
     # joints in the other order are put back in the node's order
@@ -82,6 +94,30 @@ def test_non_finite_values_on_the_fast_path_are_refused():
         codec.decode(codec.encode(1, [0.0, 0.0], [0.0, math.nan], [0.0, 0.0]))
     with pytest.raises(MessageError, match='force has a non-finite'):
         WrenchCodec(FRAME).decode(WrenchCodec(FRAME).encode(1, [math.inf, 0.0]))
+
+
+@pytest.mark.parametrize('field', range(3))
+@pytest.mark.parametrize('joint', range(2))
+@pytest.mark.parametrize('bad', [math.nan, math.inf, -math.inf])
+def test_the_fast_path_names_the_field_that_is_not_finite(field, joint, bad):
+    codec = JointStateCodec(NAMES)
+    arrays = [[1.0, 2.0], [3.0, 4.0], [5.0, 6.0]]
+    arrays[field][joint] = bad
+    data = codec.encode(1, *arrays)
+    assert len(data) == codec.size   # the fast path's layout
+    name = ('position', 'velocity', 'effort')[field]
+    with pytest.raises(MessageError, match=f'^{name} has a non-finite'):
+        codec.decode(data)
+
+
+@pytest.mark.parametrize('part, axis', [(p, a) for p in ('force', 'torque') for a in 'xyz'])
+def test_a_non_finite_force_or_torque_is_named_on_the_fast_path(part, axis):
+    msg = wrench(1, [1.0, 2.0], FRAME)
+    setattr(getattr(msg.wrench, part), axis, math.nan)
+    data = serialize_message(msg)
+    assert len(data) == WrenchCodec(FRAME).size
+    with pytest.raises(MessageError, match=f'^{part} has a non-finite'):
+        WrenchCodec(FRAME).decode(data)
 
 
 def test_truncated_and_foreign_bytes_are_refused():
