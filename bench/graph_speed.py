@@ -3,10 +3,13 @@ Benchmark: speed of the multi-process node graph against a bare ring of the same
 
 In one run (the machine is shared and noisy: only ratios measured together mean much):
 
-1. ring: six processes (bench/_graph_speed/ring_node.py) with the graph's topology,
+1. ring: seven processes (bench/_graph_speed/ring_node.py) with the graph's topology,
    topics, message types, QoS, executor, transport settings and lockstep rule (resend
    included) and no work (every answer a copy); steps/s from the ring's plant (steady
-   clock, step 0 to the last replies);
+   clock, step 0 to the last replies). Its traffic is the graph's: 20 deliveries a step,
+   the visualizer's four best-effort readers and the controller's two wrench readers
+   included (``--variant FJB_RING_TRAFFIC=bare``: the six-process ring of 14 deliveries
+   that the figures before them were measured against);
 2. graph: ``flexjoint run --duration (STEPS - 1) * 1e-4 --no-report``, one process per
    node; steps/s from the plant's log lines 'all nodes ready' and 'finished' (their ROS
    timestamps: the plant runs on the system clock);
@@ -24,7 +27,11 @@ and run again once.
 PYTHONPATH) in every process: CPU, context switches, callback and publish time per step
 for each process, and the DDS transports it runs; ``--cprofile TAGS`` also writes and
 prints cProfile tables (tags such as ``plant_simulator``, ``single_process``,
-``ring_plant``, or ``all``). ``--micro`` times each node's per-step work in-process.
+``ring_plant``, or ``all``). ``--micro`` times each node's per-step work in-process;
+``--nodes`` (alone: no ring, no graph run) builds the seven nodes as the runner does and
+drives them in-process through their own callbacks: each node's CPU a step and its top
+functions, free of DDS and of the executor (the part of a step's cost that is the nodes'
+own Python).
 
 Experiments, each measured against the plain run of the same round:
 ``--variant KEY=VALUE`` (repeatable) also runs the ring with these variables, e.g.
@@ -35,9 +42,9 @@ sends),
 transports, shared memory included, whatever FASTDDS_BUILTIN_TRANSPORTS says);
 ``--ring-env KEY=VALUE`` sets a variable for every ring of the run.
 
-Targets (the issue): graph >= 0.7 x ring; full pass <= 90 s; single process >= 3000
-steps/s. The figure is on the last line: ``graph_ring_ratio: X`` (``full_pass_wall: X s``
-with ``--full``).
+Targets (issue 17): graph >= 0.85 x ring; full pass <= 90 s; single process >= 3000
+steps/s. The figure is on the last line: ``graph_ring_ratio: X ratio`` (``full_pass_wall:
+X s`` with ``--full``).
 """
 
 import argparse
@@ -81,7 +88,7 @@ PROGRESS_MIN = 2000  # a stalled ring's rate up to the stall counts from this ma
 RING_TRIES = 3
 PERIOD_S = 1e-4
 FULL_STEPS = 90201   # the default scenario (for the timeout of a --full run)
-TARGET_RATIO = 0.7
+TARGET_RATIO = 0.85
 TARGET_FULL_S = 90.0
 TARGET_SINGLE = 3000.0
 READY_RE = re.compile(r'\[(\d+\.\d+)\] \[plant_simulator\]: all nodes ready: running (\d+) steps')
@@ -897,10 +904,10 @@ def main(argv=None) -> int:
     if full is not None:
         print(f'full_pass_steps_per_s: {full["rate"]:.0f} steps/s')
         print(f'full_pass_stepping: {full["elapsed_s"]:.1f} s')
-        print(f'graph_ring_ratio: {ratio:.3f}')
+        print(f'graph_ring_ratio: {ratio:.3f} ratio')
         print(f'full_pass_wall: {full["wall_s"]:.1f} s')
     else:
-        print(f'graph_ring_ratio: {ratio:.3f}')
+        print(f'graph_ring_ratio: {ratio:.3f} ratio')
     if not args.keep:
         shutil.rmtree(work, ignore_errors=True)
     return 0
