@@ -73,7 +73,7 @@ except ImportError:  # run from the work tree without PYTHONPATH
 
 from flexjoint_ros.ros import transport  # noqa: E402
 from flexjoint_ros.tools import runner  # noqa: E402
-from flexjoint_ros.tools.runner import free_domain_id  # noqa: E402
+from flexjoint_ros.tools.domains import free_domain_id  # noqa: E402
 
 RING_ORDER = ('recorder', 'plant', 'encoder', 'controller', 'force', 'observer', 'visualizer')
 
