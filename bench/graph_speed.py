@@ -552,6 +552,25 @@ def micro() -> dict:
 
 # -- each node's per-step work in-process, through its own callbacks -----------------------
 
+# the parts a node's own CPU is summed into: the wire codecs with the lockstep gates and
+# checks, the core's physics, the node's own code, rclpy (publish), the bag writer, mcap
+AREAS = (('wire+gates', ('ros/wire.py', 'ros/lockstep.py', 'flexjoint_ros/codec.py',
+                    'nodes/base.py')),
+         ('core', ('flexjoint_ros/core/',)), ('bag writer', ('flexjoint_ros/bag/',)),
+         ('mcap', ('/mcap/',)), ('node', ('flexjoint_ros/nodes/',)),
+         ('rclpy', ('/rclpy/',)))
+
+
+def cost_area(path: str, func: str) -> str:
+    """Return the part of a step's work a profiled function belongs to (AREAS)."""
+    if 'rclpy' in func:
+        return 'rclpy'
+    for area, marks in AREAS:
+        if any(mark in path for mark in marks):
+            return area
+    return 'other'
+
+
 def node_costs(steps: int = 2000, top: int = 6) -> dict:
     """
     CPU per step (us) of each node's callbacks, the nodes built as the runner builds them.
@@ -679,6 +698,13 @@ def node_costs(steps: int = 2000, top: int = 6) -> dict:
                 where = f'{Path(path).parent.name}/{Path(path).name}:{line}' if line else ''
                 log(f'      {100 * own / total[name]:5.1f} %  {calls / profiled:4.1f} x  '
                     f'{func} {where}')
+            areas = {}
+            for (path, _, func), row in stats.stats.items():
+                area = cost_area(path, func)
+                areas[area] = areas.get(area, 0.0) + row[2]
+            log('      by part: ' + ', '.join(
+                f'{area} {100 * own / total[name]:.0f} %' for area, own
+                in sorted(areas.items(), key=lambda kv: -kv[1])[:5]))
         log(f'  all nodes          {sum(out.values()):7.1f} us/step')
         return out
     finally:
