@@ -555,7 +555,7 @@ def micro() -> dict:
 # the parts a node's own CPU is summed into: the wire codecs with the lockstep gates and
 # checks, the core's physics, the node's own code, rclpy (publish), the bag writer, mcap
 AREAS = (('wire+gates', ('ros/wire.py', 'ros/lockstep.py', 'flexjoint_ros/codec.py',
-                    'nodes/base.py')),
+                         'nodes/base.py')),
          ('core', ('flexjoint_ros/core/',)), ('bag writer', ('flexjoint_ros/bag/',)),
          ('mcap', ('/mcap/',)), ('node', ('flexjoint_ros/nodes/',)),
          ('rclpy', ('/rclpy/',)))
