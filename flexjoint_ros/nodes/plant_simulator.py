@@ -53,8 +53,9 @@ from ..ros.wire import clock_bytes
 from .base import GraphNode
 
 # The steady clock's time in ns: CLOCK_MONOTONIC, the clock of rclpy's STEADY_TIME timers
-# below, read without building an rclpy Time (a third of the plant's own work a step went
-# into Clock.now(), bench/graph_speed.py --nodes).
+# below, read without building an rclpy Time twice a step (that and the rclpy Clock message
+# of every 10th step took a quarter to two fifths of the plant's own CPU a step,
+# bench/graph_speed.py --nodes).
 steady_ns = time.monotonic_ns
 
 DEFAULT_NODES = ['encoder_quantizer', 'axis_controller', 'process_force', 'observer',
