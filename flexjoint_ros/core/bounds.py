@@ -75,7 +75,7 @@ def substeps_limit(params, model: RobotModel, dt_s: float) -> tuple:
     The fastest mode the estimator integrates: the hgo's error poles G a and the plant's
     own modes (its linearisation), the Kalman filters' the plant's. Past
     ``|h lambda| = RK4_ROUNDOFF_STEP`` a substep's error is rounding; the cap bounds
-    what ``observer.substeps`` may cost (100000 hung the observer, issue 22).
+    what ``observer.substeps`` may cost (100000 hung the observer).
     """
     fastest = float(np.abs(_plant_eigenvalues(model)).max())
     if params.method == 'hgo':
@@ -321,7 +321,7 @@ def loop_radius(scenario) -> float:
 
 def check_loop_stable(scenario) -> None:
     """
-    Raise ValueError if ``scenario``'s closed loop is unstable at its first step (issue 22).
+    Raise ValueError if ``scenario``'s closed loop is unstable at its first step.
 
     A tuning (controller damping ratios and bandwidths, correction, damping) whose
     one-step map has an eigenvalue outside the unit circle diverges from any

@@ -20,7 +20,7 @@ Reading of eqs. 37-38 that reproduces every printed gain (docs/paper_corrections
 Both loops are discrete at the control period (integrators by backward Euler);
 the test measures the bandwidths from simulated responses.
 
-A real amplifier (issue 20, off by default): its output is limited to +-V_max, so
+A real amplifier (off by default): its output is limited to +-V_max, so
 the torque to +-K_e V_max per axis; while it is limited, neither integrator takes a
 step that would push further into the limit (conditional integration: the classic
 anti-windup of a cascade, the outer loop held when the inner one saturates). And the

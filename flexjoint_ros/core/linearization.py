@@ -20,7 +20,7 @@ Two independent ways to the one-step map of small deviations, so each checks the
 A deviation state: plant x (8), the controller's integrators (position 2, velocity
 2), the correction's filtered force (2), then the observer's z (8), the previous
 measurement it interpolates from (4) and the torque of the previous step (2);
-with the real actuator of issue 20 also the torque pending in the computation delay
+with the real actuator also the torque pending in the computation delay
 (2) and the current loop's torque (2).
 """
 
@@ -252,7 +252,7 @@ def loop_parts(loop: ClosedLoop) -> tuple:
     In order: plant, integrators, correction
     filter, the estimator's (:func:`observer_parts`), the previous torque, and, with a
     speed by differences, the encoder's previous position; with a computation delay
-    the torque it holds, with a current loop the amplifier's torque (issue 20).
+    the torque it holds, with a current loop the amplifier's torque.
 
     Other modules extend the loop by adding parts here: the matrix and the checks work on
     whatever the list holds.
@@ -613,7 +613,7 @@ def model_error_modes(scenario, errors: dict, points: dict, speed_source: str = 
     model (:func:`model_error.on_assumed_model`). The loop's matrix is the production
     loop's by finite differences, so each part reads its own robot: the plant's Jacobian
     the true one, the observer's and the cascade's the model (docs/observer_control.md,
-    the robust design of issue 20).
+    the robust design).
     """
     return combination_modes(model_error.on_assumed_model(scenario, errors), points,
                              speed_source)

@@ -98,7 +98,7 @@ def on_assumed_model(scenario, errors: dict):
     The plant (and the process) keep ``scenario.plant_robot``; the controller's gains,
     the correction, the damping (``robot``) and the observer (``observer_robot``) assume
     :func:`assumed_robot` of it with ``errors``: a robot measured 10-20 % off, as in
-    issue 20's robustness table. ``scenario`` is any object with those three fields
+    the robustness table (bench/robustness.py). ``scenario`` is any object with those three fields
     (core/scenario.py's Scenario); no errors return it unchanged.
     """
     truth = scenario.plant_robot

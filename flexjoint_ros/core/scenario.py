@@ -110,7 +110,7 @@ class Scenario:
                                       minimum=1)
     duration_s: float = check.param(0.0, 'simulated time; 0: the whole path', 's',
                                     minimum=0.0)
-    # the real actuator (issue 20), each off by default: the paper's ideal one
+    # the real actuator, each off by default: the paper's ideal one
     computation_delay_steps: int = check.param(
         0, 'control periods between the measurement and the torque it gives (0 | 1)',
         minimum=0, maximum=1)

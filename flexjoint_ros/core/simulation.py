@@ -10,7 +10,7 @@ Per control step k, exactly as the graph does it (docs/interfaces.md, Time and l
    reference at t_k; the process model computes F_k from x_k;
 5. the plant integrates to x_k+1 with gamma_m,k and F_k held.
 
-Options of issue 20, each off by default: in step 4 the joint-mode damping
+The real actuator and the damping, each off by default: in step 4 the joint-mode damping
 (core/damping.py) with the observer's (or the true) link speed of step k, the
 torque limit, and a computation delay (the torque published at t_k is the one
 computed at t_k-1); in step 5 the amplifier's current loop between the published

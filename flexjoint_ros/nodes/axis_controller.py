@@ -11,7 +11,7 @@ the corrected references of core/correction.py, so that the link, not the
 motor, follows the path. With ``wait_for_estimate`` it also waits for
 observer/joint_states stamped t_k before answering.
 
-Issue 20: with ``damping.mode`` ``estimated`` (``truth``) it waits for the link
+With ``damping.mode`` ``estimated`` (``truth``) it waits for the link
 speed of step k, observer/joint_states (plant/joint_states), and damps the joint
 modes through the motor reference (core/damping.py); ``controller.voltage_limit_v``
 limits the torque (anti-windup); ``computation_delay_steps`` 1 publishes at t_k the

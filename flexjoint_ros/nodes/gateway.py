@@ -1,5 +1,5 @@
 """
-flexjoint_gateway: the graph's outputs on the cell network, read-only (issue 22).
+flexjoint_gateway: the graph's outputs on the cell network, read-only.
 
 With ``flexjoint run --discovery subnet`` the lockstep graph, its parameter services and
 control topics stay on a private loopback-only domain, as by default; this node is the

@@ -12,7 +12,7 @@ on estimated_wrench (force of the robot on the workpiece, tool0 axes). Off the
 lockstep's critical path, it reads with a deep queue and may lag; it never drops
 a sample of the graph, and takes each topic's stamps once, in order, from 0.
 
-With ``current_loop_bandwidth_rad_s`` > 0 (issue 20; set under ``/**`` so that the
+With ``current_loop_bandwidth_rad_s`` > 0 (set under ``/**`` so that the
 plant reads the same) it integrates with the torque the amplifier delivered over
 [t_k-1, t_k), the drive's measured current, through the plant's own current-loop
 model (core.plant.current_loop_step), not the command.

@@ -128,7 +128,7 @@ class PlantSimulatorNode(GraphNode):
         self.excitation = Excitation(build('excitation', ExcitationParams, declare_dataclass(
             self, 'excitation', ExcitationParams(), read_only=True)))
         self.substeps = declare_scenario_field(self, 'plant_substeps', 'plant_substeps')
-        # the amplifier's current loop between the commanded torque and the rotor (issue 20)
+        # the amplifier's current loop between the commanded torque and the rotor
         self.current_loop_rad_s = float(declare_scenario_field(
             self, 'current_loop_bandwidth_rad_s', 'current_loop_bandwidth_rad_s'))
         duration_s = declare_scenario_field(self, 'scenario.duration_s', 'duration_s')

@@ -13,7 +13,7 @@ stamp the reader expects next reaches the physics, an identical repeat of the
 last one (a resent step) is answered from cache, and anything else is dropped
 under one of a fixed set of categories (docs/interfaces.md, Bad input). The last
 stamp again with other content (``conflicting_repeat``) is a second publisher of
-a step: the reader fails the run (:func:`conflict_reason`, issue 22).
+a step: the reader fails the run (:func:`conflict_reason`).
 """
 
 from rclpy.clock import Clock, ClockType
@@ -89,7 +89,7 @@ def conflict_reason(reader: str, topic: str, stamp_ns: int, period_ns: int) -> s
 
     Two different messages with the stamp a reader takes are two writers of one
     step: one of them is not the graph's, and whichever came first may have been
-    used (issue 22). The graph never sends that (a resent step is byte for byte
+    used. The graph never sends that (a resent step is byte for byte
     the first), so the run is failed, not counted on.
     """
     return (f'{reader}: two different messages on {topic} for step {stamp_ns // period_ns} '

@@ -2,7 +2,7 @@
 The run's own writers of ``flexjoint/run_state`` and ``flexjoint/parameter_changes``.
 
 rclpy (Jazzy) gives a subscriber no publisher id: the message info of a sample
-holds its timestamps and sequence numbers only (docs/decisions.md, issue 22), so
+holds its timestamps and sequence numbers only (docs/decisions.md), so
 a reader cannot tell the graph's writer from any other on the domain by the
 sample. Each message of these two topics therefore carries, as its last YAML
 line, ``mac: <hex>``: an HMAC-SHA256 of the text before it under a per-run key.

@@ -3,7 +3,7 @@ Runtime parameter changes of a run: refused for the whole run, or each one recor
 
 One rule, :func:`refusal`, says whether a run takes retunes (``flexjoint run
 --no-retune``, ``--allow-retune``, ``--discovery``): off on anything reachable
-from the network unless allowed (issue 22). The runner gives its reason to the
+from the network unless allowed. The runner gives its reason to the
 run's processes in ``FLEXJOINT_RETUNE_REFUSED``; :func:`guard`, called on every
 node once it has declared its parameters, then refuses every
 ``set_parameters`` with that reason, ``use_sim_time`` included. Otherwise it

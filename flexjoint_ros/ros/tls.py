@@ -229,7 +229,7 @@ def refuse_split(nodes, discovery: str, certs, single_process: bool = False,
     Raise ValueError for a split graph over the network without certificates, in one line.
 
     ``--nodes`` with ``--discovery subnet`` would put the lockstep itself on open UDP,
-    where any participant on the network could read, retune and forge it (issue 22).
+    where any participant on the network could read, retune and forge it.
     ``--certs`` is for a split graph, on its own transport.
     """
     if certs is None:

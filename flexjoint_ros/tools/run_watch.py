@@ -22,7 +22,7 @@ HELD_FRACTION = 0.95
 
 class DropRates:
     """
-    The nodes' drop counters on /diagnostics, as drop rates per topic (issue 22).
+    The nodes' drop counters on /diagnostics, as drop rates per topic.
 
     A flood on one topic starves the node that reads it, and the run then fails on
     a reply timeout that names a silent topic; the flooded topic and its rate are
