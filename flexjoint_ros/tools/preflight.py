@@ -130,43 +130,53 @@ def _hint(name: str, declared) -> str:
     return f"; did you mean '{close[0]}'?" if close else ''
 
 
-def check_run_apart(arguments_of, bag_path: Path, domain_id: int, env: dict) -> None:
+def _check_run_in_child(arguments: dict, bag_path: Path, domain_id: int, env: dict,
+                        send) -> None:
+    """Run check_run under ``env`` (the child of :func:`check_run_apart`); send its refusal."""
+    from ..ros import transport
+
+    transport.apply_to_this_process(env)
+    try:
+        check_run(arguments.__getitem__, bag_path, domain_id)
+        send.send(None)
+    except RefusedRunError as error:
+        send.send(str(error))
+    except BaseException as error:  # noqa: BLE001 - said in the parent, in one line
+        send.send(f'the preflight check failed: {type(error).__name__}: {error}')
+
+
+def check_run_apart(arguments_of, bag_path: Path, domain_id: int, env: dict,
+                    timeout_s: float = 120.0) -> None:
     """
-    Run check_run in a forked child with the middleware environment ``env``.
+    Run check_run in a new interpreter with the middleware environment ``env``.
 
     For a TLS run (ros/tls.py): Fast DDS loads its profile once per process, and a
     throwaway participant on the runner's own port left the remote side holding a link
     of that port, so that the runner's real participant, on the same port after it, was
-    refused by every peer for the whole run. The child, before this process made any
-    participant, takes the loopback profile instead; its refusal comes back as one line.
+    refused by every peer for the whole run. The child takes the loopback profile
+    instead; its refusal comes back as one line. A new interpreter, not a fork: a fork
+    of a process whose middleware threads already run (a second run in one process)
+    hung in the child on a lock one of those threads held. ``timeout_s`` bounds the
+    wait on the child, which imports rclpy and builds every node (about 2 s).
     """
     import multiprocessing
-    import os
 
-    from ..ros import transport
-
-    context = multiprocessing.get_context('fork')
+    arguments = {name: list(arguments_of(name)) for name in NODE_NAMES}
+    context = multiprocessing.get_context('spawn')
     receive, send = context.Pipe(duplex=False)
-
-    def child() -> None:
-        transport.apply_to_this_process(env)
-        try:
-            check_run(arguments_of, bag_path, domain_id)
-            send.send(None)
-        except RefusedRunError as error:
-            send.send(str(error))
-        except BaseException as error:  # noqa: BLE001 - said in the parent, in one line
-            send.send(f'the preflight check failed: {type(error).__name__}: {error}')
-        finally:
-            os._exit(0)
-
-    proc = context.Process(target=child, daemon=True)
+    proc = context.Process(target=_check_run_in_child,
+                           args=(arguments, Path(bag_path), domain_id, env, send), daemon=True)
     proc.start()
     send.close()
     try:
-        refusal = receive.recv()
+        if not receive.poll(timeout_s):
+            proc.kill()
+            refusal = f'the preflight check gave no answer in {timeout_s:g} s'
+        else:
+            refusal = receive.recv()
     except EOFError:
-        refusal = f'the preflight check died (exit status {proc.join() or proc.exitcode})'
+        proc.join()
+        refusal = f'the preflight check died (exit status {proc.exitcode})'
     proc.join()
     if refusal is not None:
         raise RefusedRunError(refusal)

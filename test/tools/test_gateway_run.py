@@ -10,7 +10,6 @@ graph's subscribers.
 
 import pytest
 from run_helpers import leased_domain_id, run_node
-from test_run_refusals import run
 
 from flexjoint_ros.nodes.plant_simulator import DEFAULT_NODES
 from flexjoint_ros.ros import gateway_link as link
@@ -101,7 +100,7 @@ def test_the_run_refuses_before_it_leases_a_domain_or_starts_a_process(tmp_path,
     assert not (tmp_path / 'bag').exists()
 
 
-def test_the_command_says_so_in_one_line_exit_2(tmp_path):
+def test_the_command_says_so_in_one_line_exit_2(run, tmp_path):
     result = run('--bag', tmp_path / 'bag', '--discovery', 'subnet', '--expose', '/clock')
     assert result.returncode == 2, result.stderr[-2000:]
     assert result.stderr.strip() == (

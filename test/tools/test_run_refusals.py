@@ -14,18 +14,10 @@ from pathlib import Path
 import subprocess
 import sys
 
-from cli_helpers import cli_in_process
 import pytest
-from run_helpers import env, REPO
+from run_helpers import env, leased_domain_id, REPO
 
 CONFIG = REPO / 'config'
-
-
-@pytest.fixture
-def run(capfd):
-    """Return ``run(*args)``: ``flexjoint run`` of 0.02 s, in this process."""
-    return lambda *args: cli_in_process(capfd, 'run', '--duration', '0.02', '--no-report',
-                                        '--timeout', '60', *args)
 
 
 def scenario_with(tmp_path: Path, old: str = None, new: str = None, extra: str = '') -> Path:
@@ -84,14 +76,26 @@ def test_single_process_runs_refuse_the_same_way(tmp_path, run):
     assert_refused(result, bag, 'joint_names')
 
 
-def test_tls_runs_refuse_the_same_way(tmp_path):
-    # the dry run of a TLS part runs in a forked child on loopback UDP (preflight.py)
+def test_tls_runs_refuse_the_same_way(run, tmp_path):
+    # the dry run of a TLS part runs in a child interpreter on loopback UDP (preflight.py);
+    # with a participant alive in this process, as after a first run in it: a forked child
+    # hung on a lock of the middleware's threads
+    import rclpy
+    from rclpy.context import Context
+
     from flexjoint_ros.tools.certs import make_certs
     make_certs(tmp_path / 'certs', ['a=127.0.100.1'], days=1)
     bag = tmp_path / 'bag'
-    result = run(scenario_with(tmp_path, extra=SHARED + '    joint_names: [joint1]\n'),
-                 '--bag', bag, '--certs', tmp_path / 'certs' / 'a', '--domain-id', 17,
-                 '--nodes', 'plant_simulator,bag_recorder')
+    context = Context()
+    rclpy.init(context=context, domain_id=leased_domain_id())
+    node = rclpy.create_node('a_participant_already_up', context=context)
+    try:
+        result = run(scenario_with(tmp_path, extra=SHARED + '    joint_names: [joint1]\n'),
+                     '--bag', bag, '--certs', tmp_path / 'certs' / 'a', '--domain-id', 17,
+                     '--nodes', 'plant_simulator,bag_recorder')
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown(context=context)
     assert_refused(result, bag, 'joint_names')
 
 
