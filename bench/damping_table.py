@@ -44,21 +44,34 @@ CONFIGS = {
     'corrected, damped, delay 1 + 2 kHz': ('estimated', 'estimated', ACTUATOR),
     'corrected, damped, delay 1 + 2 kHz, 10 V': ('estimated', 'estimated',
                                                  {**ACTUATOR, 'voltage_limit_v': 10.0}),
+    # the controller's speed feedforward (core/controller.py): no lag of the reference's
+    # acceleration, the tool error that outlasted the cut in the path's deceleration
+    'paper + speed feedforward': ('none', 'none', {'speed_feedforward': True}),
+    'corrected, damped, speed feedforward': ('estimated', 'estimated',
+                                             {'speed_feedforward': True}),
+    'corrected, damped, speed feedforward, delay 1 + 2 kHz, 10 V': (
+        'estimated', 'estimated', {**ACTUATOR, 'voltage_limit_v': 10.0,
+                                   'speed_feedforward': True}),
 }
+CONTROLLER_KEYS = ('voltage_limit_v', 'speed_feedforward')
+# the weld's torque margin under the amplifier's limit
+FSW_CONFIGS = ('corrected, damped, delay 1 + 2 kHz, 10 V',
+               'corrected, damped, speed feedforward, delay 1 + 2 kHz, 10 V')
 
 
 def scenario_of(correction: str, damping: str, actuator: dict, scenario_file=None,
                 duration_s: float = None):
     """Return the paper's scenario (or ``scenario_file``) with a configuration's modes."""
-    overrides = {k: v for k, v in actuator.items() if k != 'voltage_limit_v'}
+    overrides = {k: v for k, v in actuator.items() if k not in CONTROLLER_KEYS}
     if duration_s:
         overrides['duration_s'] = duration_s
     scenario = load_scenario(scenario_file, overrides=overrides)
     limit = actuator.get('voltage_limit_v', 0.0)
     return replace(scenario, correction=replace(scenario.correction, mode=correction),
                    damping=replace(scenario.damping, mode=damping),
-                   controller=replace(scenario.controller,
-                                      voltage_limit_v=(limit, limit))).validate()
+                   controller=replace(scenario.controller, voltage_limit_v=(limit, limit),
+                                      speed_feedforward=actuator.get(
+                                          'speed_feedforward', False))).validate()
 
 
 def frozen_time_zetas(scenario, points: dict) -> dict:
@@ -158,13 +171,12 @@ def main(argv=None) -> int:
         entry, steady = tool['entry'], tool['steady_cut']
         print(f'| {name} | {entry[0]:.1e} / {entry[1]:.1e} | {steady[0]:.1e} / {steady[1]:.1e} '
               f"| {tool['after_contact_0.3s']:.1e} | {tool['after_contact']:.1e} |")
-    if not args.no_fsw:
+    for name in () if args.no_fsw else FSW_CONFIGS:
         started = time.monotonic()
-        correction, damping, actuator = CONFIGS['corrected, damped, delay 1 + 2 kHz, 10 V']
-        margin = fsw_margin(correction, damping, actuator)
+        margin = fsw_margin(*CONFIGS[name])
         print(f'  fsw margin {time.monotonic() - started:5.1f} s', file=sys.stderr)
         print()
-        print('| FSW seam, corrected, damped, delay 1 + 2 kHz, 10 V | axis 1 | axis 2 |')
+        print(f'| FSW seam, {name} | axis 1 | axis 2 |')
         print('|---|---|---|')
         for key in ('limit_nm', 'peak_nm', 'weld_peak_nm'):
             print(f'| {key} | {margin[key][0]:.3f} | {margin[key][1]:.3f} |')

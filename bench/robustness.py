@@ -70,8 +70,14 @@ TUNING = {'robust': {'correction': {'kalman_force_filter_rad_s': 10.0}},
           'robust_27': {'correction': {'kalman_force_filter_rad_s': 27.0}},
           'robust_damped': {'correction': {'kalman_force_filter_rad_s': 10.0},
                             'damping': {'link_damping_nms_per_rad': (30.0, 0.6)}}}
+# the controller's speed feedforward (core/controller.py) on top: it reads only the gear
+# ratio and the corrected reference, so a wrong model should move its rows little
+TUNING.update({'damped_ff': {'controller': {'speed_feedforward': True}},
+               'robust_27_ff': {**TUNING['robust_27'],
+                                'controller': {'speed_feedforward': True}}})
 MODES.update({'robust': ('estimated', 'none'), 'robust_damped': ('estimated', 'estimated'),
-              'robust_27': ('estimated', 'none')})
+              'robust_27': ('estimated', 'none'), 'damped_ff': ('estimated', 'estimated'),
+              'robust_27_ff': ('estimated', 'none')})
 # the identified models, kept: one identification run (27 s simulated) per group and error
 IDENTIFIED = Path('bags/robustness/identified')
 WINDOWS = ('steady_cut', 'entry')      # the table's order; correction_table measures both
@@ -113,7 +119,9 @@ def scenario_of(estimator: str, mode: str, group: str, error: float, duration_s=
                    correction=replace(base.correction, mode=MODES[mode][0],
                                       **TUNING.get(mode, {}).get('correction', {})),
                    damping=replace(base.damping, mode=MODES[mode][1],
-                                   **TUNING.get(mode, {}).get('damping', {}))).validate()
+                                   **TUNING.get(mode, {}).get('damping', {})),
+                   controller=replace(base.controller,
+                                      **TUNING.get(mode, {}).get('controller', {}))).validate()
 
 
 def run(key: tuple) -> tuple:

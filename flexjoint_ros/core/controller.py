@@ -20,6 +20,14 @@ Reading of eqs. 37-38 that reproduces every printed gain (docs/paper_corrections
 Both loops are discrete at the control period (integrators by backward Euler);
 the test measures the bandwidths from simulated responses.
 
+A speed feedforward (off by default, the paper has none): the rotor-speed reference
+gets the motor reference's own speed, omega_ref += N qd_m,ref. Without it the
+position integrator carries the rotor speed, so a reference that accelerates needs
+the error that winds it, d/dt(K_ip int e) = N qdd: e = N qdd / K_ip = qdd omega_01^2 /
+omega_1^4, 2.8e-5 rad in the path's final deceleration (1.1 rad/s^2), the tool error
+that outlasts the cut. With it the integrator holds only the I-P loop's speed offset,
+and a constant acceleration leaves no steady error (test_controller.py).
+
 A real amplifier (off by default): its output is limited to +-V_max, so
 the torque to +-K_e V_max per axis; while it is limited, neither integrator takes a
 step that would push further into the limit (conditional integration: the classic
@@ -65,6 +73,9 @@ class ControllerParams(check.ParameterGroup):
     voltage_limit_v: tuple = check.param(
         (0.0, 0.0), 'amplifier output limit +-V per axis (torque limit K_e V, with '
         'anti-windup); 0: no limit (the paper)', 'V', minimum=0.0)
+    speed_feedforward: bool = check.param(
+        False, 'add the motor reference speed N qd_m,ref to the rotor-speed reference (no '
+        'tracking error from the reference acceleration); false: the paper cascade')
 
     def validate(self) -> 'ControllerParams':
         """Raise ValueError naming the first bad field."""
@@ -72,6 +83,9 @@ class ControllerParams(check.ParameterGroup):
         w1 = check.pair('position_bandwidth_rad_s', self.position_bandwidth_rad_s, positive=True)
         check.pair('velocity_damping_ratio', self.velocity_damping_ratio, positive=True)
         check.pair('voltage_limit_v', self.voltage_limit_v, nonnegative=True)
+        if not isinstance(self.speed_feedforward, bool):
+            raise ValueError(f'speed_feedforward must be true or false, got '
+                             f'{self.speed_feedforward!r}')
         for axis in range(2):
             if w1[axis] >= w0[axis]:
                 raise ValueError(
@@ -121,14 +135,21 @@ class CascadeController:
     """
 
     def __init__(self, gains: tuple, gear_ratios: tuple, torque_constants: tuple,
-                 torque_limits: tuple = (0.0, 0.0)):
+                 torque_limits: tuple = (0.0, 0.0), speed_feedforward: bool = False):
         if len(gains) != 2:
             raise ValueError(f'gains must hold 2 axes, got {len(gains)}')
         self.gains = tuple(gains)
         self.gear_ratios = check.pair('gear_ratios', gear_ratios, positive=True)
         self.torque_constants = check.pair('torque_constants', torque_constants, positive=True)
         self.set_torque_limits(torque_limits)
+        self.set_speed_feedforward(speed_feedforward)
         self.reset()
+
+    def set_speed_feedforward(self, on: bool) -> None:
+        """Add N qd_m,ref to the rotor-speed reference (``on``) from the next step."""
+        if not isinstance(on, bool):
+            raise ValueError(f'speed_feedforward must be true or false, got {on!r}')
+        self.speed_feedforward = on
 
     def set_torque_limits(self, torque_limits: tuple) -> None:
         """Limit |gamma_m| per axis to ``torque_limits`` (N m; 0: no limit) from the next step."""
@@ -162,12 +183,26 @@ class CascadeController:
         volts = g.k_i * self.velocity_integral[axis] - g.k_p * omega_rad_s
         return self.torque_constants[axis] * volts
 
-    def step(self, q_ref: tuple, qd_ref: tuple, q_m: tuple, qd_m: tuple, dt_s: float) -> tuple:
-        """Both loops of both axes for one period: return gamma_m (N m) per axis."""
+    def step(self, q_ref: tuple, qd_ref: tuple, q_m: tuple, qd_m: tuple, dt_s: float,
+             feedforward_speed: tuple = None) -> tuple:
+        """
+        Both loops of both axes for one period: return gamma_m (N m) per axis.
+
+        ``feedforward_speed`` (rad/s per joint, default ``qd_ref``): the speed the speed
+        feedforward adds, N times, when it is on. The corrected loop gives the link
+        reference's, a known function of time: the motor reference's speed also holds the
+        rate of the filtered force estimate, a path from the observer that, N times
+        amplified, moved the loop's poles and drove the amplifier into its 10 V limit
+        (docs/decisions.md).
+        """
+        if feedforward_speed is None:
+            feedforward_speed = qd_ref
         out = [0.0, 0.0]
         for axis in range(2):
             error = q_ref[axis] - q_m[axis]
             omega_ref = self.position_loop(axis, error, qd_ref[axis] - qd_m[axis], dt_s)
+            if self.speed_feedforward:
+                omega_ref += self.gear_ratios[axis] * feedforward_speed[axis]
             omega = self.gear_ratios[axis] * qd_m[axis]
             out[axis] = self.velocity_loop(axis, omega_ref, omega, dt_s)
             limit = self.torque_limits[axis]

@@ -141,7 +141,8 @@ class ClosedLoop:
         self.controller = CascadeController(
             gains_from_bandwidths(scenario.controller, scenario.robot),
             scenario.robot.gear_ratios, scenario.robot.torque_constants_nm_per_v,
-            torque_limits(scenario.controller, scenario.robot))
+            torque_limits(scenario.controller, scenario.robot),
+            scenario.controller.speed_feedforward)
         self.delay = ComputationDelay(scenario.computation_delay_steps)
         self.process_wrench = make_process_wrench(
             scenario.process_model, scenario.milling, scenario.workpiece, scenario.fsw,
@@ -201,7 +202,8 @@ class ClosedLoop:
         if damping.needs_link_speed:
             qd_link = correction_source(damping.mode, qd_hat, (x[2], x[3]))
             q_mref = damped_reference(damping, (model.k1, model.k2), q_mref, qd_link, qd_ref)
-        gamma = self.delay.push(self.controller.step(q_mref, qd_mref, q_meas, qd_meas, dt_s))
+        gamma = self.delay.push(self.controller.step(q_mref, qd_mref, q_meas, qd_meas, dt_s,
+                                                     qd_ref))
         self.torque_state, applied = current_loop_step(
             self.scenario.current_loop_bandwidth_rad_s, self.torque_state, gamma, dt_s)
         self.x = plant_step(plant_model, x, applied, force, dt_s, self.scenario.plant_substeps)

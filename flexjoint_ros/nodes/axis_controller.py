@@ -74,7 +74,8 @@ class AxisControllerNode(GraphNode):
         self.controller = CascadeController(gains_from_bandwidths(params, self.robot),
                                             self.robot.gear_ratios,
                                             self.robot.torque_constants_nm_per_v,
-                                            torque_limits(params, self.robot))
+                                            torque_limits(params, self.robot),
+                                            params.speed_feedforward)
         # the damping and the delay are chosen at start: each changes what a step waits for
         self.damping = build('damping', DampingParams,
                              declare_dataclass(self, 'damping', DampingParams(), read_only=True))
@@ -108,8 +109,7 @@ class AxisControllerNode(GraphNode):
             except ValueError as error:
                 raise ParameterError(f"parameter group 'controller': {error}") from None
         RuntimeUpdates(self, {
-            'controller': (ControllerParams, self.apply_gains,
-                           lambda p: self.check_stable(p, self.correction.params)),
+            'controller': (ControllerParams, self.apply_gains, self.check_controller_update),
             'correction': (CorrectionParams, self.correction.set_params,
                            lambda p: (self.correction.check_runtime(p),
                                       self.check_stable(self.controller_params, p)))})
@@ -160,10 +160,19 @@ class AxisControllerNode(GraphNode):
         check_loop_stable(replace(Scenario(), controller=controller, correction=correction,
                                   **self.loop_settings))
 
+    def check_controller_update(self, params: ControllerParams) -> None:
+        """Refuse a runtime update of the controller that is start only, or unstable."""
+        if params.speed_feedforward != self.controller_params.speed_feedforward:
+            # switched in motion, the rotor-speed reference would step by N qd_ref
+            raise ValueError('speed_feedforward is start only: switched in motion it steps '
+                             'the rotor-speed reference by N qd_ref')
+        self.check_stable(params, self.correction.params)
+
     def apply_gains(self, params: ControllerParams) -> None:
         self.controller_params = params
         self.controller.set_gains(gains_from_bandwidths(params, self.robot))
         self.controller.set_torque_limits(torque_limits(params, self.robot))
+        self.controller.set_speed_feedforward(params.speed_feedforward)
 
     def on_measurement(self, msg) -> None:
         step = self.read_step_joint_state(msg, topics.ENCODER_JOINT_STATES)
@@ -234,7 +243,8 @@ class AxisControllerNode(GraphNode):
         if link is not None:
             q_mref = damped_reference(self.damping, (self.model.k1, self.model.k2), q_mref,
                                       link[2], qd_ref)
-        gamma = self.delay.push(self.controller.step(q_mref, qd_mref, q_m, qd_m, self.dt_s))
+        gamma = self.delay.push(self.controller.step(q_mref, qd_mref, q_m, qd_m, self.dt_s,
+                                                     qd_ref))
         self.last_output = self.joint_state_bytes(stamp_ns, q_ref, qd_ref, gamma)
         self.pub.publish(self.last_output)
 

@@ -170,3 +170,45 @@ def test_integrators_remove_static_error_under_a_load():
 def test_bad_controller_parameters_name_the_field(field, value):
     with pytest.raises(ValueError, match=field):
         ControllerParams(**{field: value}).validate()
+
+
+def _tracking_error_at_constant_acceleration(axis, speed_feedforward, accel_rad_s2=1.1,
+                                             duration_s=0.6):
+    """Motor position error q_ref - q_m at the end of a ramp q_ref = a t^2 / 2 (rigid rotor)."""
+    ctrl = CascadeController(gains_from_bandwidths(ControllerParams(), ROBOT),
+                             ROBOT.gear_ratios, ROBOT.torque_constants_nm_per_v,
+                             speed_feedforward=speed_feedforward)
+    n = ROBOT.gear_ratios[axis]
+    theta = omega = error = 0.0
+    for k in range(int(round(duration_s / DT_S))):
+        t_s = k * DT_S
+        q_ref, qd_ref = 0.5 * accel_rad_s2 * t_s ** 2, accel_rad_s2 * t_s
+        q_ref_pair, qd_ref_pair = [0.0, 0.0], [0.0, 0.0]
+        q_ref_pair[axis], qd_ref_pair[axis] = q_ref, qd_ref
+        q_m = [0.0, 0.0]
+        qd_m = [0.0, 0.0]
+        q_m[axis], qd_m[axis] = theta / n, omega / n
+        error = q_ref - q_m[axis]
+        gamma = ctrl.step(q_ref_pair, qd_ref_pair, q_m, qd_m, DT_S)[axis]
+        theta, omega = _rigid_motor_step(theta, omega, gamma, axis, DT_S)
+    return error
+
+
+@pytest.mark.parametrize('axis', [0, 1])
+def test_an_accelerating_reference_costs_n_qdd_over_k_ip_without_the_speed_feedforward(axis):
+    """
+    The paper's cascade lags a constant acceleration a by e = N a / K_ip; the feedforward not.
+
+    Type 2 through the position integrator, which must wind at N a; the speed feedforward
+    N qd_ref leaves the integrator only a constant to hold: no steady error.
+    """
+    gains = gains_from_bandwidths(ControllerParams(), ROBOT)[axis]
+    analytic = ROBOT.gear_ratios[axis] * 1.1 / gains.k_ip          # 2.75e-5 rad
+    assert _tracking_error_at_constant_acceleration(axis, False) == pytest.approx(
+        analytic, rel=0.01)
+    assert abs(_tracking_error_at_constant_acceleration(axis, True)) < 0.01 * analytic
+
+
+def test_the_speed_feedforward_is_a_boolean():
+    with pytest.raises(ValueError, match='speed_feedforward'):
+        ControllerParams(speed_feedforward=1).validate()

@@ -196,6 +196,31 @@ def test_the_real_actuator_keeps_the_damped_loop_stable_at_the_entry(entry_loops
     assert least_damped_zeta(matrix, loop.dt_s) > 0.1
 
 
+def test_the_speed_feedforward_moves_no_pole_behind_the_real_actuator():
+    """
+    The speed feedforward adds a known function of time: the loop's poles stay.
+
+    It adds the link reference's speed, so the one-step map keeps its eigenvalues (to
+    the small shift of the operating point). Fed the motor reference's speed instead,
+    which holds the rate of the filtered force estimate, the radius moved from 0.99425
+    to 0.99368 here, and with the 10 V limit the amplifier saturated (docs/decisions.md).
+    """
+    actuator = {'computation_delay_steps': 1,
+                'current_loop_bandwidth_rad_s': 2.0 * math.pi * 2000.0}
+    modes = []
+    for feedforward in (False, True):
+        scenario = configured(EXACT, 'estimated', 'estimated', **actuator, controller=replace(
+            EXACT.controller, speed_feedforward=feedforward))
+        loop = ClosedLoop(scenario)
+        while loop.k < ENTRY_STEP:
+            loop.step()
+        modes.append(lin.loop_modes(copy.deepcopy(loop)))
+    without, with_feedforward = modes
+    assert with_feedforward['radius'] < 1.0
+    assert with_feedforward['radius'] == pytest.approx(without['radius'], abs=1e-5)
+    assert with_feedforward['zeta'] == pytest.approx(without['zeta'], abs=2e-3)
+
+
 def test_bad_damping_values_are_refused_by_name():
     with pytest.raises(ValueError, match='mode'):
         DampingParams(mode='observer').validate()

@@ -78,6 +78,10 @@ def test_a_bad_correction_at_runtime_is_refused_and_a_good_one_taken(
     result = node.set_parameters([Parameter('correction.mode', value='estimated')])[0]
     assert result.successful, result.reason
     assert node.correction.params.mode == 'estimated'
+    # the speed feedforward, switched in motion, would step the rotor-speed reference
+    result = node.set_parameters([Parameter('controller.speed_feedforward', value=True)])[0]
+    assert not result.successful and 'start only' in result.reason
+    assert node.controller.speed_feedforward is False
 
 
 @pytest.mark.parametrize('override, words', [
@@ -92,18 +96,19 @@ def test_a_bad_correction_stops_the_controller_naming_it(override, words):
     assert_fatal_line(result, *words)
 
 
-def actuator_scenario(tmp_path, damping: str) -> Path:
+def actuator_scenario(tmp_path, damping: str, speed_feedforward: bool = False) -> Path:
     """
-    Write the paper's scenario with the damping ``damping`` and the real actuator (issue 20).
+    Write the paper's scenario with the damping ``damping`` and the real actuator.
 
     Delay 1, a 10 V amplifier and a 2 kHz current loop (under ``/**``: the plant and
-    the observer both read it).
+    the observer both read it), and the controller's speed feedforward if asked.
     """
     doc = yaml.safe_load((config_dir() / 'scenario_paper.yaml').read_text(encoding='utf-8'))
     doc['/**']['ros__parameters']['current_loop_bandwidth_rad_s'] = 2.0 * math.pi * 2000.0
     doc['/**/axis_controller'] = {'ros__parameters': {
         'damping': {'mode': damping}, 'computation_delay_steps': 1,
-        'controller': {'voltage_limit_v': [10.0, 10.0]}}}
+        'controller': {'voltage_limit_v': [10.0, 10.0],
+                       'speed_feedforward': speed_feedforward}}}
     path = tmp_path / 'scenario_actuator.yaml'
     path.write_text(yaml.safe_dump(doc), encoding='utf-8')
     return path
@@ -123,14 +128,15 @@ def test_the_hgo_estimate_on_the_encoder_alone_stops_the_controller_saying_why()
     # issue 19: the Kalman filter's estimate through its own bandwidth (eq. C2, 35 rad/s),
     # which the runner tells the controller; its entry lags the force (docs/results.md)
     ('estimated', ('-p', 'method:=kalman'), None, 3e-4),
-    # issue 20: the damping and the real actuator (delay, limit, current loop)
+    # the damping and the real actuator (delay, limit, current loop); the truth-damped
+    # case with the controller's speed feedforward too
     ('estimated', (), 'estimated', 1e-4), ('truth', (), 'truth', 1e-4)],
-    ids=['estimated', 'truth', 'kalman', 'damped-estimated', 'damped-truth'])
+    ids=['estimated', 'truth', 'kalman', 'damped-estimated', 'damped-truth-feedforward'])
 def test_the_corrected_graph_records_the_core_loop_bit_for_bit(tmp_path, mode, extra, damping,
                                                               entry_bound_m):
     """With the correction on, the observer (or the force model) is on the critical path."""
     if damping:
-        extra = (str(actuator_scenario(tmp_path, damping)),) + extra
+        extra = (str(actuator_scenario(tmp_path, damping, damping == 'truth')),) + extra
     bag, result = record(tmp_path / 'bag', 0.62, '--correction', mode, *extra)
     history = history_of(bag)
     scenario = scenario_of(bag)
@@ -139,6 +145,7 @@ def test_the_corrected_graph_records_the_core_loop_bit_for_bit(tmp_path, mode, e
         assert scenario.damping.mode == damping and scenario.computation_delay_steps == 1
         assert scenario.current_loop_bandwidth_rad_s > 0.0
         assert scenario.controller.voltage_limit_v == (10.0, 10.0)
+        assert scenario.controller.speed_feedforward == (damping == 'truth')
     if '-p' in extra:
         assert scenario.observer.method == 'kalman'
         assert run_info(bag)['node_parameters']['axis_controller'][
