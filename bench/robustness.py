@@ -15,7 +15,8 @@ bit, test_estimator_graph.py) for two estimators on their sensors:
 
 each with no correction, with ``--correction estimated`` and, ``damped``, with the
 correction and the joint-mode damping from the same estimates (``damping.mode
-estimated``, core/damping.py) on the same wrong model. Metrics: the tool error
+estimated``, core/damping.py) on the same wrong model (``*_ff``: with the controller's
+speed feedforward too). Metrics: the tool error
 along / across the path, max over the entry and over the steady cut.
 
 Prints the progress on stderr, two markdown tables (steady cut, entry: the worse of
