@@ -190,10 +190,17 @@ def test_a_same_stamp_race_fails_the_run(outsider, tmp_path):
         wrench.publish(forged)
         answered.append(stamp_to_ns(msg.header.stamp))
 
-    node.create_subscription(JointState, topics.PLANT_JOINT_STATES, answer, qos.DEEP)
+    steps = node.create_subscription(JointState, topics.PLANT_JOINT_STATES, answer, qos.DEEP)
     bag = tmp_path / 'raced'
-    proc = start_run(bag, domain)
+    # step 0 waits for one subscriber of the estimate, which the outsider makes only once
+    # it has matched the plant's writer and a reader of its forgeries: under load the run
+    # was over before discovery (the outsider saw no step)
+    proc = start_run(bag, domain, '--wait-subscribers', '1')
     try:
+        assert spin_until(executor, lambda: steps.get_publisher_count() >= 1
+                          and wrench.get_subscription_count() >= 1, proc), 'no match'
+        node.create_subscription(WrenchStamped, topics.ESTIMATED_WRENCH, lambda _: None,
+                                 qos.DEEP)
         status, stderr = finish(executor, proc)
     finally:
         if proc.poll() is None:
