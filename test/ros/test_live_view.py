@@ -91,11 +91,12 @@ def test_a_foxglove_client_receives_the_markers_as_published():
                     received = data
             sub_id, log_time = struct.unpack_from('<IQ', received, 1)
             assert sub_id == 7 and log_time == 40_000_000
-            # what was published, as rclpy reads it back: the CDR padding between fields
-            # is whatever the sender's buffer held (a 0x7f was seen), so the values are
-            # compared through one serializer, not the wire bytes themselves
+            # what was published, as rclpy reads it back, compared field by field: the
+            # CDR padding between fields is whatever the serializer's buffer held (0x7f
+            # and 0x8f seen), in the wire bytes and in any re-serialization alike; the
+            # colours are float32 on the wire, so the reference goes through it too
             decoded = deserialize_message(received[13:], MarkerArray)
-            assert serialize_message(decoded) == serialize_message(sent)
+            assert decoded == deserialize_message(serialize_message(sent), MarkerArray)
             assert [m.ns for m in decoded.markers] == [m.ns for m in sent.markers]
         view.close()
     finally:
