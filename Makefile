@@ -70,9 +70,10 @@ $(FOXGLOVE_STAMP): $(FOXGLOVE_DECODE)/package.json $(FOXGLOVE_DECODE)/package-lo
 
 foxglove-decode: $(FOXGLOVE_STAMP)
 
+# every run reports its 15 slowest tests (the suite's time goal is watched where it is spent)
 test: $(PKG_STAMP) $(FOXGLOVE_STAMP)
 	$(VENV)/bin/ruff check .
-	$(VPY) -m pytest
+	$(VPY) -m pytest --durations=15
 
 # The tests that hold a wall-clock margin (marked soak, left out of every other run):
 # run them on a quiet machine (docs/decisions.md, "Flaky").
