@@ -269,10 +269,13 @@ def test_injected_traffic_changes_no_recorded_sample(clean_bag, reference, tmp_p
     assert sum(node.count(t) for t in TOPICS) >= len(KINDS), 'too few injections happened'
     if plan == malformed_flood():
         assert not node.pending, 'the flood must be sent whole\n' + describe(outcome, bag)
-    # the precondition of exact counts: every injection was in every reader's queue in time
-    assert node.acked_at_step is not None, (
-        'the injections were not acknowledged by every reader before the run finished\n'
-        + describe(outcome, bag))
+    # Exact counts need every injection in every reader's queue in time. The injector
+    # watches the acknowledgements, but under load its last check can fall after the run's
+    # end with every count exact (a fresh-clone CI beside two hogs): the counts are the
+    # test, the acknowledgement only what explains a count that is short.
+    unacked = '' if node.acked_at_step is not None else (
+        '(the injections were not seen acknowledged by every reader before the run finished:'
+        ' a lost one may not have been repaired)\n')
     problems = bag_problems(clean_bag, bag)
     assert not problems, '\n'.join(problems) + '\n' + describe(outcome, bag)
     summary = run_summary(bag)
@@ -281,13 +284,13 @@ def test_injected_traffic_changes_no_recorded_sample(clean_bag, reference, tmp_p
     for topic in TOPICS:
         assert dropped.get(topic, 0) == node.count(topic), (
             f'{topic}: the run summary counts {dropped.get(topic, 0)} drops, '
-            f'{node.count(topic)} were injected\n' + describe(outcome, bag))
+            f'{node.count(topic)} were injected\n' + unacked + describe(outcome, bag))
     # and by category: content first (malformed, negative stamps too), then the stamp
     categories = {_key(t): c for t, c in (summary.get('dropped') or {}).items()}
     for topic in TOPICS:
         assert categories.get(topic, {}) == node.expected_drops().get(topic, {}), (
             f'{topic}: the run summary counts {categories.get(topic, {})}, expected '
-            f'{node.expected_drops().get(topic, {})}\n' + describe(outcome, bag))
+            f'{node.expected_drops().get(topic, {})}\n' + unacked + describe(outcome, bag))
     for name, values in node.diagnostics.items():
         for topic, n in diagnostic_drops(values).items():
             assert n <= node.count(topic), (
