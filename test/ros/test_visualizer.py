@@ -78,7 +78,7 @@ def test_every_marker_frame_draws_the_recorded_truth_and_estimate_of_its_stamp(
         trace = [(p.x, p.y) for p in by_ns['trace'].points]
         assert trace[-1] == pytest.approx(tool, abs=1e-12)
     assert cut, 'no frame of the 0.62 s run shows a cutting force over 10 N'
-    assert [t for t, _ in poses] == stamps
+    _frames_recorded([t for t, _ in poses], stamps)
     for (stamp, pose), (_, array) in zip(poses, markers):
         arm = {m.ns: m for m in array.markers}['arm'].points[-1]
         assert (pose.pose.position.x, pose.pose.position.y) == (arm.x, arm.y)
@@ -122,18 +122,30 @@ def test_the_plot_topics_hold_the_tool_error_and_the_estimate_minus_the_truth(
     i = [_by_stamp(truth)[t] for t in stamps]
     j = [_by_stamp(estimate)[t] for t in stamps]
     errors = reader.read_joint_states(recorded_bag, '/' + topics.VISUALIZATION_Q_ERROR)
-    assert list(errors['stamp_ns']) == stamps
+    n = _frames_recorded([int(t) for t in errors['stamp_ns']], stamps)
     for field in ('position', 'velocity', 'effort'):
-        np.testing.assert_allclose(errors[field], estimate[field][j] - truth[field][i],
+        np.testing.assert_allclose(errors[field], (estimate[field][j] - truth[field][i])[:n],
                                    rtol=0, atol=1e-12)
     tool_error = _decoded(recorded_bag, '/' + topics.VISUALIZATION_TOOL_ERROR)
-    assert [t for t, _ in tool_error] == stamps
+    n = _frames_recorded([t for t, _ in tool_error], stamps)
     from flexjoint_ros.core.metrics import tool_errors
-    along, across = tool_errors(model, truth['position'][i], scenario.path,
-                                np.array(stamps) * 1e-9)
+    along, across = tool_errors(model, truth['position'][i][:n], scenario.path,
+                                np.array(stamps[:n]) * 1e-9)
     np.testing.assert_allclose([m.vector.x for _, m in tool_error], along, rtol=0, atol=1e-12)
     np.testing.assert_allclose([m.vector.y for _, m in tool_error], across, rtol=0,
                                atol=1e-12)
+
+
+def _frames_recorded(recorded: list, stamps: list) -> int:
+    """
+    Return how many of the marker frames ``stamps`` a plot topic holds: all, or all but the last.
+
+    The visualizer is off the lockstep and the recorder closes after the last step without
+    waiting for it: beside two CPU hogs the run's last frame reached the bag on the
+    markers, not on q_error. Any other gap fails.
+    """
+    assert recorded in (stamps, stamps[:-1]), (recorded[:3], len(recorded), len(stamps))
+    return len(recorded)
 
 
 def _layout_topics(layout: dict) -> set:

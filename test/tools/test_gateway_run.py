@@ -110,10 +110,10 @@ def test_the_command_says_so_in_one_line_exit_2(run, tmp_path):
 
 
 @pytest.mark.parametrize('args, words', [
-    (['-p', 'expose:=[/plant/joint_states]', '-p', 'network_domain_id:=5'],
+    (['-p', 'expose:=[/plant/joint_states]', '-p', 'network_domain_id:={other}'],
      ("parameter 'expose'", '/plant/joint_states: not an output')),
     ([], ("parameter 'network_domain_id'", 'got -1')),
-    (['-p', 'network_domain_id:=5', '-p', 'network_subscribers:=-1'],
+    (['-p', 'network_domain_id:={other}', '-p', 'network_subscribers:=-1'],
      ("parameter 'network_subscribers'", 'got -1')),
 ])
 def test_the_node_refuses_at_start(args, words):
@@ -122,8 +122,11 @@ def test_the_node_refuses_at_start(args, words):
 
     from flexjoint_ros.nodes.gateway import GatewayNode
     from flexjoint_ros.ros.parameters import ParameterError
+    domain = leased_domain_id()
+    # a network domain that is not the node's own, whichever domain the lease gave
+    args = [a.format(other=_other_domain(domain)) for a in args]
     context = Context()
-    rclpy.init(context=context, args=[], domain_id=leased_domain_id())
+    rclpy.init(context=context, args=[], domain_id=domain)
     try:
         with pytest.raises(ParameterError) as refused:
             GatewayNode(context=context, use_global_arguments=False,
@@ -134,9 +137,14 @@ def test_the_node_refuses_at_start(args, words):
         assert word in str(refused.value), refused.value
 
 
+def _other_domain(domain: int) -> int:
+    return domain + 1 if domain < 232 else domain - 1
+
+
 def test_the_executable_refuses_in_one_fatal_line_exit_2():
+    domain = leased_domain_id()
     result = run_node('gateway', ['--ros-args', '-p', 'expose:=[/plant/joint_states]', '-p',
-                                  'network_domain_id:=5'], leased_domain_id())
+                                  f'network_domain_id:={_other_domain(domain)}'], domain)
     lines = result.stderr.strip().splitlines()
     assert result.returncode == 2 and len(lines) == 1 and 'FATAL' in lines[0], result.stderr
     assert "parameter 'expose': /plant/joint_states: not an output" in lines[0], lines[0]
