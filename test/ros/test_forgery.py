@@ -15,7 +15,8 @@ The outsider is plain rclpy on the run's domain, in this test process, beside a 
   and its drop rate. On the code before, the forged finished ended the run at step 500
   as a success, the forged retune was recorded, and nothing named the flood.
 - the same-stamp race: it answers each ``/plant/joint_states`` at once with a
-  well-formed ``/process_force/wrench`` of the same stamp. The run fails: exit 1, a
+  well-formed ``/process_force/wrench`` of the same stamp and one of the next (the run
+  paced, so that the forgery is there when the readers expect that step). The run fails: exit 1, a
   failure line naming the topic and the step, ``complete: false``. Before, about one
   step in five used the forged force and the run exited 0, complete.
 """
@@ -182,20 +183,27 @@ def test_a_same_stamp_race_fails_the_run(outsider, tmp_path):
     answered = []
 
     def answer(msg) -> None:
-        # a well-formed force of the step the plant waits on, at once
-        forged = WrenchStamped()
-        forged.header.stamp = msg.header.stamp
-        forged.header.frame_id = topics.TOOL_FRAME
-        forged.wrench.force.x = 500.0
-        wrench.publish(forged)
-        answered.append(stamp_to_ns(msg.header.stamp))
+        # a well-formed force of the step the plant waits on, at once, and one of the step
+        # after, ahead: beside two CPU hogs the answer of the same step came in after the
+        # readers had moved on every time (447 of 447 `past`, the run clean, exit 0); the
+        # paced run (below) then waits for the step after with the forgery already there
+        stamp_ns = stamp_to_ns(msg.header.stamp)
+        for step_ns in (stamp_ns, stamp_ns + DT_NS):
+            forged = WrenchStamped()
+            forged.header.stamp.sec, forged.header.stamp.nanosec = divmod(step_ns, 10**9)
+            forged.header.frame_id = topics.TOOL_FRAME
+            forged.wrench.force.x = 500.0
+            wrench.publish(forged)
+        answered.append(stamp_ns)
 
     steps = node.create_subscription(JointState, topics.PLANT_JOINT_STATES, answer, qos.DEEP)
     bag = tmp_path / 'raced'
     # step 0 waits for one subscriber of the estimate, which the outsider makes only once
     # it has matched the plant's writer and a reader of its forgeries: under load the run
     # was over before discovery (the outsider saw no step)
-    proc = start_run(bag, domain, '--wait-subscribers', '1')
+    # paced (0.1 s of sim time in 5 s or more): a step waits for the wall clock with its
+    # readers already expecting the next force, the window the ahead answer lands in
+    proc = start_run(bag, domain, '--wait-subscribers', '1', '--rate', '0.02')
     try:
         assert spin_until(executor, lambda: steps.get_publisher_count() >= 1
                           and wrench.get_subscription_count() >= 1, proc), 'no match'
