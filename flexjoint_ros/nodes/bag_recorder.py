@@ -61,6 +61,7 @@ from ..ros.lockstep import (
     conflict_reason,
     CONFLICTING_REPEAT,
     FOREIGN,
+    full_node_name,
     MALFORMED,
     NEXT,
     OFF_PERIOD,
@@ -203,6 +204,10 @@ class BagRecorderNode(Node):
         custom_yaml = self._declare(
             'custom_data_yaml', '',
             "YAML mapping of str to str, written as the bag's custom metadata")
+        writer_entries = self._declare(
+            'writers', [f'{name}={node}' for name, node in topics.WRITERS.items()],
+            "'topic=node' of the recorded per-step topics and /clock: the graph's writer "
+            'each reader must have matched before ready; a topic not named takes any')
         # the node-only parameters: descriptor and check from core.node_settings
         self.drain_timeout_s = declare_setting(self, 'drain_timeout_s')
         chunk_size_bytes = declare_setting(self, 'chunk_size_bytes')
@@ -233,6 +238,7 @@ class BagRecorderNode(Node):
         latched = {self._info_topic: LATCHED_DEEP, self._state_topic: LATCHED_DEEP,
                    self._changes_topic: qos.PARAMETER_CHANGES}
         self._topics = self._parse_topics(entries)
+        self._writers = self._parse_writers(writer_entries)
         try:
             custom = parse_custom_data(custom_yaml)
         except ValueError as error:
@@ -267,9 +273,11 @@ class BagRecorderNode(Node):
             # a forged step seen here ends the run (conflicting_repeat): said on run_state
             self._state_pub = self.create_publisher(String, self._state_topic, qos.LATCHED)
             # ready (flexjoint/ready) once every recorded topic has a publisher
+            # and, by name, the graph's own writer of each: a foreign publisher on a
+            # per-step topic must not make the recorder ready before it (ros/lockstep.py)
             self.readiness = Readiness(self, {}, {
                 name: sub for name, sub in subscriptions.items()
-                if self._topics[name].kind in ('step', 'clock')})
+                if self._topics[name].kind in ('step', 'clock')}, writers=self._writers)
             self.create_timer(SPIN_TIMEOUT_S, self.tick,
                               clock=Clock(clock_type=ClockType.STEADY_TIME))
         except BaseException:
@@ -319,6 +327,31 @@ class BagRecorderNode(Node):
                 topic.gate = StepGate(self.dt_ns * self._clock_every)
             topic.decode = self._codecs.get(msgtype)
             result[name] = topic
+        return result
+
+    def _parse_writers(self, entries) -> dict:
+        """['topic=node', ...] to {absolute topic: node's full name}, recorded topics only."""
+        result = {}
+        for entry in entries:
+            name, sep, node = str(entry).partition('=')
+            try:
+                if not sep or not name or not node:
+                    raise ValueError('is not topic=node')
+                name = self.resolve_topic_name(name)
+                # a full name, or a name in this recorder's namespace (the graph's)
+                node_ns, _, node_name = (node.rpartition('/') if node.startswith('/')
+                                         else (self.get_namespace(), '', node))
+                node_ns = topics.namespace(node_ns)
+                if '/' in node_name or topics.namespace(node_name) == topics.ROOT:
+                    raise ValueError(f'{node!r} is not a node name')
+            except (ValueError, RuntimeError) as error:
+                raise ParameterError(f"parameter 'writers': {entry!r}: {error}") from None
+            if name not in self._topics:
+                continue    # a writer of a topic this recorder does not record
+            if self._topics[name].kind not in ('step', 'clock'):
+                raise ParameterError(f"parameter 'writers': {entry!r}: {name} is not a "
+                                     'per-step topic or /clock')
+            result[name] = full_node_name(node_ns, node_name)
         return result
 
     def _kind(self, name: str, msgtype: str) -> str:

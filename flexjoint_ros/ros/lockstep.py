@@ -8,6 +8,12 @@ plant starts step 0 only when every node it waits for is ready and its own
 publishers are matched: discovery, not a sleep. Until then a steady-clock
 timeout names what is missing.
 
+A subscription told its graph writer (``writers``, the recorder's) is ready only once
+that writer is known and every reliable publisher known on the topic is matched: any
+publisher would do for "matched a publisher", a foreign one too, and a reader that
+matches the graph's writer only after the run started loses the first steps for good
+(a volatile reader takes nothing sent before it matched).
+
 Per-step messages pass a :class:`StepGate` per reader and topic: only the
 stamp the reader expects next reaches the physics, an identical repeat of the
 last one (a resent step) is answered from cache, and anything else is dropped
@@ -17,6 +23,7 @@ a step: the reader fails the run (:func:`conflict_reason`).
 """
 
 from rclpy.clock import Clock, ClockType
+from rclpy.qos import ReliabilityPolicy
 from std_msgs.msg import String
 
 from . import qos, topics
@@ -96,6 +103,11 @@ def conflict_reason(reader: str, topic: str, stamp_ns: int, period_ns: int) -> s
             f'(stamp {stamp_ns} ns): a second publisher on a lockstep topic (conflicting_repeat)')
 
 
+def full_node_name(namespace: str, name: str) -> str:
+    """Return a node's full name from its namespace and name ('/' and 'plant' give '/plant')."""
+    return namespace.rstrip('/') + '/' + name
+
+
 def parse_expected(entries) -> dict:
     """['topic=count', ...] to {topic: count}; ValueError names a malformed entry."""
     out = {}
@@ -118,11 +130,18 @@ class Readiness:
     CHECK_PERIOD_S = 0.02
     SAY_AFTER_S = 3.0
 
-    def __init__(self, node, publishers: dict, subscriptions: dict, on_ready=None):
-        """Watch ``publishers`` {topic: (pub, expected count)} and subscriptions {topic: sub}."""
+    def __init__(self, node, publishers: dict, subscriptions: dict, on_ready=None,
+                 writers: dict = None):
+        """
+        Watch ``publishers`` {topic: (pub, expected count)} and subscriptions {topic: sub}.
+
+        ``writers`` {topic: node's full name}: the graph's writer each of those
+        subscriptions must have matched (see the module's docstring).
+        """
         self.node = node
         self.publishers = publishers
         self.subscriptions = subscriptions
+        self.writers = dict(writers or {})
         self.on_ready = on_ready
         self.ready = False
         self.flag = node.create_publisher(String, topics.READY, qos.READY)
@@ -139,8 +158,21 @@ class Readiness:
             if have < expected:
                 out.append(f'{topic}: {have} of {expected} subscribers')
         for topic, sub in self.subscriptions.items():
-            if sub.get_publisher_count() < 1:
-                out.append(f'{topic}: no publisher')
+            have = sub.get_publisher_count()
+            writer = self.writers.get(topic)
+            if writer is None:
+                if have < 1:
+                    out.append(f'{topic}: no publisher')
+                continue
+            known = self.node.get_publishers_info_by_topic(topic)
+            if writer not in {full_node_name(i.node_namespace, i.node_name) for i in known}:
+                out.append(f'{topic}: no publisher from {writer}')
+                continue
+            # a best-effort writer never matches these reliable readers: it is not waited for
+            reliable = sum(i.qos_profile.reliability == ReliabilityPolicy.RELIABLE
+                           for i in known)
+            if have < reliable:
+                out.append(f'{topic}: {have} of {reliable} known publishers matched')
         return out
 
     def check(self) -> None:

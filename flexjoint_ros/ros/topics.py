@@ -63,6 +63,21 @@ VISUALIZATION_RECORDED = ((VISUALIZATION_MARKERS, 'visualization_msgs/msg/Marker
 PER_STEP = (PLANT_JOINT_STATES, PLANT_MOTOR_STATES, ENCODER_JOINT_STATES, MOTOR_TORQUE,
             PROCESS_WRENCH, OBSERVER_JOINT_STATES, ESTIMATED_WRENCH)
 
+# The graph's writer of each recorded per-step topic and of /clock: node names, in the
+# graph's namespace. The recorder is ready only once it has matched these
+# (ros/lockstep.py, Readiness).
+WRITERS = {
+    CLOCK: 'plant_simulator',
+    PLANT_JOINT_STATES: 'plant_simulator',
+    PLANT_MOTOR_STATES: 'plant_simulator',
+    ENCODER_JOINT_STATES: 'encoder_quantizer',
+    MOTOR_TORQUE: 'axis_controller',
+    PROCESS_WRENCH: 'process_force',
+    PROCESS_AXIAL_WRENCH: 'process_force',
+    OBSERVER_JOINT_STATES: 'observer',
+    ESTIMATED_WRENCH: 'observer',
+}
+
 ROOT = '/'
 _TOKEN = re.compile(r'[A-Za-z_][A-Za-z0-9_]*$')
 

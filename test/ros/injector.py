@@ -232,12 +232,11 @@ class Injector:
     ``/plant/motor_states`` bytes seen by this node.
 
     Start-up matching. The graph starts once every graph writer has matched the
-    subscribers it expects, by count, and every reader has a publisher. This node must
-    not stand in for a graph endpoint there, so before the run is running it has only
-    its per-step publishers (each of those topics has a graph writer that waits for its
-    own subscribers) and subscriptions to ``/clock`` (the plant counts no /clock
-    subscriber), run_state and /diagnostics. The ``/clock`` publisher (the recorder's
-    only guard for the plant's /clock is a publisher on it) and the
+    subscribers it expects, by count, and every reader has a publisher; the recorder's
+    readers wait for the graph's own writer by name (ros/lockstep.py, Readiness). This
+    node must not stand in for a graph endpoint there, so before the run is running it
+    has only its per-step publishers and subscriptions to ``/clock`` (the plant counts
+    no /clock subscriber), run_state and /diagnostics. The ``/clock`` publisher and the
     ``/plant/motor_states`` subscription (the plant counts its subscribers) come once
     the run is running; until the latter has matched, the step is known from /clock.
     """

@@ -511,6 +511,12 @@ def test_sigkill_leaves_chunks_that_recover_salvages(graph, tmp_path):
     (['-p', 'bag_path:={bag}', '-p', "topics:=['/a']"], "parameter 'topics'"),
     (['-p', 'bag_path:={bag}', '-p', "topics:=['/a:no_msgs/msg/Nothing']"], 'no_msgs'),
     (['-p', 'bag_path:={tmp}', '-p', "topics:=['/a:std_msgs/msg/String']"], 'exists already'),
+    (['-p', 'bag_path:={bag}', '-p', f'topics:={TOPICS}', '-p',
+      "writers:=['/plant/joint_states']"], "parameter 'writers': '/plant/joint_states'"),
+    (['-p', 'bag_path:={bag}', '-p', f'topics:={TOPICS}', '-p',
+      "writers:=['/plant/joint_states=a/b']"], "'a/b' is not a node name"),
+    (['-p', 'bag_path:={bag}', '-p', f'topics:={TOPICS}', '-p',
+      "writers:=['/flexjoint/run_info=plant']"], 'is not a per-step topic or /clock'),
 ])
 def test_bad_parameters_exit_2_naming_them(tmp_path, args, words):
     args = [a.format(bag=tmp_path / 'bag', tmp=tmp_path) for a in args]

@@ -15,6 +15,8 @@ from geometry_msgs.msg import WrenchStamped
 from hypothesis import given, settings, strategies as st
 import numpy as np
 import pytest
+import rclpy
+from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rclpy.serialization import serialize_message
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
@@ -247,3 +249,48 @@ def test_a_non_finite_torque_marks_a_wrench_as_not_the_graphs():
     message.wrench.torque.z = math.inf
     with pytest.raises(MessageError, match='torque'):
         codec.decode(serialize_message(message))
+
+
+def test_a_foreign_publisher_does_not_make_a_reader_ready_before_the_graph_writer(
+        context, executor):
+    """
+    A reader told its graph writer waits for that writer, whatever else publishes there.
+
+    A reliable volatile reader that matches a writer only after the writer has sent
+    takes nothing of what was sent: under load the recorder once matched the process
+    force's writer 0.2 s after step 0, counted the injector's publisher as "a
+    publisher", was ready, and lost steps 0 to 2 of /process_force/wrench for good
+    (the bag short by every sample, exit 1). The rule without ``writers`` is shown
+    ready on the foreign publisher alone, the one with it not, until the named writer
+    is matched; a best-effort publisher (it never matches a reliable reader) is not
+    waited for.
+    """
+    topic = '/' + topics.PLANT_JOINT_STATES
+    reader = rclpy.create_node('readiness_reader', context=context)
+    foreign = rclpy.create_node('flexjoint_injector', context=context)
+    for node in (reader, foreign):
+        executor.add_node(node)
+    sub = reader.create_subscription(JointState, topic, lambda _: None, qos.DEEP, raw=True)
+    at_ready = []
+    named = lockstep.Readiness(reader, {}, {topic: sub}, writers={topic: '/plant_simulator'},
+                               on_ready=lambda: at_ready.append(sub.get_publisher_count()))
+    anyone = lockstep.Readiness(reader, {}, {topic: sub})
+    foreign.create_publisher(JointState, topic, qos.DEEP)
+    best_effort = QoSProfile(depth=10, reliability=ReliabilityPolicy.BEST_EFFORT)
+    foreign.create_publisher(JointState, topic, best_effort)
+    assert spin_until(executor, lambda: sub.get_publisher_count() >= 1
+                      and len(reader.get_publishers_info_by_topic(topic)) == 2, 30.0)
+    named.check()
+    anyone.check()
+    assert anyone.ready                  # the old rule: any publisher will do
+    assert not named.ready
+    assert named.missing() == [f'{topic}: no publisher from /plant_simulator']
+
+    writer = rclpy.create_node('plant_simulator', context=context)
+    executor.add_node(writer)
+    writer.create_publisher(JointState, topic, qos.DEEP)
+    assert spin_until(executor, lambda: named.ready, 30.0), named.missing()
+    assert at_ready == [2]               # the foreign reliable one and the graph's: matched
+    for node in (reader, foreign, writer):
+        executor.remove_node(node)
+        node.destroy_node()
