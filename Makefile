@@ -70,10 +70,14 @@ $(FOXGLOVE_STAMP): $(FOXGLOVE_DECODE)/package.json $(FOXGLOVE_DECODE)/package-lo
 
 foxglove-decode: $(FOXGLOVE_STAMP)
 
-# every run reports its 15 slowest tests (the suite's time goal is watched where it is spent)
+# Two pytest workers, a module each at a time (its module fixtures run once): a graph run
+# keeps about one of the two cores busy, its lockstep being a chain (docs/decisions.md,
+# test time). Every run reports its 15 slowest tests (the time goal is watched where it is
+# spent).
+TEST_WORKERS ?= 2
 test: $(PKG_STAMP) $(FOXGLOVE_STAMP)
 	$(VENV)/bin/ruff check .
-	$(VPY) -m pytest --durations=15
+	$(VPY) -m pytest -n $(TEST_WORKERS) --dist loadfile --durations=15
 
 # The tests that hold a wall-clock margin (marked soak, left out of every other run):
 # run them on a quiet machine (docs/decisions.md, "Flaky").
@@ -83,7 +87,7 @@ soak: $(PKG_STAMP)
 # The edit-test loop: core, bag and tools without a graph run (markers in pyproject.toml).
 # `make test` (and .ci/run) still runs everything.
 test-fast: $(PKG_STAMP)
-	$(VPY) -m pytest -q -m 'not graph and not slow' test/core test/bag test/tools
+	$(VPY) -m pytest -q -n $(TEST_WORKERS) -m 'not graph and not slow' test/core test/bag test/tools
 
 bench: $(PKG_STAMP)
 	@set -e; found=0; for f in bench/*.py; do \

@@ -51,6 +51,7 @@
   <!-- test/bag/test_bag_doctor.py: pymcap-cli doctor, an independent MCAP checker -->
   <test_depend>python3-pymcap-cli-pip</test_depend>
   <test_depend>python3-hypothesis</test_depend>
+  <test_depend>python3-pytest-xdist</test_depend>
   <!-- test/ros/test_live_view.py: a WebSocket client of the live view -->
   <test_depend>python3-websockets</test_depend>
 

@@ -202,8 +202,8 @@ def test_lockstep_play_equals_replay_bit_for_bit(bag, replayed, live):
     """Every estimate of the live observer equals the offline replay with the same tuning."""
     stderr = live.play(bag)
     recorder = live.recorder
-    complete = recorder.spin_until(
-        lambda: len(recorder.states) >= N_STEPS and len(recorder.wrenches) >= N_STEPS, 10.0)
+    complete = recorder.spin_until(   # a hang guard: the wait ends at the last message
+        lambda: len(recorder.states) >= N_STEPS and len(recorder.wrenches) >= N_STEPS, 120.0)
     assert complete, (f'{len(recorder.states)} states, {len(recorder.wrenches)} wrenches of '
                       f'{N_STEPS}' + live.observer_log())
     assert f'played {N_STEPS} steps' in stderr
@@ -230,21 +230,34 @@ def test_lockstep_play_equals_replay_bit_for_bit(bag, replayed, live):
     assert not np.array_equal(position, history.est_q)
 
 
-def test_rate_paces_the_play_and_estimates_arrive(bag, live):
-    """--rate 5 plays the 0.3 s run in about 0.06 s of wall time, without waiting."""
-    rate = 5.0
+def _play_at(live, bag, rate: float) -> tuple:
+    """Play ``bag`` at ``rate``; return (wall time of the play in s, its nominal, stderr)."""
     stderr = live.play(bag, '--rate', str(rate))
     match = re.search(r'played (\d+) steps, \d+ messages in ([0-9.]+) s', stderr)
     assert match, stderr
     assert int(match.group(1)) == N_STEPS
-    play_s = float(match.group(2))
-    nominal_s = (N_STEPS - 1) * 1e-4 / rate
-    assert 0.9 * nominal_s <= play_s <= nominal_s + 3.0, stderr
+    return float(match.group(2)), (N_STEPS - 1) * 1e-4 / rate, stderr
+
+
+def test_rate_paces_the_play_and_estimates_arrive(bag, live):
+    """--rate 5 plays the 0.3 s run, never faster than its 0.06 s; every estimate arrives."""
+    play_s, nominal_s, stderr = _play_at(live, bag, 5.0)
+    # a load can only make the play slower: the upper bound is the soak test's
+    assert 0.9 * nominal_s <= play_s, stderr
     recorder = live.recorder
     # Reliable and deep (qos.DEEP holds 1 s of steps): every estimate arrives, in order,
     # the observer working off its backlog after the fast play. A checked wait: an
-    # estimate missing or late is a failure, not a shorter list.
-    complete = recorder.spin_until(lambda: len(recorder.states) >= N_STEPS, 10.0)
+    # estimate missing is a failure, not a shorter list; 120 s is a hang guard, not a
+    # margin (the wait ends at the last estimate).
+    complete = recorder.spin_until(lambda: len(recorder.states) >= N_STEPS, 120.0)
     assert complete, f'{len(recorder.states)} of {N_STEPS} estimates' + live.observer_log()
     stamps = [s[0] for s in recorder.states]
     assert stamps == [k * 100_000 for k in range(N_STEPS)]
+
+
+@pytest.mark.soak
+def test_rate_5_plays_within_3_s_of_its_nominal_time(bag, live):
+    # Soak: 3 s of slack over the 0.06 s nominal is a wall-clock margin; with the suite in
+    # two workers beside two hogs the play took 3.21 s (849 steps/s)
+    play_s, nominal_s, stderr = _play_at(live, bag, 5.0)
+    assert 0.9 * nominal_s <= play_s <= nominal_s + 3.0, stderr
