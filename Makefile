@@ -74,7 +74,8 @@ foxglove-decode: $(FOXGLOVE_STAMP)
 # keeps about one of the two cores busy, its lockstep being a chain (docs/decisions.md,
 # test time). Every run reports its 15 slowest tests (the time goal is watched where it is
 # spent).
-TEST_WORKERS ?= 2   # 0: every test in this one process
+# TEST_WORKERS=0: every test in this one process
+TEST_WORKERS ?= 2
 test: $(PKG_STAMP) $(FOXGLOVE_STAMP)
 	$(VENV)/bin/ruff check .
 	$(VPY) -m pytest -n $(TEST_WORKERS) --dist loadfile --durations=15
