@@ -61,7 +61,6 @@ from ..ros.lockstep import (
     conflict_reason,
     CONFLICTING_REPEAT,
     FOREIGN,
-    full_node_name,
     MALFORMED,
     NEXT,
     OFF_PERIOD,
@@ -338,11 +337,11 @@ class BagRecorderNode(Node):
                 if not sep or not name or not node:
                     raise ValueError('is not topic=node')
                 name = self.resolve_topic_name(name)
+                if '/' in node and not node.startswith('/'):
+                    raise ValueError(f'{node!r} is not a node name')
                 # a full name, or a name in this recorder's namespace (the graph's)
-                node_ns, _, node_name = (node.rpartition('/') if node.startswith('/')
-                                         else (self.get_namespace(), '', node))
-                node_ns = topics.namespace(node_ns)
-                if '/' in node_name or topics.namespace(node_name) == topics.ROOT:
+                full_name = topics.namespace(topics.resolve(self.get_namespace(), node))
+                if full_name == topics.ROOT:
                     raise ValueError(f'{node!r} is not a node name')
             except (ValueError, RuntimeError) as error:
                 raise ParameterError(f"parameter 'writers': {entry!r}: {error}") from None
@@ -351,7 +350,7 @@ class BagRecorderNode(Node):
             if self._topics[name].kind not in ('step', 'clock'):
                 raise ParameterError(f"parameter 'writers': {entry!r}: {name} is not a "
                                      'per-step topic or /clock')
-            result[name] = full_node_name(node_ns, node_name)
+            result[name] = full_name
         return result
 
     def _kind(self, name: str, msgtype: str) -> str:

@@ -103,11 +103,6 @@ def conflict_reason(reader: str, topic: str, stamp_ns: int, period_ns: int) -> s
             f'(stamp {stamp_ns} ns): a second publisher on a lockstep topic (conflicting_repeat)')
 
 
-def full_node_name(namespace: str, name: str) -> str:
-    """Return a node's full name from its namespace and name ('/' and 'plant' give '/plant')."""
-    return namespace.rstrip('/') + '/' + name
-
-
 def parse_expected(entries) -> dict:
     """['topic=count', ...] to {topic: count}; ValueError names a malformed entry."""
     out = {}
@@ -165,7 +160,8 @@ class Readiness:
                     out.append(f'{topic}: no publisher')
                 continue
             known = self.node.get_publishers_info_by_topic(topic)
-            if writer not in {full_node_name(i.node_namespace, i.node_name) for i in known}:
+            # a node's full name is its name resolved in its namespace, as a topic's
+            if writer not in {topics.resolve(i.node_namespace, i.node_name) for i in known}:
                 out.append(f'{topic}: no publisher from {writer}')
                 continue
             # a best-effort writer never matches these reliable readers: it is not waited for
