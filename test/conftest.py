@@ -10,7 +10,7 @@ The in-process paper loop is shared the same way (:func:`paper_loop`).
 import dataclasses
 
 import pytest
-from run_helpers import record
+from run_helpers import record, SINGLE_PROCESS
 
 RECORDED_S = 0.7            # sim time of recorded_run
 # The bags recorded through the graph for the session: a test
@@ -67,8 +67,13 @@ def recorded_bag(recorded_run):
 
 @pytest.fixture(scope='session')
 def short_recorded_run(tmp_path_factory):
-    """Record 0.3 s of the paper scenario (no cut yet); return (bag, CompletedProcess)."""
-    return record(tmp_path_factory.mktemp('recorded_short') / 'short', 0.3)
+    """
+    Record 0.3 s of the paper scenario (no cut yet); return (bag, CompletedProcess).
+
+    In one process (run_helpers.SINGLE_PROCESS): its users read the bag and the runner's
+    own lines; :func:`recorded_run` is the multi-process one.
+    """
+    return record(tmp_path_factory.mktemp('recorded_short') / 'short', 0.3, *SINGLE_PROCESS)
 
 
 @pytest.fixture(scope='session')

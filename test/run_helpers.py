@@ -20,6 +20,13 @@ def env(**extra) -> dict:
     return out
 
 
+# The node graph in one process (``flexjoint run --single-process``): the same node
+# classes, talking only through DDS topics, on one executor. For the tests of a mode, not of
+# processes: a run takes about a third of the multi-process run's CPU (docs/decisions.md).
+# test_graph records the paper run both ways and shows the two bags equal.
+SINGLE_PROCESS = ('--single-process',)
+
+
 def record(bag: Path, duration_s: float, *extra, timeout_s: float = 260, check=True,
            environment: dict = None):
     """Run ``flexjoint run`` into ``bag``; return (bag, CompletedProcess)."""

@@ -15,7 +15,7 @@ from geometry_msgs.msg import WrenchStamped
 import numpy as np
 import pytest
 from rclpy.parameter import Parameter
-from run_helpers import record
+from run_helpers import record, SINGLE_PROCESS
 from test_node_parameter_errors import assert_fatal_line, run_node
 from test_nodes import _controller_io, DT_NS, DT_S, MODEL, NAMES, SCENARIO
 import yaml
@@ -123,21 +123,25 @@ def test_the_hgo_estimate_on_the_encoder_alone_stops_the_controller_saying_why()
 
 
 @pytest.mark.graph
-@pytest.mark.parametrize('mode, extra, damping, entry_bound_m', [
-    ('estimated', (), None, 1e-4), ('truth', (), None, 1e-4),
+@pytest.mark.parametrize('mode, extra, damping, entry_bound_m, layout', [
+    # one corrected run with every node its own process: the estimate crosses processes
+    # on the critical path; the other modes run the same nodes in one process
+    # (run_helpers.SINGLE_PROCESS: test_graph shows that both layouts record one bag)
+    ('estimated', (), None, 1e-4, ()), ('truth', (), None, 1e-4, SINGLE_PROCESS),
     # issue 19: the Kalman filter's estimate through its own bandwidth (eq. C2, 35 rad/s),
     # which the runner tells the controller; its entry lags the force (docs/results.md)
-    ('estimated', ('-p', 'method:=kalman'), None, 3e-4),
+    ('estimated', ('-p', 'method:=kalman'), None, 3e-4, SINGLE_PROCESS),
     # the damping and the real actuator (delay, limit, current loop); the truth-damped
     # case with the controller's speed feedforward too
-    ('estimated', (), 'estimated', 1e-4), ('truth', (), 'truth', 1e-4)],
+    ('estimated', (), 'estimated', 1e-4, SINGLE_PROCESS),
+    ('truth', (), 'truth', 1e-4, SINGLE_PROCESS)],
     ids=['estimated', 'truth', 'kalman', 'damped-estimated', 'damped-truth-feedforward'])
 def test_the_corrected_graph_records_the_core_loop_bit_for_bit(tmp_path, mode, extra, damping,
-                                                              entry_bound_m):
+                                                              entry_bound_m, layout):
     """With the correction on, the observer (or the force model) is on the critical path."""
     if damping:
         extra = (str(actuator_scenario(tmp_path, damping, damping == 'truth')),) + extra
-    bag, result = record(tmp_path / 'bag', 0.62, '--correction', mode, *extra)
+    bag, result = record(tmp_path / 'bag', 0.62, '--correction', mode, *extra, *layout)
     history = history_of(bag)
     scenario = scenario_of(bag)
     assert scenario.correction.mode == mode

@@ -13,7 +13,7 @@ import json
 from cli_helpers import cli
 import numpy as np
 import pytest
-from run_helpers import record
+from run_helpers import record, SINGLE_PROCESS
 
 from flexjoint_ros.core.identification import PARAMETERS
 from flexjoint_ros.core.robot import RobotParams
@@ -48,7 +48,7 @@ def identify_bag(tmp_path_factory):
     tmp = tmp_path_factory.mktemp('identify')
     scenario = tmp / 'scenario_identify_short.yaml'
     scenario.write_text(SHORT_RUN, encoding='utf-8')
-    bag, _ = record(tmp / 'bag', DURATION_S, str(scenario))
+    bag, _ = record(tmp / 'bag', DURATION_S, str(scenario), *SINGLE_PROCESS)
     return bag
 
 

@@ -23,7 +23,7 @@ from geometry_msgs.msg import WrenchStamped
 import numpy as np
 import pytest
 from rclpy.parameter import Parameter
-from run_helpers import env as _env, record
+from run_helpers import env as _env, record, SINGLE_PROCESS
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 import yaml
@@ -186,7 +186,7 @@ def retuned_bag(tmp_path_factory):
     try:
         bag, _ = record(tmp_path_factory.mktemp('retune') / 'retuned', DURATION_S,
                         '--domain-id', str(domain), '--wait-subscribers', '1',
-                        environment=env)
+                        *SINGLE_PROCESS, environment=env)
         out, _ = retuner.communicate(timeout=60)
     finally:
         if retuner.poll() is None:

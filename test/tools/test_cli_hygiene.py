@@ -2,7 +2,9 @@
 What the commands leave behind and say: clean stderr, no temporary files, exit codes, --out.
 
 One short run (0.3 s: the path does not reach the stock) by the real runner, shared with
-the session (conftest.short_recorded_run); a second run is stopped with SIGINT as Ctrl-C would.
+the session (conftest.short_recorded_run, in one process); the session's multi-process run
+for a clean stderr of every node process; a second run is stopped with SIGINT as Ctrl-C
+would.
 """
 
 import os
@@ -38,10 +40,11 @@ def _leftover_run_dirs(bag) -> list:
             if (p / 'runner.yaml').is_file() and str(bag) in (p / 'runner.yaml').read_text()]
 
 
-def test_a_successful_run_has_no_trace_on_stderr(short_run):
-    _, stderr = short_run
-    assert 'closed bag' in stderr
-    assert not [word for word in NOISE if word in stderr], stderr[-3000:]
+def test_a_successful_run_has_no_trace_on_stderr(short_run, recorded_run):
+    """Neither the runner nor a node process says more than its lines (both layouts)."""
+    for stderr in (short_run[1], recorded_run[1].stderr):
+        assert 'closed bag' in stderr
+        assert not [word for word in NOISE if word in stderr], stderr[-3000:]
 
 
 def test_a_run_leaves_no_temporary_directory(short_run):

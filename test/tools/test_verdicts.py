@@ -5,7 +5,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from run_helpers import env, REPO
+from run_helpers import env, REPO, SINGLE_PROCESS
 
 from flexjoint_ros.core.observer import NonFiniteEstimateError
 from flexjoint_ros.core.simulation import simulate
@@ -133,7 +133,7 @@ def test_run_ends_on_a_non_finite_estimate_naming_the_observer_and_step(tmp_path
     step = _in_process_divergence_step('estimated')
     cmd = [sys.executable, '-m', 'flexjoint_ros.tools.cli', 'run', '--bag',
            str(tmp_path / 'bag'), '--duration', '0.05', '--no-report', '--timeout', '120',
-           '--correction', 'estimated', *OVERFLOWING]
+           '--correction', 'estimated', *OVERFLOWING, *SINGLE_PROCESS]
     result = subprocess.run(cmd, capture_output=True, text=True, timeout=200, env=env(),
                             cwd=REPO)
     assert result.returncode == 1, result.stderr[-3000:]
