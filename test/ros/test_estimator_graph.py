@@ -13,7 +13,7 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
-from run_helpers import record, SINGLE_PROCESS
+from run_helpers import record
 
 from flexjoint_ros.core.robot import RobotParams
 from flexjoint_ros.core.simulation import simulate
@@ -35,8 +35,7 @@ def kalman_bag(tmp_path_factory):
     truth.write_text('/**:\n  ros__parameters:\n    robot:\n'
                      f'      joint_stiffness_nm_per_rad: {TRUE_STIFFNESS}\n', encoding='utf-8')
     bag, _ = record(tmp / 'bag', DURATION_S, '--true-robot', str(truth),
-                    '-p', 'method:=kalman', '-p', 'kalman_force_psd_n2_s:=4.0',
-                    *SINGLE_PROCESS)
+                    '-p', 'method:=kalman', '-p', 'kalman_force_psd_n2_s:=4.0')
     return bag
 
 

@@ -4,7 +4,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from run_helpers import leased_domain_id, record, SINGLE_PROCESS
+from run_helpers import leased_domain_id, record
 import yaml
 
 from flexjoint_ros.bag import reader
@@ -36,8 +36,7 @@ def test_fsw_graph_equals_core_loop_with_its_axial_force(tmp_path):
     # path by about 1.1 mm, which the verdicts call diverged (exit 1, issue 19). What is
     # tested here is the graph against the core loop, so only that verdict may end it.
     bag, result = record(tmp_path / 'bag', 0.0, str(short_seam(tmp_path)),
-                         '--domain-id', str(leased_domain_id()), *SINGLE_PROCESS,
-                         check=False)
+                         '--domain-id', str(leased_domain_id()), check=False)
     assert result.returncode == 0 or (
         result.returncode == 1 and 'diverged (tool along' in result.stderr), \
         result.stderr[-3000:]
