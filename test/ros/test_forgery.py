@@ -132,11 +132,20 @@ def test_forged_end_retune_and_parameter_set_change_nothing(outsider, short_reco
             for _ in range(2):
                 garbage.publish(b'\x00\x01\x00\x00garbage')   # undecodable CDR, raw
 
+    # The call goes out only once the observer's own estimate writer has matched this
+    # node, with step 0 held for that (--wait-subscribers 1). The client's reply reader was
+    # announced before that subscription, in order, so the observer knows it then: a reply
+    # sent while the server has not matched the reader is lost, and a call made as soon as
+    # the service looked ready from here (during the nodes' start) once never had one.
+    estimates = []
+    node.create_subscription(WrenchStamped, topics.ESTIMATED_WRENCH, estimates.append,
+                             qos.DEEP)
     bag = tmp_path / 'forged'
     # paced: 0.1 s of sim time take 2 s or more, two of the runner's progress windows
-    proc = start_run(bag, domain, '--no-retune', '--rate', '0.05')
+    proc = start_run(bag, domain, '--no-retune', '--rate', '0.05', '--wait-subscribers', '1')
     try:
-        assert spin_until(executor, client.service_is_ready, proc, flood), 'no service'
+        assert spin_until(executor, lambda: bool(estimates), proc, flood), 'no estimate'
+        assert client.service_is_ready(), 'no service'
         future = client.call_async(SetParameters.Request(parameters=[ParameterMsg(
             name='observer.a', value=ParameterValue(type=ParameterType.PARAMETER_DOUBLE,
                                                     double_value=100.0))]))
