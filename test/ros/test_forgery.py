@@ -186,6 +186,12 @@ def test_forged_end_retune_and_parameter_set_change_nothing(outsider, short_reco
             if stamp < N_STEPS * DT_NS], topic
 
 
+# Soak, not make test: whether the forgery wins the race depends on the outsider keeping
+# pace with the paced graph in wall time. Beside two CPU hogs it fell 200 steps behind, and
+# every forgery came in `past` (a loaded fresh-clone CI). The nodes' and the recorder's
+# refusal of a same-stamp repeat is tested on events in test_nodes, test_lockstep_gate and
+# test_bag_recorder.
+@pytest.mark.soak
 def test_a_same_stamp_race_fails_the_run(outsider, tmp_path):
     domain, node, executor = outsider
     wrench = node.create_publisher(WrenchStamped, topics.PROCESS_WRENCH, qos.DEEP)
