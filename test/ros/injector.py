@@ -7,6 +7,17 @@ input topic of the graph (``TOPICS``) and learns where the run is from the plant
 ``/plant/motor_states`` (and ``/clock`` until that has matched); it also collects
 ``/diagnostics``. :func:`run_with_injector` runs ``flexjoint run`` with it.
 
+Both step readers keep only the newest sample (:data:`NEWEST`): the injector needs the
+step the plant is at, not every step. A reader that queued every step made the injector's
+pace the one of its Python callbacks: in a loaded fresh-clone CI, two CPU hogs beside, it
+fell more than 2600 steps behind a free-running 5001-step run, which ended with two items
+of the malformed flood never sent. The newest sample is on hand after one callback,
+however far behind the injector's process has been scheduled. What it takes for the
+plant's step is the newest stamp it has read that is still inside the run: its own
+well-formed injections on those topics never qualify, by the stamp rule below
+(``test_injections_are_malformed_or_stale_for_every_reader``), and its malformed ones do
+not decode.
+
 What it sends (``KINDS``), one :class:`Injection` at a time:
 
 - malformed, stamped with the step the plant is at or the next one (the stamps a
@@ -61,6 +72,7 @@ import rclpy
 from rclpy.context import Context
 from rclpy.duration import Duration
 from rclpy.executors import SingleThreadedExecutor
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.serialization import serialize_message
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
@@ -83,6 +95,10 @@ PAST_STEPS = 2000
 OLD_S = 0.5
 FUTURE_STEPS = 5000
 PER_TICK = 8                 # injections at most per tick
+# the step readers: the newest sample only (module docstring), reliable as the graph's writers
+NEWEST = QoSProfile(depth=1, history=HistoryPolicy.KEEP_LAST,
+                    reliability=ReliabilityPolicy.RELIABLE,
+                    durability=DurabilityPolicy.VOLATILE)
 
 CLOCK_TOPIC = '/' + topics.CLOCK   # the graph's clock in the root namespace
 JOINT_STATE_TOPICS = ('/' + topics.PLANT_JOINT_STATES, '/' + topics.PLANT_MOTOR_STATES,
@@ -271,8 +287,7 @@ class Injector:
         self.publishers = {topic: self.node.create_publisher(MSG_TYPE[topic], topic, qos.DEEP)
                            for topic in TOPICS if topic != CLOCK_TOPIC}
         self.motor_sub = None
-        self.node.create_subscription(Clock, CLOCK_TOPIC, self._on_clock, qos.DEEP,
-                                      raw=True)
+        self.node.create_subscription(Clock, CLOCK_TOPIC, self._on_clock, NEWEST, raw=True)
         self.node.create_subscription(String, topics.RUN_STATE, self._on_run_state,
                                       qos.LATCHED)
         self.node.create_subscription(DiagnosticArray, topics.DIAGNOSTICS,
@@ -291,14 +306,16 @@ class Injector:
                 Clock, CLOCK_TOPIC, qos.DEEP)
             self.motor_sub = self.node.create_subscription(
                 JointState, '/' + topics.PLANT_MOTOR_STATES, self._on_motor_states,
-                qos.DEEP, raw=True)
+                NEWEST, raw=True)
 
     def _plausible(self, step: int, previous: int) -> bool:
-        """Tell whether ``step`` can be the plant's next (our own injections arrive too)."""
-        if previous >= 0:
-            return step == previous + 1
-        # joining late: near the step /clock says, never a stale or future injection
-        return 0 <= step < self.n_steps and step >= self.clock_latest
+        """
+        Tell whether ``step`` can be where the plant is (our own injections arrive too).
+
+        Newer than the last step taken and inside the run; and, joining late, not
+        behind the step /clock says. Steps may be skipped (the reader keeps the newest).
+        """
+        return max(previous + 1, self.clock_latest, 0) <= step < self.n_steps
 
     def _on_clock(self, data: bytes) -> None:
         if len(data) != 12 or data[:2] != b'\x00\x01':
@@ -307,7 +324,7 @@ class Injector:
         step, off = divmod(stamp, DT_NS)
         if off or step % CLOCK_EVERY or not 0 <= step < self.n_steps:
             return
-        if step == self.clock_latest + CLOCK_EVERY or (self.clock_latest < 0 and step == 0):
+        if step > self.clock_latest:
             self.clock_latest = step
 
     def _on_motor_states(self, data: bytes) -> None:

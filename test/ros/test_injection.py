@@ -375,6 +375,35 @@ def test_injections_are_malformed_or_stale_for_every_reader(offline_injector, it
         or stale, (item.kind, stamp)
 
 
+def test_the_injector_takes_the_newest_step_inside_the_run(offline_injector):
+    """Skipped steps are fine (its reader keeps the newest); older, repeated, beyond: not."""
+    node = offline_injector
+    saved = node.seen, node.motor_latest, node.first_step
+    node.seen, node.motor_latest, node.first_step = [], -1, None
+    try:
+        def state(step: int) -> bytes:
+            msg = node._joint_state(Injection('/' + topics.PLANT_MOTOR_STATES, 'past',
+                                              values=(0.1, 0.2) * 3), step * DT_NS)
+            return serialize_message(msg)
+
+        for step in (3, 3, 2, 2500, N_STEPS, 2600):
+            node._on_motor_states(state(step))
+        assert [s for s, _, _ in node.seen] == [3, 2500, 2600] and node.motor_latest == 2600
+        assert node.first_step == 3
+        # what the injector itself sends on the topic never moves it
+        for kind in ('past', 'repeat', 'future', 'off_period', 'negative', 'nonfinite'):
+            for variant in range(20):
+                built = node.build(Injection('/' + topics.PLANT_MOTOR_STATES, kind,
+                                             variant=variant, values=(0.1, 0.2) * 3))
+                if built is not None:
+                    msg = built[0]
+                    node._on_motor_states(msg if isinstance(msg, bytes)
+                                          else serialize_message(msg))
+        assert node.motor_latest == 2600 and len(node.seen) == 3
+    finally:
+        node.seen, node.motor_latest, node.first_step = saved
+
+
 @pytest.mark.parametrize('topic', TOPICS)
 def test_every_truncation_is_malformed_as_received(offline_injector, topic):
     """Each cut the injector can make stays malformed after Fast DDS's 4-byte padding."""
