@@ -19,7 +19,7 @@ NODE_EXECUTABLES = [
 GATEWAY_EXECUTABLE = 'flexjoint_gateway = flexjoint_ros.nodes.gateway:main'
 
 CONSOLE_SCRIPTS = [
-    'flexjoint = flexjoint_ros.tools.cli:main',
+    'flexjoint = flexjoint_ros.tools.cli:console_main',
     GATEWAY_EXECUTABLE,
 ] + [
     f'{name} = {package_name}.nodes.{name}:main' for name in NODE_EXECUTABLES

@@ -1,8 +1,6 @@
 """Run the `flexjoint` command as `python -m flexjoint_ros`."""
 
-import sys
-
-from flexjoint_ros.tools.cli import main
+from flexjoint_ros.tools.cli import console_main
 
 if __name__ == '__main__':
-    sys.exit(main())
+    console_main()

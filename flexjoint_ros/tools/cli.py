@@ -186,6 +186,7 @@ def cmd_run(args) -> int:
                   args.wait_subscribers, args.timeout, correction=args.correction,
                   observer_params=observer_params, visualizer=not args.no_visualizer,
                   foxglove_port=args.foxglove, robots=robots,
+                  leave_participant=args.own_process,
                   **_cell_options(args))
     except RunError as error:
         print(f'flexjoint run: {error}', file=sys.stderr)
@@ -584,20 +585,47 @@ def _stdout_closed() -> int:
     return EXIT_STDOUT_CLOSED
 
 
-def main(argv=None) -> int:
+def main(argv=None, own_process: bool = False) -> int:
+    """
+    Run ``flexjoint <argv>``; return its exit status.
+
+    ``own_process``: the command is this process's only work (``console_main``), so
+    ``flexjoint run`` may leave its participant to the process's end.
+    """
     try:
-        return _main(argv)
+        return _main(argv, own_process)
     except BrokenPipeError:
         # quietly, for every subcommand and for -h: the reader has all it wanted
         return _stdout_closed()
 
 
-def _main(argv) -> int:
+def console_main() -> None:
+    """
+    Run the `flexjoint` command of this process and end the process with its status.
+
+    Through ros/process_end.py: a run's own participant is left to this end, which then
+    does not tear it down (a teardown that can deadlock in Fast DDS, holding the GIL).
+    """
+    import traceback
+
+    from ..ros.process_end import end_process, left
+    try:
+        status = main(own_process=True)
+    except Exception:  # noqa: BLE001 - a defect: its trace, then the same end
+        if not left():
+            raise
+        traceback.print_exc()
+        status = 1
+    end_process(status)
+
+
+def _main(argv, own_process: bool = False) -> int:
     try:
         args = build_parser().parse_args(argv)
     except SystemExit:
         sys.stdout.flush()          # -h: a closed pipe shows here, not in the exit flush
         raise
+    args.own_process = own_process
     try:
         status = args.func(args)
         sys.stdout.flush()          # likewise for the command's output
@@ -610,4 +638,4 @@ def _main(argv) -> int:
 
 
 if __name__ == '__main__':
-    sys.exit(main())
+    console_main()

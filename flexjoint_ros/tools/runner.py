@@ -29,7 +29,7 @@ from ..param_files import (
     parameter_files,
     VISUALIZER,
 )
-from ..ros import run_key, runtime_changes, tls, topics, transport
+from ..ros import process_end, run_key, runtime_changes, tls, topics, transport
 from ..ros.gateway_link import NODE_NAME as GATEWAY
 from .domains import DomainLease, free_domain_id
 from .preflight import check_run, check_run_apart, NodeRefusedError, RefusedRunError
@@ -232,7 +232,8 @@ def run_graph(scenario_file=None, bag_path: Path = None, duration_s=None,
               observer_params: dict = None, namespace: str = topics.ROOT,
               visualizer: bool = True, foxglove_port: int = None,
               robots=(None, None), no_retune: bool = False,
-              allow_retune: bool = False, expose=(), certs=None) -> Path:
+              allow_retune: bool = False, expose=(), certs=None,
+              leave_participant: bool = False) -> Path:
     """
     Run the graph and return the bag directory; RunError names what failed.
 
@@ -258,6 +259,9 @@ def run_graph(scenario_file=None, bag_path: Path = None, duration_s=None,
     ``certs`` (a host directory of ``flexjoint certs``) runs the ``nodes`` of a graph
     split over hosts on TLS-authenticated TCP only (ros/tls.py); ``nodes`` with
     ``discovery`` 'subnet' and no ``certs`` is refused (ValueError).
+    ``leave_participant``: the runner's own participant (of the node processes' run) is
+    not torn down but left to the process's end (ros/process_end.py: the command's, which
+    then ends with ``os._exit``); for a process that runs one graph and exits.
     """
     namespace = topics.namespace(namespace)
     tls.refuse_split(nodes, discovery, certs, single_process, foxglove_port)
@@ -350,7 +354,8 @@ def run_graph(scenario_file=None, bag_path: Path = None, duration_s=None,
             _run_single_process(arguments, env, timeout_s, namespace, nodes, live_args)
         else:
             _run_processes(arguments, env, timeout_s, nodes, waits, rate, namespace, live_args,
-                           arguments(GATEWAY) if gateway else None, node_env)
+                           arguments(GATEWAY) if gateway else None, node_env,
+                           leave_participant)
     except NodeRefusedError as error:
         discard_unstarted_bag(bag_path, error)
         raise
@@ -438,13 +443,15 @@ def discard_unstarted_bag(bag_path: Path, error: NodeRefusedError) -> None:
 
 def _run_processes(arguments, env, timeout_s, nodes=NODE_NAMES, waits=None, rate=None,
                    namespace: str = topics.ROOT, live_args=None, gateway_args=None,
-                   node_env=None) -> None:
+                   node_env=None, leave_participant: bool = False) -> None:
     """
     Start each node of ``nodes`` as a process with ``arguments(node)``; watch the run.
 
     ``live_args``: the ROS arguments of the Foxglove live view, started beside the graph;
     ``gateway_args`` those of the gateway (``--discovery subnet``).
     ``node_env(node)``: a node's own environment (a TLS run's profile), else ``env``.
+    ``leave_participant``: this process's participant is left to its end, not torn down
+    (ros/process_end.py says why).
     """
     import rclpy
     from rclpy.context import Context
@@ -488,9 +495,13 @@ def _run_processes(arguments, env, timeout_s, nodes=NODE_NAMES, waits=None, rate
     finally:
         killed = terminate_children(procs)
         stop.restore()
-        executor.shutdown()
-        progress.node.destroy_node()
-        rclpy.try_shutdown(context=context)
+        if leave_participant:
+            # its teardown can deadlock in Fast DDS, holding the GIL (ros/process_end.py)
+            process_end.leave(context, executor, progress)
+        else:
+            executor.shutdown()
+            progress.node.destroy_node()
+            rclpy.try_shutdown(context=context)
         if killed:
             print(f'flexjoint run: killed {", ".join(killed)} after {GRACE_S:g} s',
                   file=sys.stderr)

@@ -1,0 +1,94 @@
+"""
+``flexjoint`` ends with its run's status, whatever its own participant's teardown would do.
+
+Fast DDS 2.14 can deadlock in a participant (eProsima/Fast-DDS#6502): destroying an entity
+then waits for ever inside rclpy's call, holding the GIL, so nothing of the process runs
+again. The runner of a TLS split hung so after its run, with a complete bag
+(ros/process_end.py, docs/decisions.md). The runner leaves its participant to the end of
+the process, which ``os._exit`` ends once its output is flushed.
+"""
+
+import subprocess
+import sys
+
+import pytest
+from run_helpers import env, REPO
+import yaml
+
+from flexjoint_ros.bag.reader import custom_data
+
+# `flexjoint` as its executable runs it, with the runner's own node made to hang in
+# destroy_node as the deadlock does: in a C call that holds the GIL (ctypes.PyDLL keeps
+# it) and does not return. The node processes are other interpreters, left as they are.
+HANGING_TEARDOWN = """
+import ctypes
+import sys
+
+import rclpy.node
+
+from flexjoint_ros.tools.cli import console_main
+
+destroy_node = rclpy.node.Node.destroy_node
+
+
+def hang(node):
+    if node.get_name() == 'flexjoint_runner':
+        print('destroy_node of flexjoint_runner: holding the GIL for ever', file=sys.stderr,
+              flush=True)
+        while True:
+            ctypes.PyDLL(None).pause()
+    return destroy_node(node)
+
+
+rclpy.node.Node.destroy_node = hang
+sys.argv[0] = 'flexjoint'
+console_main()
+"""
+
+LEFT = """
+import atexit
+import sys
+from flexjoint_ros.ros import process_end
+
+atexit.register(lambda: print('atexit ran'))
+if sys.argv[1] == 'left':
+    process_end.leave(object())
+print('the output', end='')
+process_end.end_process(int(sys.argv[2]))
+"""
+
+
+@pytest.mark.graph
+def test_the_runner_ends_with_its_status_when_its_teardown_would_hang(tmp_path):
+    script = tmp_path / 'flexjoint_hanging_teardown.py'
+    script.write_text(HANGING_TEARDOWN)
+    bag = tmp_path / 'bag'
+    cmd = [sys.executable, str(script), 'run', '--bag', str(bag), '--duration', '0.02',
+           '--no-report', '--timeout', '120']
+    # the guard is against a hang of the old code only: the run ends by itself in seconds
+    proc = subprocess.Popen(cmd, cwd=REPO, env=env(), stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True)
+    try:
+        out, err = proc.communicate(timeout=180)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        out, err = proc.communicate()
+        pytest.fail('flexjoint run hung in its own teardown:\n' + err[-3000:])
+    assert proc.returncode == 0, err[-3000:]
+    assert 'holding the GIL' not in err     # its participant was never torn down
+    assert f'bag: {bag}' in err
+    assert out.startswith('scenario paper_milling'), out     # the table, flushed
+    summary = yaml.safe_load(custom_data(bag)['flexjoint_ros.run_summary'])
+    assert summary['complete'] and summary['steps'] == 201, summary
+
+
+@pytest.mark.parametrize('what, status, atexit_ran', [('left', 3, False),
+                                                      ('nothing', 4, True)])
+def test_a_process_that_left_its_participant_ends_flushed_without_the_exit(what, status,
+                                                                           atexit_ran):
+    result = subprocess.run([sys.executable, '-c', LEFT, what, str(status)], cwd=REPO,
+                            env=env(), capture_output=True, text=True, timeout=60)
+    assert result.returncode == status
+    # stdout is flushed before os._exit; the interpreter's exit (and what it would tear
+    # down) runs only when nothing was left
+    assert result.stdout == 'the output' + ('atexit ran\n' if atexit_ran else '')
