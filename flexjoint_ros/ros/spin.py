@@ -33,6 +33,41 @@ def make_executor(context=None):
         return SingleThreadedExecutor(context=context)
 
 
+# The write end of the runner's pipe for this node's exit status (tools/node_status.py):
+# set only in a node the runner started, taken out of the environment at once.
+STATUS_FD_ENV = 'FLEXJOINT_STATUS_FD'
+
+
+def take_status_fd():
+    """Return the status pipe's descriptor the runner gave this process, or None."""
+    value = os.environ.pop(STATUS_FD_ENV, None)
+    try:
+        return int(value) if value is not None else None
+    except ValueError:
+        return None
+
+
+def report_status(fd, code: int) -> None:
+    """
+    Write ``code`` to the runner's status pipe ``fd`` (None: started by hand, nothing to do).
+
+    Called once the node's work is done (a recorder's bag closed), before its teardown:
+    that teardown can deadlock in Fast DDS holding the GIL (ros/process_end.py), and the
+    runner then takes this status as the node's and ends the process after its grace.
+    """
+    if fd is None:
+        return
+    try:
+        os.write(fd, f'{int(code)}\n'.encode())
+    except OSError:     # the runner went away: nobody to tell
+        pass
+    finally:
+        try:
+            os.close(fd)
+        except OSError:
+            pass
+
+
 # How long spin_for() keeps taking callbacks before its caller looks at the run again.
 # One spin_once runs one callback; checking exit codes and the context after each cost
 # a fifth of a single-process run's time (bench/graph_speed.py --profile).
@@ -99,14 +134,17 @@ def main_for(node_class, args=None) -> int:
     """
     # `kill -USR1 <pid>` prints every thread's Python stack: what a stuck node is doing
     faulthandler.register(signal.SIGUSR1, all_threads=True)
+    status_fd = take_status_fd()
     # no rclpy handlers to take down: StopSignals takes SIGINT and SIGTERM
     if not init_process(node_class.NODE_NAME, args,
                         signal_handler_options=SignalHandlerOptions.NO):
+        report_status(status_fd, 2)
         return 2
     stop = StopSignals()
     node = None
     executor = None
     code = 0
+    raised = True       # until the body below ends with a code: an exception escapes, status 1
     try:
         node = node_class()
         if not getattr(node_class, 'CHECKS_OWN_PARAMETER_NAMES', False):
@@ -118,29 +156,35 @@ def main_for(node_class, args=None) -> int:
         ended_by = getattr(node, 'ended_by', None)
         if ended_by is not None and stop.signum is not None and node.exit_code is None:
             ended_by(signal.Signals(stop.signum).name)
+        raised = False
     except ParameterError as error:
         rclpy.logging.get_logger(node_class.NODE_NAME).fatal(str(error))
-        code = 2
+        code, raised = 2, False
     except (KeyboardInterrupt, ExternalShutdownException):
-        code = getattr(node, 'exit_code', None) or 0
+        code, raised = getattr(node, 'exit_code', None) or 0, False
     except Exception:  # noqa: BLE001 - decided by the context below
         # SIGINT shuts the context down under a running callback, whose next publish
         # then raises: that is a clean shutdown, not a failure.
         if rclpy.ok():
             raise
-        code = getattr(node, 'exit_code', None) or 0
+        code, raised = getattr(node, 'exit_code', None) or 0, False
     finally:
-        if node is not None:
-            close = getattr(node, 'close', None)
+        closed = False
+        try:
+            close = getattr(node, 'close', None) if node is not None else None
             if close is not None:
                 close()
+            closed = True
+        finally:
+            # the node's work is done: its status goes to the runner before the teardown
+            report_status(status_fd, code if closed and not raised else 1)
+        if node is not None:
             if executor is not None:
                 executor.remove_node(node)
             node.destroy_node()
         rclpy.try_shutdown()
         stop.restore()
     return code
-
 
 def exit_with(node_class) -> None:
     """``sys.exit`` with the code of :func:`main_for` (for console scripts)."""

@@ -611,6 +611,18 @@ def console_main() -> None:
     from ..ros.process_end import end_process, left
     try:
         status = main(own_process=True)
+    except KeyboardInterrupt:
+        # a Ctrl-C after the run (its own handlers are gone): the same end, not the exit's
+        if not left():
+            raise
+        print('flexjoint: interrupted by SIGINT', file=sys.stderr)
+        status = 130
+    except SystemExit as leaving:
+        if not left():
+            raise
+        if leaving.code is not None and not isinstance(leaving.code, int):
+            print(leaving.code, file=sys.stderr)
+        status = leaving.code if isinstance(leaving.code, int) else int(bool(leaving.code))
     except Exception:  # noqa: BLE001 - a defect: its trace, then the same end
         if not left():
             raise

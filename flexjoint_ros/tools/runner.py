@@ -32,6 +32,7 @@ from ..param_files import (
 from ..ros import process_end, run_key, runtime_changes, tls, topics, transport
 from ..ros.gateway_link import NODE_NAME as GATEWAY
 from .domains import DomainLease, free_domain_id
+from .node_status import NodeStatus
 from .preflight import check_run, check_run_apart, NodeRefusedError, RefusedRunError
 from .run_errors import RunError, RunInterruptedError
 from .run_watch import PLANT, Progress, RECORDER, WaitReport, watch
@@ -459,6 +460,8 @@ def _run_processes(arguments, env, timeout_s, nodes=NODE_NAMES, waits=None, rate
     from ..ros.spin import make_executor, StopSignals
 
     procs = {}
+    # each node reports its status before its teardown, which can hang (tools/node_status.py)
+    status = NodeStatus()
     # a SIGTERM to the runner tears the graph down like Ctrl-C: no orphans
     stop = StopSignals()
     order = [n for n in [RECORDER] + [n for n in NODE_NAMES if n != RECORDER] if n in nodes]
@@ -472,9 +475,11 @@ def _run_processes(arguments, env, timeout_s, nodes=NODE_NAMES, waits=None, rate
     try:
         for node in order:
             cmd = [sys.executable, '-m', f'flexjoint_ros.nodes.{node}', *arguments(node)]
+            child_env, status_fds = status.child(node, node_env(node) if node_env else env)
             procs[node] = subprocess.Popen(
-                cmd, env=node_env(node) if node_env else env, start_new_session=True,
+                cmd, env=child_env, start_new_session=True, pass_fds=status_fds,
                 preexec_fn=_visualizer_start if node == VISUALIZER else _die_with_parent)
+            status.started(node)
         if live_args is not None:
             from .live_view import NODE_NAME as LIVE_VIEW
             procs[LIVE_VIEW] = subprocess.Popen(
@@ -482,12 +487,15 @@ def _run_processes(arguments, env, timeout_s, nodes=NODE_NAMES, waits=None, rate
                 start_new_session=True, preexec_fn=_visualizer_start)
         if gateway_args is not None:
             from .gateway_run import NetworkCount
+            child_env, status_fds = status.child(GATEWAY, env)
             procs[GATEWAY] = subprocess.Popen(
-                [sys.executable, '-m', 'flexjoint_ros.nodes.gateway', *gateway_args], env=env,
-                start_new_session=True, preexec_fn=_gateway_start)
+                [sys.executable, '-m', 'flexjoint_ros.nodes.gateway', *gateway_args],
+                env=child_env, start_new_session=True, pass_fds=status_fds,
+                preexec_fn=_gateway_start)
+            status.started(GATEWAY)
             waits.counter = NetworkCount(progress.node, namespace)
         failure = watch(executor, progress, timeout_s,
-                         lambda: {n: p.poll() for n, p in procs.items()}, waits, rate, stop)
+                         lambda: status.codes(procs), waits, rate, stop)
     except KeyboardInterrupt:
         failure = RunInterruptedError(signal.SIGINT)
     except RunInterruptedError as interrupted:
@@ -503,9 +511,13 @@ def _run_processes(arguments, env, timeout_s, nodes=NODE_NAMES, waits=None, rate
             progress.node.destroy_node()
             rclpy.try_shutdown(context=context)
         if killed:
-            print(f'flexjoint run: killed {", ".join(killed)} after {GRACE_S:g} s',
-                  file=sys.stderr)
-    refuse_if_unstarted(failure, progress, {n: p.returncode for n, p in procs.items()})
+            lingered = status.lingered(killed)
+            print(f'flexjoint run: killed {", ".join(killed)} after {GRACE_S:g} s'
+                  + (f' (hung in teardown after reporting a status: {", ".join(lingered)})'
+                     if lingered else ''), file=sys.stderr)
+        codes = status.codes(procs)
+        status.close()
+    refuse_if_unstarted(failure, progress, codes)
     if failure:
         raise failure if isinstance(failure, RunError) else RunError(failure)
 
