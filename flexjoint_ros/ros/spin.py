@@ -184,6 +184,12 @@ def main_for(node_class, args=None) -> int:
             node.destroy_node()
         rclpy.try_shutdown()
         stop.restore()
+        if status_fd is not None:
+            # Reported: the run has this node's status and only waits for the process to
+            # end, SIGKILLing it after its grace. A signal now would land in a destructor
+            # at exit, where a KeyboardInterrupt aborts the interpreter with a core dump.
+            for signum in (signal.SIGINT, signal.SIGTERM):
+                signal.signal(signum, signal.SIG_IGN)
     return code
 
 def exit_with(node_class) -> None:

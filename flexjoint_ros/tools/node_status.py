@@ -67,6 +67,10 @@ class NodeStatus:
             out[name] = code if code is not None else proc.poll()
         return out
 
+    def reporters(self) -> set:
+        """Return the nodes that have reported a status."""
+        return set(self._reported)
+
     def lingered(self, killed) -> list:
         """Of the nodes ``killed`` after the grace, those that had reported a status."""
         return [name for name in killed if name in self._reported]

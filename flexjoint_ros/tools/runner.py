@@ -202,10 +202,17 @@ def _die_with_parent() -> None:
         pass
 
 
-def terminate_children(procs: dict) -> list:
-    """SIGINT every live child, SIGKILL what is left after the grace period; return killed."""
-    for proc in procs.values():
-        if proc.poll() is None:
+def terminate_children(procs: dict, reported=()) -> list:
+    """
+    SIGINT every live child, SIGKILL what is left after the grace period; return killed.
+
+    ``reported``: the children that reported their status (tools/node_status.py) are
+    done and only tearing down; a SIGINT there lands in a destructor, where it aborts
+    the interpreter ('pybind11::error_already_set', a core dump on stderr): they get
+    the grace to end on their own.
+    """
+    for name, proc in procs.items():
+        if proc.poll() is None and name not in reported:
             try:
                 os.killpg(proc.pid, signal.SIGINT)
             except ProcessLookupError:
@@ -501,7 +508,7 @@ def _run_processes(arguments, env, timeout_s, nodes=NODE_NAMES, waits=None, rate
     except RunInterruptedError as interrupted:
         failure = interrupted
     finally:
-        killed = terminate_children(procs)
+        killed = terminate_children(procs, status.reporters())
         stop.restore()
         if leave_participant:
             # its teardown can deadlock in Fast DDS, holding the GIL (ros/process_end.py)

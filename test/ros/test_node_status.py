@@ -109,3 +109,66 @@ def test_a_node_started_by_hand_has_no_pipe_and_reports_nothing():
     fd = take_status_fd()
     assert fd is None
     report_status(fd, 0)     # nothing to do, and no error
+
+
+# A child that says when its SIGINT handler is in, then ends by itself (a node tearing
+# down after its status): it prints SIGINT if one reaches it.
+ENDS_BY_ITSELF = """
+import signal, sys, time
+signal.signal(signal.SIGINT, lambda *_: print('SIGINT', flush=True))
+print('ready', flush=True)
+time.sleep(0.3)
+"""
+
+
+def test_the_runner_sends_no_sigint_to_a_node_that_reported():
+    from flexjoint_ros.tools.runner import terminate_children
+    procs = {name: subprocess.Popen([sys.executable, '-c', ENDS_BY_ITSELF],
+                                    stdout=subprocess.PIPE, text=True, start_new_session=True)
+             for name in ('reported', 'running')}
+    for proc in procs.values():
+        assert proc.stdout.readline() == 'ready\n'
+    # the reported one only tears down: a SIGINT would land in a destructor and abort it
+    assert terminate_children(procs, reported={'reported'}) == []
+    assert procs['reported'].stdout.read() == ''
+    assert procs['running'].stdout.read() == 'SIGINT\n'
+    assert [p.returncode for p in procs.values()] == [0, 0]
+
+
+# A node class that ends at once, run by main_for with a status pipe: what handles SIGINT
+# and SIGTERM once main_for has returned, in the interpreter's exit.
+ENDS_AT_ONCE = """
+import signal
+import rclpy.node
+from flexjoint_ros.ros.spin import main_for
+
+
+class Ends(rclpy.node.Node):
+    NODE_NAME = 'ends_at_once'
+
+    def __init__(self):
+        super().__init__(self.NODE_NAME)
+        self.exit_code = 0
+
+
+code = main_for(Ends, ['ends'])
+print(code, signal.getsignal(signal.SIGINT) is signal.SIG_IGN,
+      signal.getsignal(signal.SIGTERM) is signal.SIG_IGN)
+"""
+
+
+def test_a_node_that_reported_ignores_signals_in_its_exit():
+    status = NodeStatus()
+    child_env, fds = status.child('ends', env(ROS_DOMAIN_ID=str(leased_domain_id())))
+    proc = subprocess.run([sys.executable, '-c', ENDS_AT_ONCE], cwd=REPO, env=child_env,
+                          pass_fds=fds, capture_output=True, text=True, timeout=60)
+    status.started('ends')
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout == '0 True True\n'
+    assert status.reported('ends') == 0
+    status.close()
+    # started by hand (no pipe): Ctrl-C in its exit is the default, as for any program
+    proc = subprocess.run([sys.executable, '-c', ENDS_AT_ONCE], cwd=REPO,
+                          env=env(ROS_DOMAIN_ID=str(leased_domain_id())),
+                          capture_output=True, text=True, timeout=60)
+    assert proc.stdout == '0 False False\n', proc.stderr
