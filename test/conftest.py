@@ -3,11 +3,15 @@ Shared fixtures: small recorded bags per test session, made by the real runner.
 
 Each graph run costs 10-15 s of wall time on 2 cores, so modules that need the same
 run (same scenario, duration and options) share one here instead of recording their
-own. The bags are read-only: a test that writes into a bag's directory copies it first.
+own, and the pytest workers share it too (:func:`once_per_run`). The bags are read-only:
+a test that writes into a bag's directory copies it first.
 The in-process paper loop is shared the same way (:func:`paper_loop`).
 """
 
 import dataclasses
+import fcntl
+import os
+import pickle
 
 import pytest
 from run_helpers import record, SINGLE_PROCESS
@@ -46,6 +50,30 @@ def pytest_collection_modifyitems(config, items):
         items[:] = keep
 
 
+def once_per_run(tmp_path_factory, name: str, make):
+    """
+    Return ``make(directory)``, made once for the whole pytest run, every xdist worker's.
+
+    A session fixture runs once per worker; a graph run is the same run in each, so the
+    first worker to get here makes it under a file lock, in the run's shared temporary
+    directory, and the others read its pickled result. A failed ``make`` leaves nothing:
+    the next worker tries again and fails the same way.
+    """
+    root = tmp_path_factory.getbasetemp()
+    if os.environ.get('PYTEST_XDIST_WORKER'):
+        root = root.parent          # <run>/popen-gwN: the run's directory is shared
+    done = root / f'{name}.pickle'
+    with open(root / f'{name}.lock', 'w') as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        if done.exists():
+            return pickle.loads(done.read_bytes())
+        directory = root / name
+        directory.mkdir(exist_ok=True)
+        value = make(directory)
+        done.write_bytes(pickle.dumps(value))
+        return value
+
+
 @pytest.fixture(scope='session')
 def recorded_run(tmp_path_factory):
     """
@@ -56,7 +84,8 @@ def recorded_run(tmp_path_factory):
     test_report_and_replay, test_sweep and test_injection (its clean run is this bag's
     first 0.5 s) share it.
     """
-    return record(tmp_path_factory.mktemp('recorded') / 'paper_0p7', RECORDED_S)
+    return once_per_run(tmp_path_factory, 'recorded',
+                        lambda directory: record(directory / 'paper_0p7', RECORDED_S))
 
 
 @pytest.fixture(scope='session')
@@ -73,11 +102,12 @@ def short_recorded_run(tmp_path_factory):
     In one process (run_helpers.SINGLE_PROCESS): its users read the bag and the runner's
     own lines; :func:`recorded_run` is the multi-process one.
     """
-    return record(tmp_path_factory.mktemp('recorded_short') / 'short', 0.3, *SINGLE_PROCESS)
+    return once_per_run(tmp_path_factory, 'recorded_short',
+                        lambda directory: record(directory / 'short', 0.3, *SINGLE_PROCESS))
 
 
 @pytest.fixture(scope='session')
-def paper_loop():
+def paper_loop(tmp_path_factory):
     """
     Return ``until(duration_s) -> (scenario, History)``: the paper loop cut to that length.
 
@@ -88,7 +118,8 @@ def paper_loop():
     from flexjoint_ros.core.simulation import simulate
     from flexjoint_ros.core.timebase import ns_to_s, period_ns
     from flexjoint_ros.param_files import load_scenario
-    history = simulate(load_scenario(overrides={'duration_s': PAPER_LOOP_S}))
+    history = once_per_run(tmp_path_factory, 'paper_loop', lambda _: simulate(
+        load_scenario(overrides={'duration_s': PAPER_LOOP_S})))
 
     def until(duration_s: float) -> tuple:
         if duration_s > PAPER_LOOP_S:

@@ -3,8 +3,9 @@ An independent checker passes our bags: ``pymcap-cli doctor`` (PyPI, pinned in r
 
 The doctor checks an MCAP file against the container specification (records, CRCs,
 indexes, summary offsets, statistics) with its own reader, none of ours. It runs on a
-bag the real graph recorded (the session fixture) and on the bag ``recover`` salvages
-from that recording cut mid-chunk, as a killed recorder leaves it. Any finding of
+bag the real graph recorded (the session's 0.3 s run: the doctor reads every record in
+Python, 12 s for the 0.7 s bag) and on the bag ``recover`` salvages from that recording
+cut mid-chunk, as a killed recorder leaves it. Any finding of
 severity error or warning fails, named.
 """
 
@@ -37,13 +38,13 @@ def doctor_findings(mcap_path: Path) -> list:
     return bad
 
 
-def test_a_recorded_bag_passes_the_doctor(recorded_bag):
-    mcap_path, = recorded_bag.glob('*.mcap')
+def test_a_recorded_bag_passes_the_doctor(short_recorded_run):
+    mcap_path, = short_recorded_run[0].glob('*.mcap')
     assert doctor_findings(mcap_path) == []
 
 
-def test_a_recovered_bag_passes_the_doctor(recorded_bag, tmp_path):
-    mcap_path, = recorded_bag.glob('*.mcap')
+def test_a_recovered_bag_passes_the_doctor(short_recorded_run, tmp_path):
+    mcap_path, = short_recorded_run[0].glob('*.mcap')
     cut = tmp_path / 'killed'
     cut.mkdir()
     data = mcap_path.read_bytes()

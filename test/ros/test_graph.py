@@ -32,11 +32,15 @@ REPO = Path(__file__).resolve().parents[2]
 # cutting (the session's run, conftest.recorded_run)
 DURATION_S = 0.7
 N_STEPS = int(round(DURATION_S / 1e-4)) + 1
+# the runs that ask no window of the cut: lossless beside a hog, an external subscriber
+SHORT_S = 0.3
+N_SHORT = int(round(SHORT_S / 1e-4)) + 1
 
 
-def run_cli(bag: Path, *extra, timeout=240, check=True, environment=None):
+def run_cli(bag: Path, *extra, duration_s=DURATION_S, timeout=240, check=True,
+            environment=None):
     """Run the graph into ``bag`` (see run_helpers.record); return (bag, result)."""
-    return record(bag, DURATION_S, *extra, timeout_s=timeout, check=check,
+    return record(bag, duration_s, *extra, timeout_s=timeout, check=check,
                   environment=environment)
 
 
@@ -103,13 +107,13 @@ def test_controller_waiting_for_the_estimate_runs_the_same_graph(multi_bag, two_
 def test_lossless_with_a_cpu_hog_beside_the_graph(tmp_path):
     hog = subprocess.Popen([sys.executable, '-c', 'while True: pass'])
     try:
-        bag, _ = run_cli(tmp_path / 'hog')
+        bag, _ = run_cli(tmp_path / 'hog', duration_s=SHORT_S)
     finally:
         hog.kill()
         hog.wait()
     counts = reader.topic_counts(bag)
     for topic in topics.PER_STEP:
-        assert counts['/' + topic] == N_STEPS, topic
+        assert counts['/' + topic] == N_SHORT, topic
 
 
 def test_external_subscriber_receives_every_estimate_in_order(tmp_path):
@@ -120,19 +124,19 @@ def test_external_subscriber_receives_every_estimate_in_order(tmp_path):
     # and UDP, default discovery): it must find the graph without our profile
     sub_env = dict(env, ROS_AUTOMATIC_DISCOVERY_RANGE='SUBNET')
     sub_env.pop('FASTRTPS_DEFAULT_PROFILES_FILE')
-    sub = subprocess.Popen([sys.executable, cell_controller.SCRIPT, str(N_STEPS), '60'],
+    sub = subprocess.Popen([sys.executable, cell_controller.SCRIPT, str(N_SHORT), '60'],
                            env=sub_env, stdout=subprocess.PIPE, text=True, start_new_session=True)
     try:
         run_cli(tmp_path / 'ext', '--domain-id', domain, '--wait-subscribers', '1',
-                environment=env)
+                duration_s=SHORT_S, environment=env)
         out, _ = sub.communicate(timeout=60)
     finally:
         if sub.poll() is None:
             os.killpg(sub.pid, signal.SIGKILL)
             sub.wait()
     got = cell_controller.report(out)
-    assert got['received'] == N_STEPS
-    assert got['first'] == 0 and got['last'] == (N_STEPS - 1) * 100000
+    assert got['received'] == N_SHORT
+    assert got['first'] == 0 and got['last'] == (N_SHORT - 1) * 100000
     assert got['evenly'] is True
 
 
