@@ -8,6 +8,7 @@ garbage, and from a node that refuses a parameter.
 """
 
 import os
+import signal
 import subprocess
 import sys
 
@@ -157,11 +158,18 @@ print(code, signal.getsignal(signal.SIGINT) is signal.SIG_IGN,
 """
 
 
+def _default_signals():
+    """In the child: the dispositions of a shell's program (a pytest worker ignores SIGINT)."""
+    for signum in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(signum, signal.SIG_DFL)
+
+
 def test_a_node_that_reported_ignores_signals_in_its_exit():
     status = NodeStatus()
     child_env, fds = status.child('ends', env(ROS_DOMAIN_ID=str(leased_domain_id())))
     proc = subprocess.run([sys.executable, '-c', ENDS_AT_ONCE], cwd=REPO, env=child_env,
-                          pass_fds=fds, capture_output=True, text=True, timeout=60)
+                          pass_fds=fds, capture_output=True, text=True, timeout=60,
+                          preexec_fn=_default_signals)
     status.started('ends')
     assert proc.returncode == 0, proc.stderr
     assert proc.stdout == '0 True True\n'
@@ -170,5 +178,6 @@ def test_a_node_that_reported_ignores_signals_in_its_exit():
     # started by hand (no pipe): Ctrl-C in its exit is the default, as for any program
     proc = subprocess.run([sys.executable, '-c', ENDS_AT_ONCE], cwd=REPO,
                           env=env(ROS_DOMAIN_ID=str(leased_domain_id())),
-                          capture_output=True, text=True, timeout=60)
+                          capture_output=True, text=True, timeout=60,
+                          preexec_fn=_default_signals)
     assert proc.stdout == '0 False False\n', proc.stderr
