@@ -76,18 +76,28 @@ foxglove-decode: $(FOXGLOVE_STAMP)
 # spent).
 # TEST_WORKERS=0: every test in this one process
 TEST_WORKERS ?= 2
+# The bytecode of the work tree, written before a suite: its tests start hundreds of Python
+# processes (a graph run nine) that import flexjoint_ros from here, and where the
+# environment sets PYTHONDONTWRITEBYTECODE (this CI's does) each one compiled the sources
+# again, 0.25 s of CPU per flexjoint command (docs/decisions.md, test time). compileall
+# writes whatever that variable says; Python still reads what is there, and a source newer
+# than its bytecode is compiled afresh as always.
+BYTECODE = $(VPY) -m compileall -q -j 0 flexjoint_ros test bench
 test: $(PKG_STAMP) $(FOXGLOVE_STAMP)
 	$(VENV)/bin/ruff check .
+	$(BYTECODE)
 	$(VPY) -m pytest -n $(TEST_WORKERS) --dist loadfile --durations=15
 
 # The tests that hold a wall-clock margin (marked soak, left out of every other run):
 # run them on a quiet machine (docs/decisions.md, "Flaky").
 soak: $(PKG_STAMP)
+	$(BYTECODE)
 	$(VPY) -m pytest --soak
 
 # The edit-test loop: core, bag and tools without a graph run (markers in pyproject.toml).
 # `make test` (and .ci/run) still runs everything.
 test-fast: $(PKG_STAMP)
+	$(BYTECODE)
 	$(VPY) -m pytest -q -n $(TEST_WORKERS) -m 'not graph and not slow' test/core test/bag test/tools
 
 bench: $(PKG_STAMP)
