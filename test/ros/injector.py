@@ -580,11 +580,10 @@ class Outcome:
 def run_with_injector(bag: Path, duration_s: float, plan=(), *, source=None,
                       rate_hz: float = 0.0, stop_margin_steps: int = 1000,
                       reference: dict = None, timeout_s: float = 240.0, every=None,
-                      every_s: float = 1.0, extra=()) -> Outcome:
+                      every_s: float = 1.0) -> Outcome:
     """
     Run ``flexjoint run --duration duration_s --no-report`` into ``bag`` with an Injector.
 
-    ``extra``: more arguments of the run (``--single-process``).
     The run gets a free domain (held for the whole run); this process joins it for the
     injector's node and leaves it afterwards. ``every(proc, injector)`` is called every
     ``every_s`` of wall time while the runner lives (the soak samples memory there).
@@ -603,7 +602,7 @@ def run_with_injector(bag: Path, duration_s: float, plan=(), *, source=None,
     env['PYTHONPATH'] = str(REPO) + os.pathsep + env.get('PYTHONPATH', '')
     cmd = [sys.executable, '-m', 'flexjoint_ros.tools.cli', 'run', '--bag', str(bag),
            '--duration', repr(float(duration_s)), '--no-report', '--timeout', str(timeout_s),
-           '--domain-id', str(lease.domain), *extra]
+           '--domain-id', str(lease.domain)]
     started = time.monotonic()
     with tempfile.TemporaryFile('w+') as out:
         proc = subprocess.Popen(cmd, stdout=out, stderr=subprocess.STDOUT, env=env, cwd=REPO,

@@ -49,9 +49,8 @@ only), and the recorder's shows drops.
 
 Runs are short (0.5 s of sim time, 5001 steps, stale stamps from step 2000 on): the
 clean reference is the first 0.5 s of the session's recorded run, and four injected
-runs (an explicit flood of every malformed variant at the expected stamps, its graph in
-processes, then three drawn plans, each graph in one process), derandomized, no
-shrinking (each example is a graph run).
+runs (an explicit flood of every malformed variant at the expected stamps, then three
+drawn plans), derandomized, no shrinking (each example is a graph run).
 """
 
 import dataclasses
@@ -74,7 +73,6 @@ import pytest
 import rclpy
 from rclpy.context import Context
 from rclpy.serialization import serialize_message
-from run_helpers import SINGLE_PROCESS
 import yaml
 
 from flexjoint_ros.bag import cdr, reader
@@ -262,12 +260,10 @@ def test_injected_traffic_changes_no_recorded_sample(clean_bag, reference, tmp_p
                                                       plan):
     """Exit 0, bag complete and equal to the clean run's, every injection counted."""
     bag = tmp_path_factory.mktemp('injected') / 'bag'
-    # The flood runs the graph in processes, the drawn plans in one (a third of the CPU):
-    # the gates are the nodes' own, the foreign traffic comes from another process in both
-    # layouts, and test_graph shows the two layouts record the same bag.
-    layout = () if plan == malformed_flood() else SINGLE_PROCESS
-    outcome = injector.run_with_injector(bag, DURATION_S, plan, reference=reference,
-                                         extra=layout)
+    # In processes, every plan: a one-process graph starts and runs about three times
+    # faster, and an injector starved by a load can then miss its whole window
+    # (docs/decisions.md, test time).
+    outcome = injector.run_with_injector(bag, DURATION_S, plan, reference=reference)
     node = outcome.injector
     # kept beside the bag for whoever debugs a failure (the path is in every message)
     (bag.parent / 'runner.log').write_text(outcome.output)
