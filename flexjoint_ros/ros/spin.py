@@ -192,6 +192,7 @@ def main_for(node_class, args=None) -> int:
                 signal.signal(signum, signal.SIG_IGN)
     return code
 
+
 def exit_with(node_class) -> None:
     """``sys.exit`` with the code of :func:`main_for` (for console scripts)."""
     sys.exit(main_for(node_class, sys.argv))
