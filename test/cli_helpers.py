@@ -49,6 +49,25 @@ def cli_in_process(capfd, *args) -> subprocess.CompletedProcess:
                                        0 if code is None else code, out, err)
 
 
+def draw_no_report_figures(monkeypatch) -> None:
+    """
+    Let this process's ``flexjoint report`` draw none of the paper's figures.
+
+    For a test about a report's lines, directory or range, not its figures
+    (test_report_and_replay draws and checks those): the figures are most of a report's
+    time. The stand-in makes the directory, as ``report.write_figures`` does first.
+    """
+    from pathlib import Path
+
+    from flexjoint_ros.tools import report
+
+    def no_figures(history, scenario, estimates, windows, out_dir, **kwargs):
+        Path(out_dir).mkdir(parents=True, exist_ok=True)
+        return []
+
+    monkeypatch.setattr(report, 'write_figures', no_figures)
+
+
 def _warnings_as_a_new_interpreter() -> None:
     """Inside catch_warnings: Python's default filters, each warning printed to stderr."""
     warnings.resetwarnings()

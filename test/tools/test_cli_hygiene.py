@@ -16,7 +16,13 @@ import subprocess
 import sys
 import tempfile
 
-from cli_helpers import cli_in_process, IdleExecutor, IdleProgress, interrupted_run
+from cli_helpers import (
+    cli_in_process,
+    draw_no_report_figures,
+    IdleExecutor,
+    IdleProgress,
+    interrupted_run,
+)
 import pytest
 from run_helpers import env, REPO
 
@@ -84,20 +90,12 @@ def test_a_killed_node_is_named_with_its_signal():
     assert run_errors.exit_status_text(3) == 'exited with status 3'
 
 
-def _no_figures(history, scenario, estimates, windows, out_dir, **kwargs):
-    """Stand for report.write_figures: make the directory, as it does first; draw nothing."""
-    Path(out_dir).mkdir(parents=True, exist_ok=True)
-    return []
-
-
 def test_no_cut_is_said_in_the_same_line_by_every_command(short_run, tmp_path, capfd,
                                                           monkeypatch):
     bag, stderr = short_run
     assert f'{bag}{NO_CUT}' in stderr.splitlines()
     # the question is each command's line, in this process; not the report's figures
-    # (test_report_and_replay draws and checks those), which were most of this test's time
-    from flexjoint_ros.tools import report
-    monkeypatch.setattr(report, 'write_figures', _no_figures)
+    draw_no_report_figures(monkeypatch)
     for args in (['replay', bag], ['report', bag, '--out', tmp_path / 'report'],
                  ['sweep', bag, '--grid', 'a=1000,2000', '--out', tmp_path / 'sweep']):
         result = cli_in_process(capfd, *args)
@@ -138,10 +136,8 @@ def test_an_existing_out_is_refused_before_any_work(command, module, function, s
 def test_the_default_report_directory_is_refreshed(short_run, tmp_path, capsys, monkeypatch):
     bag = tmp_path / 'bag'          # the default --out is inside the bag: not the shared one
     shutil.copytree(short_run[0], bag)
-    # the question is the directory, not the figures (test_report_and_replay checks those):
-    # two reports' figures were most of this test's time
-    from flexjoint_ros.tools import report
-    monkeypatch.setattr(report, 'write_figures', _no_figures)
+    # the question is the directory, not the figures
+    draw_no_report_figures(monkeypatch)
     assert flexjoint_cli.main(['report', str(bag)]) == 0
     summary = bag / 'report' / 'summary.md'
     summary.write_text('stale')

@@ -9,11 +9,10 @@ metadata.yaml, half a chunk at the end) and put through ``flexjoint bag recover`
 """
 
 import json
-from pathlib import Path
 import re
 import signal
 
-from cli_helpers import cli, cli_in_process, interrupted_run
+from cli_helpers import cli, cli_in_process, draw_no_report_figures, interrupted_run
 import numpy as np
 import pytest
 
@@ -99,12 +98,6 @@ def test_the_common_range_is_aligned_replay_reproduces_the_recorded_estimates(
     assert np.array_equal(f_hat[:m], history.est_force[:m])
 
 
-def _paper_figures_not_drawn(history, scenario, estimates, windows, out_dir, **kwargs):
-    """Stand for report.write_figures: make the directory, as it does first; draw nothing."""
-    Path(out_dir).mkdir(parents=True, exist_ok=True)
-    return []
-
-
 @pytest.mark.parametrize('which', ['interrupted', 'salvaged'])
 def test_report_and_sweep_analyse_a_partial_bag(which, interrupted_bag, salvaged_bag,
                                                 tmp_path, capfd, monkeypatch):
@@ -114,8 +107,7 @@ def test_report_and_sweep_analyse_a_partial_bag(which, interrupted_bag, salvaged
     else:
         # a shorter cut of the same run: the interrupted bag's report draws the paper's
         # figures of a cut run; this one, in this process, is about the range it reads
-        from flexjoint_ros.tools import report as report_module
-        monkeypatch.setattr(report_module, 'write_figures', _paper_figures_not_drawn)
+        draw_no_report_figures(monkeypatch)
         report = cli_in_process(capfd, 'report', bag, '--out', tmp_path / 'report')
     assert report.returncode == 0, report.stderr[-3000:]
     _early_line(report.stderr, bag)
