@@ -2,6 +2,7 @@
 
 import contextlib
 import os
+from pathlib import Path
 import re
 import subprocess
 import sys
@@ -57,8 +58,6 @@ def draw_no_report_figures(monkeypatch) -> None:
     (test_report_and_replay draws and checks those): the figures are most of a report's
     time. The stand-in makes the directory, as ``report.write_figures`` does first.
     """
-    from pathlib import Path
-
     from flexjoint_ros.tools import report
 
     def no_figures(history, scenario, estimates, windows, out_dir, **kwargs):
